@@ -1,0 +1,170 @@
+"""The ``pdtorch`` command line: one subcommand per pipeline stage.
+
+Each subcommand reads a config and artifacts, calls the library, and writes its
+artifacts atomically; the Snakemake rules call these.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+
+import torch
+
+from . import config as cfg
+
+log = logging.getLogger("pdtorch")
+
+
+def _set_threads(threads: int | None) -> None:
+    if threads:
+        torch.set_num_threads(threads)
+
+
+def cmd_sample(args: argparse.Namespace) -> None:
+    from .sampling import sample_transitions
+
+    config = cfg.load(args.config)
+    system = cfg.build_system(config, args.system)
+    partition = cfg.build_partition(config, args.system, system)
+    actions = cfg.build_actions(config, args.system, system)
+    log.info(
+        "sampling %s: %d cores x %d actions (grid %s)",
+        system.name, partition.num_cores, actions.shape[0], "x".join(map(str, partition.shape)),
+    )
+    start = time.perf_counter()
+    transitions = sample_transitions(system, partition, actions, progress=args.progress)
+    log.info("sampled %d transitions in %.2f s (%.0f MB)", transitions.reward.numel(),
+             time.perf_counter() - start, transitions.nbytes() / 1e6)
+    transitions.save(args.out, system=system, config_hash=cfg.sampling_hash(config, args.system))
+
+
+def cmd_viterate(args: argparse.Namespace) -> None:
+    from .sampling import Transitions
+    from .vfunction import VFunction
+    from .viteration import fuzzy_v_iteration
+
+    config = cfg.load(args.config)
+    system = cfg.build_system(config, args.system)
+    partition = cfg.build_partition(config, args.system, system)
+    vconf = cfg.system_config(config, args.system).get("viteration", {})
+    transitions = Transitions.load(
+        args.transitions, config_hash=cfg.sampling_hash(config, args.system)
+    )
+    epsilon = float(vconf.get("epsilon", 1e-6))
+    result = fuzzy_v_iteration(
+        transitions,
+        system.gamma,
+        epsilon,
+        max_iterations=int(vconf.get("max_iterations", 10_000)),
+        progress=args.progress,
+    )
+    log.info(
+        "V-iteration %s: %d sweeps, final residual %.3g, converged=%s, %.2f s",
+        system.name, result.iterations, result.residuals[-1], result.converged, result.wall_time,
+    )
+    if not result.converged:
+        log.warning("V-iteration stopped at max_iterations before reaching epsilon=%g", epsilon)
+    VFunction(
+        system=system,
+        partition=partition,
+        values=result.values,
+        actions=transitions.actions,
+        gamma=system.gamma,
+        epsilon=epsilon,
+        iterations=result.iterations,
+        residuals=result.residuals,
+        converged=result.converged,
+        wall_time=result.wall_time,
+        config_hash=cfg.viteration_hash(config, args.system),
+    ).save(args.out)
+    if args.summary:
+        from .io import atomic_write_text
+
+        atomic_write_text(
+            args.summary,
+            json.dumps(
+                {
+                    "system": system.name,
+                    "iterations": result.iterations,
+                    "converged": result.converged,
+                    "final_residual": result.residuals[-1],
+                    "wall_time_s": result.wall_time,
+                    "num_cores": partition.num_cores,
+                },
+                indent=2,
+            ),
+        )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pdtorch", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def stage(name: str, func, help: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help, description=help)
+        p.add_argument("--config", required=True, help="run config (YAML)")
+        p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+        p.add_argument("--progress", action="store_true", help="show progress bars")
+        p.set_defaults(func=func)
+        return p
+
+    p = stage("sample", cmd_sample, "sample transitions on the fuzzy grid for the discrete actions")
+    p.add_argument("--system", required=True)
+    p.add_argument("--out", required=True, help="transition artifact (.pt) to write")
+
+    p = stage("viterate", cmd_viterate, "fuzzy V-iteration on sampled transitions")
+    p.add_argument("--system", required=True)
+    p.add_argument("--transitions", required=True, help="transition artifact from `pdtorch sample`")
+    p.add_argument("--out", required=True, help="V-function artifact (.pt) to write")
+    p.add_argument("--summary", help="optional JSON summary (iterations, residual, time)")
+
+    for register in _extra_commands():
+        register(sub, stage)
+    return parser
+
+
+def _extra_commands():
+    """Subcommands that live with their stage's module (evaluate, stats, report, ...)."""
+    registrars = []
+    for module, attr in [
+        ("pdtorch.evaluation", "register_cli"),
+        ("pdtorch.stats", "register_cli"),
+        ("pdtorch.report", "register_cli"),
+        ("pdtorch.gym", "register_cli"),
+        ("pdtorch.bench", "register_cli"),
+    ]:
+        try:
+            mod = __import__(module, fromlist=[attr])
+        except ModuleNotFoundError as exc:
+            if exc.name != module:
+                raise
+            continue
+        if hasattr(mod, attr):
+            registrars.append(getattr(mod, attr))
+    return registrars
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    if hasattr(args, "threads"):
+        _set_threads(args.threads)
+    try:
+        args.func(args)
+    except (cfg.ConfigError, ValueError, FloatingPointError, RuntimeError) as exc:
+        log.error("%s", exc)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,87 @@
+"""What every derivation method shares: the objective G and the method interface."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import ClassVar
+
+import torch
+
+from ..vfunction import VFunction
+
+
+class Objective:
+    """``G(x, u) = r(x, u) + gamma * V_hat(f(x, u))`` (eq. 7), batched over states and candidates.
+
+    A transition into a terminal state earns its reward and no future value. Every call
+    counts its model evaluations per state in ``evaluations`` (reset by the caller).
+    """
+
+    def __init__(self, vfunction: VFunction, *, chunk_size: int = 1 << 18):
+        self.vfunction = vfunction
+        self.system = vfunction.system
+        self.gamma = float(vfunction.gamma)
+        low, high = self.system.action_bounds()
+        self.low, self.high = low, high
+        self.chunk_size = chunk_size
+
+    @property
+    def action_dim(self) -> int:
+        return self.system.action_dim
+
+    def __call__(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """G for states ``x`` ``(B, n)`` and candidates ``u`` ``(B, K, m)``: returns ``(B, K)``.
+
+        Differentiable with respect to ``u`` (for the autograd-based methods).
+        """
+        b, k, m = u.shape
+        xs = x.unsqueeze(1).expand(b, k, x.shape[1]).reshape(b * k, -1)
+        us = u.reshape(b * k, m)
+        out = []
+        for s in range(0, b * k, self.chunk_size):  # bounds memory, not a loop over states
+            xc, uc = xs[s : s + self.chunk_size], us[s : s + self.chunk_size]
+            x_next, r, done = self.system.transition(xc, uc)
+            v = self.vfunction(x_next)
+            out.append(r + self.gamma * torch.where(done, torch.zeros_like(v), v))
+        return torch.cat(out).view(b, k)
+
+
+@dataclasses.dataclass
+class Derivation:
+    """Actions ``(B, m)`` chosen for a batch of states, and the model evaluations of G per state."""
+
+    actions: torch.Tensor
+    evaluations: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    """A policy derivation method; its dataclass fields are its parameters."""
+
+    name: ClassVar[str] = "method"
+
+    def derive(self, objective: Objective, x: torch.Tensor) -> Derivation:
+        """Choose in-bounds actions for states ``x`` ``(B, n)``."""
+        raise NotImplementedError
+
+    def params(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def box_grid(low: torch.Tensor, high: torch.Tensor, points: int | list[int]) -> torch.Tensor:
+    """Tensor grid of equidistant points over the box [low, high], ``(K^m, m)``, last dim fastest."""
+    m = low.numel()
+    counts = [points] * m if isinstance(points, int) else list(points)
+    axes = [torch.linspace(float(low[d]), float(high[d]), counts[d], dtype=low.dtype) for d in range(m)]
+    mesh = torch.meshgrid(*axes, indexing="ij")
+    return torch.stack([g.reshape(-1) for g in mesh], dim=1)
+
+
+def best_of(objective: Objective, x: torch.Tensor, candidates: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The best of shared ``(K, m)`` or per-state ``(B, K, m)`` candidates: (actions (B, m), G (B,))."""
+    b = x.shape[0]
+    if candidates.ndim == 2:
+        candidates = candidates.unsqueeze(0).expand(b, *candidates.shape)
+    g = objective(x, candidates)
+    best, arg = g.max(dim=1)
+    return candidates[torch.arange(b), arg], best

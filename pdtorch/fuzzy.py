@@ -1,0 +1,155 @@
+"""Fuzzy partition of the state space: triangular membership functions on a grid of cores.
+
+Per state dimension a strictly increasing vector of cores; the membership of a state
+in core ``k`` is the product over dimensions of 1-D triangles (hat functions). Beyond
+the end cores a non-periodic dimension saturates; a periodic (angle) dimension covers
+[-pi, pi) and its last cell wraps around to the first core. The memberships are a
+partition of unity and interpolate multilinearly; a state has at most 2^n non-zero
+memberships, which :meth:`FuzzyPartition.memberships` returns as (indices, weights).
+Core indices are in C order over the grid (last dimension fastest).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+
+from .systems.base import DTYPE, wrap_angle
+
+TWO_PI = 2 * math.pi
+
+
+def make_cores(
+    low: float,
+    high: float,
+    count: int,
+    *,
+    center: float | None = None,
+    exponent: float = 1.0,
+    periodic: bool = False,
+) -> torch.Tensor:
+    """Cores on [low, high] (periodic: [low, high) = [-pi, pi)), denser near ``center`` for exponent > 1.
+
+    Uniform points s on [-1, 1] are mapped to ``sign(s) |s|^exponent`` and scaled to
+    [low, center] on the left and [center, high] on the right, so ``center`` is always a
+    core. A non-periodic dimension needs an odd ``count`` when a center is given; a
+    periodic one an even ``count`` (its grid excludes ``high``, the image of ``low``).
+    """
+    if count < 2:
+        raise ValueError(f"a grid dimension needs at least 2 cores, got count={count}")
+    if not high > low:
+        raise ValueError(f"grid bounds must satisfy low < high, got low={low}, high={high}")
+    if exponent < 1.0:
+        raise ValueError(f"exponent must be >= 1 (densify toward the center), got {exponent}")
+    if periodic:
+        if (low, high) != (-math.pi, math.pi):
+            raise ValueError(f"a periodic dimension spans [-pi, pi), got [{low}, {high})")
+        if count % 2:
+            raise ValueError(f"a periodic dimension needs an even core count, got {count}")
+        s = torch.arange(count, dtype=DTYPE) * (2.0 / count) - 1.0
+        center = 0.0 if center is None else center
+    else:
+        if center is None:
+            if exponent != 1.0:
+                raise ValueError("a non-uniform grid (exponent > 1) needs a center")
+            return torch.linspace(low, high, count, dtype=DTYPE)
+        if count % 2 == 0:
+            raise ValueError(f"a grid centred on {center} needs an odd core count, got {count}")
+        s = torch.linspace(-1.0, 1.0, count, dtype=DTYPE)
+    if not low <= center <= high:
+        raise ValueError(f"center {center} lies outside [{low}, {high}]")
+    warped = torch.sign(s) * s.abs() ** exponent
+    cores = torch.where(warped < 0, center + warped * (center - low), center + warped * (high - center))
+    return cores
+
+
+class FuzzyPartition:
+    """Triangular fuzzy partition on the tensor grid of per-dimension ``cores``.
+
+    ``periodic[d]`` marks angle dimensions; their cores must lie in [-pi, pi).
+    """
+
+    def __init__(self, cores: Sequence[torch.Tensor], periodic: Sequence[bool]):
+        if len(cores) != len(periodic):
+            raise ValueError(f"{len(cores)} core vectors but {len(periodic)} periodic flags")
+        self.cores = [torch.as_tensor(c, dtype=DTYPE).flatten() for c in cores]
+        self.periodic = tuple(bool(p) for p in periodic)
+        for d, (c, per) in enumerate(zip(self.cores, self.periodic, strict=True)):
+            if c.numel() < 2:
+                raise ValueError(f"dimension {d}: needs at least 2 cores, got {c.numel()}")
+            if not torch.isfinite(c).all():
+                raise ValueError(f"dimension {d}: cores must be finite, got {c.tolist()}")
+            if not (c[1:] > c[:-1]).all():
+                raise ValueError(f"dimension {d}: cores must be strictly increasing, got {c.tolist()}")
+            if per and (c[0] < -math.pi or c[-1] >= math.pi):
+                raise ValueError(
+                    f"dimension {d} is periodic: cores must lie in [-pi, pi), "
+                    f"got [{c[0].item()}, {c[-1].item()}]"
+                )
+        self.shape = tuple(c.numel() for c in self.cores)
+        self.ndim = len(self.cores)
+        self.num_cores = math.prod(self.shape)
+        strides = [math.prod(self.shape[d + 1 :]) for d in range(self.ndim)]
+        self._strides = torch.tensor(strides, dtype=torch.long)
+        # corner bit patterns: (2^n, n), the first corner is all-lower
+        k = torch.arange(2**self.ndim)
+        self._bits = ((k[:, None] >> torch.arange(self.ndim - 1, -1, -1)) & 1).bool()
+        # periodic dims get the first core repeated one turn up, closing the last cell
+        self._ext = [
+            torch.cat([c, c[:1] + TWO_PI]) if per else c
+            for c, per in zip(self.cores, self.periodic, strict=True)
+        ]
+
+    @property
+    def num_memberships(self) -> int:
+        """Non-zero memberships a state can have (2^n)."""
+        return 2**self.ndim
+
+    def core_states(self) -> torch.Tensor:
+        """All cores as states, ``(num_cores, n)`` in C order."""
+        mesh = torch.meshgrid(*self.cores, indexing="ij")
+        return torch.stack([m.reshape(-1) for m in mesh], dim=1)
+
+    def _dim_cell(self, x: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Lower core index, upper core index and fraction t in [0, 1] along dimension d."""
+        ext = self._ext[d].to(x.dtype)
+        k = self.shape[d]
+        if self.periodic[d]:
+            xd = wrap_angle(x)
+            xd = torch.where(xd < ext[0], xd + TWO_PI, xd)
+            lo = (torch.searchsorted(ext, xd.detach(), right=True) - 1).clamp(0, k - 1)
+            hi = (lo + 1) % k
+            left, right = ext[lo], ext[lo + 1]
+        else:
+            xd = torch.clamp(x, ext[0], ext[-1])
+            lo = (torch.searchsorted(ext, xd.detach(), right=True) - 1).clamp(0, k - 2)
+            hi = lo + 1
+            left, right = ext[lo], ext[hi]
+        t = ((xd - left) / (right - left)).clamp(0.0, 1.0)
+        return lo, hi, t
+
+    def memberships(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Core indices ``(B, 2^n)`` (long) and memberships ``(B, 2^n)`` of states ``x`` ``(B, n)``.
+
+        Differentiable with respect to ``x`` (through the weights).
+        """
+        if x.ndim != 2 or x.shape[1] != self.ndim:
+            raise ValueError(f"states must have shape (B, {self.ndim}), got {tuple(x.shape)}")
+        idx = torch.zeros(x.shape[0], 2**self.ndim, dtype=torch.long)
+        w = torch.ones(x.shape[0], 2**self.ndim, dtype=x.dtype)
+        for d in range(self.ndim):  # loop over dimensions only, never over states
+            lo, hi, t = self._dim_cell(x[:, d], d)
+            bit = self._bits[:, d]
+            idx = idx + torch.where(bit, hi[:, None], lo[:, None]) * self._strides[d]
+            w = w * torch.where(bit, t[:, None], 1.0 - t[:, None])
+        return idx, w
+
+    def interpolate(self, values: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """Value ``sum_k phi_k(x) values[k]`` at states ``x`` of shape ``(..., n)``."""
+        if values.shape != (self.num_cores,):
+            raise ValueError(f"values must have shape ({self.num_cores},), got {tuple(values.shape)}")
+        lead = x.shape[:-1]
+        idx, w = self.memberships(x.reshape(-1, self.ndim))
+        return (values[idx] * w).sum(-1).reshape(lead)

@@ -1,0 +1,118 @@
+"""Transition sampling on the cores of a fuzzy partition for every action of a discrete set."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections.abc import Sequence
+
+import torch
+from tqdm.auto import tqdm
+
+from .fuzzy import FuzzyPartition
+from .io import load_artifact, save_artifact
+from .systems.base import DTYPE, System
+
+
+def action_grid(values: Sequence[Sequence[float]]) -> torch.Tensor:
+    """Tensor grid of per-dimension action values, ``(M, m)``, last dimension fastest."""
+    if not values or any(len(v) == 0 for v in values):
+        raise ValueError(f"each action dimension needs at least one value, got {values}")
+    return torch.tensor(list(itertools.product(*values)), dtype=DTYPE)
+
+
+@dataclasses.dataclass
+class Transitions:
+    """For core i and action j: memberships of the next state, reward, terminal flag.
+
+    ``next_idx``: ``(N, M, 2^n)`` int32 core indices; ``next_w``: ``(N, M, 2^n)`` memberships;
+    ``reward``: ``(N, M)``; ``terminal``: ``(N, M)`` bool, the next state is absorbing.
+    """
+
+    next_idx: torch.Tensor
+    next_w: torch.Tensor
+    reward: torch.Tensor
+    terminal: torch.Tensor
+    actions: torch.Tensor
+
+    @property
+    def num_states(self) -> int:
+        return self.reward.shape[0]
+
+    @property
+    def num_actions(self) -> int:
+        return self.reward.shape[1]
+
+    def nbytes(self) -> int:
+        return sum(t.element_size() * t.numel() for t in (self.next_idx, self.next_w, self.reward))
+
+    def save(self, path, *, system: System, config_hash: str = "") -> None:
+        """Write the transition artifact (atomically)."""
+        save_artifact(
+            path,
+            "transitions",
+            {
+                "system": system.name,
+                "params": system.params(),
+                "config_hash": config_hash,
+                **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)},
+            },
+        )
+
+    @classmethod
+    def load(cls, path, *, config_hash: str | None = None) -> Transitions:
+        """Read a transition artifact; with ``config_hash``, insist it was made from that config."""
+        data = load_artifact(path, "transitions", config_hash=config_hash)
+        return cls(**{f.name: data[f.name] for f in dataclasses.fields(cls)})
+
+
+def sample_transitions(
+    system: System,
+    partition: FuzzyPartition,
+    actions: torch.Tensor,
+    *,
+    chunk_size: int = 65536,
+    progress: bool = False,
+) -> Transitions:
+    """Next states, rewards and next-state memberships for every core and every action.
+
+    The cores are processed ``chunk_size`` at a time (times all actions), so peak memory
+    beyond the output is bounded by the chunk.
+    """
+    if actions.ndim != 2 or actions.shape[1] != system.action_dim:
+        raise ValueError(
+            f"actions must have shape (M, {system.action_dim}) for {system.name}, "
+            f"got {tuple(actions.shape)}"
+        )
+    if partition.ndim != system.state_dim:
+        raise ValueError(
+            f"the partition has {partition.ndim} dimensions but {system.name} has "
+            f"{system.state_dim} states"
+        )
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be positive, got {chunk_size}")
+    states = partition.core_states()
+    n_states, n_actions, k = states.shape[0], actions.shape[0], partition.num_memberships
+    next_idx = torch.empty(n_states, n_actions, k, dtype=torch.int32)
+    next_w = torch.empty(n_states, n_actions, k, dtype=DTYPE)
+    reward = torch.empty(n_states, n_actions, dtype=DTYPE)
+    terminal = torch.empty(n_states, n_actions, dtype=torch.bool)
+    starts = range(0, n_states, chunk_size)
+    for s in tqdm(starts, desc=f"sampling {system.name}", disable=not progress, unit="chunk"):
+        e = min(s + chunk_size, n_states)
+        x = states[s:e].repeat_interleave(n_actions, dim=0)
+        u = actions.repeat(e - s, 1)
+        x_next, r, done = system.transition(x, u)
+        if not torch.isfinite(x_next).all() or not torch.isfinite(r).all():
+            bad = (~torch.isfinite(x_next).all(1)) | (~torch.isfinite(r))
+            i = int(bad.nonzero()[0])
+            raise FloatingPointError(
+                f"{system.name}: non-finite transition from state {x[i].tolist()} "
+                f"under action {u[i].tolist()}"
+            )
+        idx, w = partition.memberships(x_next)
+        next_idx[s:e] = idx.view(e - s, n_actions, k).to(torch.int32)
+        next_w[s:e] = w.view(e - s, n_actions, k)
+        reward[s:e] = r.view(e - s, n_actions)
+        terminal[s:e] = done.view(e - s, n_actions)
+    return Transitions(next_idx, next_w, reward, terminal, actions)

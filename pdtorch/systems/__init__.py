@@ -1,0 +1,43 @@
+"""Benchmark systems and their registry.
+
+``make(name, **overrides)`` builds a system; ``names()`` lists the registered ones.
+A new system is one module with a :class:`System` subclass plus one line in ``REGISTRY``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from .base import DTYPE, System, wrap_angle
+from .double_pendulum import DoublePendulum
+from .mountain_car_3d import MountainCar3D
+from .pendulum import Pendulum
+
+REGISTRY: dict[str, type[System]] = {
+    "pendulum": Pendulum,
+    "double_pendulum": DoublePendulum,
+    "mountain_car_3d": MountainCar3D,
+}
+
+
+def names() -> list[str]:
+    """Registered system names."""
+    return sorted(REGISTRY)
+
+
+def make(name: str, **overrides) -> System:
+    """Build the system ``name`` with some constants overridden, e.g. ``make("pendulum", b=0)``."""
+    if name not in REGISTRY:
+        raise ValueError(f"unknown system {name!r}; valid systems: {', '.join(names())}")
+    cls = REGISTRY[name]
+    valid = [f.name for f in dataclasses.fields(cls)]
+    bad = sorted(set(overrides) - set(valid))
+    if bad:
+        raise ValueError(
+            f"unknown parameter(s) {', '.join(map(repr, bad))} for system {name!r}; "
+            f"valid parameters: {', '.join(valid)}"
+        )
+    return cls(**overrides)
+
+
+__all__ = ["DTYPE", "REGISTRY", "System", "make", "names", "wrap_angle"]

@@ -1,0 +1,151 @@
+"""Common machinery of the benchmark systems.
+
+A system is a frozen dataclass whose fields are its physical constants (with units in
+the field comments); overrides are given by field name to :func:`pdtorch.systems.make`.
+Everything is batched torch: states are ``(B, n)``, actions ``(B, m)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import ClassVar
+
+import torch
+
+DTYPE = torch.float64
+
+
+def wrap_angle(a: torch.Tensor) -> torch.Tensor:
+    """Wrap angles to [-pi, pi)."""
+    return torch.remainder(a + math.pi, 2 * math.pi) - math.pi
+
+
+def rk4(
+    deriv: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+    x: torch.Tensor,
+    u: torch.Tensor,
+    dt: float,
+    substeps: int,
+) -> torch.Tensor:
+    """Fixed-step classical Runge-Kutta over ``dt`` with ``substeps`` steps, u held constant."""
+    h = dt / substeps
+    for _ in range(substeps):
+        k1 = deriv(x, u)
+        k2 = deriv(x + 0.5 * h * k1, u)
+        k3 = deriv(x + 0.5 * h * k2, u)
+        k4 = deriv(x + h * k3, u)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+@dataclasses.dataclass(frozen=True)
+class System:
+    """Base class. Subclasses set the class attributes below and implement ``step``/``reward``.
+
+    Class attributes (not overridable, they define the task):
+
+    - ``name``: registry name.
+    - ``state_names`` / ``action_names``: one label per dimension.
+    - ``periodic``: which state dimensions are angles wrapped to [-pi, pi).
+    - ``goal``: the state the task drives to (on a core of the default grids).
+    - ``error_dims``: the state dimensions whose distance to the goal is the
+      steady-state error; ``success_tolerance`` bounds it for success.
+    """
+
+    name: ClassVar[str] = "system"
+    state_names: ClassVar[tuple[str, ...]] = ()
+    action_names: ClassVar[tuple[str, ...]] = ()
+    periodic: ClassVar[tuple[bool, ...]] = ()
+    goal: ClassVar[tuple[float, ...]] = ()
+    error_dims: ClassVar[tuple[int, ...]] = ()
+    success_tolerance: ClassVar[float] = 0.1
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def action_dim(self) -> int:
+        return len(self.action_names)
+
+    dt: float = 0.05  # s, sampling period Ts
+    gamma: float = 0.98  # discount factor
+
+    def state_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(low, high), each ``(n,)``: the box the state lives in (angles: [-pi, pi])."""
+        raise NotImplementedError
+
+    def action_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(low, high), each ``(m,)``."""
+        raise NotImplementedError
+
+    def discrete_actions(self) -> list[list[float]]:
+        """Per action dimension, the coarse values whose tensor grid is the set U."""
+        raise NotImplementedError
+
+    def canonical_start(self) -> torch.Tensor:
+        """The paper's start state, ``(n,)``."""
+        raise NotImplementedError
+
+    def initial_state_box(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(low, high) of the box that evaluation initial states are drawn from."""
+        return self.state_bounds()
+
+    def step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """Next state ``(B, n)`` after one sampling period from ``x`` under ``u`` (clipped)."""
+        raise NotImplementedError
+
+    def reward(
+        self, x: torch.Tensor, u: torch.Tensor, x_next: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Reward ``(B,)`` of the transition from ``x`` under ``u`` (to ``x_next``)."""
+        raise NotImplementedError
+
+    def terminal(self, x: torch.Tensor) -> torch.Tensor:
+        """Which states ``(B,)`` are absorbing: reaching one ends the episode, no future value."""
+        return torch.zeros(x.shape[0], dtype=torch.bool, device=x.device)
+
+    has_terminal_states: ClassVar[bool] = False
+
+    # ------------------------------------------------------------------ helpers
+    def transition(
+        self, x: torch.Tensor, u: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(next state, reward, next state is terminal) for a batch."""
+        x_next = self.step(x, u)
+        return x_next, self.reward(x, u, x_next), self.terminal(x_next)
+
+    def clip_action(self, u: torch.Tensor) -> torch.Tensor:
+        low, high = self.action_bounds()
+        return torch.clamp(u, low.to(u), high.to(u))
+
+    def state_error(self, x: torch.Tensor) -> torch.Tensor:
+        """Euclidean distance ``(...,)`` of the error dims to the goal (angles wrapped)."""
+        goal = torch.tensor(self.goal, dtype=x.dtype)
+        diff = x - goal
+        for d, per in enumerate(self.periodic):
+            if per:
+                diff[..., d] = wrap_angle(diff[..., d])
+        return diff[..., list(self.error_dims)].norm(dim=-1)
+
+    def params(self) -> dict[str, float | int]:
+        """The overridable constants (dataclass fields) and their values."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    def _as_batch(self, x: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if x.ndim != 2 or x.shape[1] != self.state_dim:
+            raise ValueError(
+                f"{self.name}: states must have shape (B, {self.state_dim}), got {tuple(x.shape)}"
+            )
+        if u.ndim != 2 or u.shape[1] != self.action_dim or u.shape[0] != x.shape[0]:
+            raise ValueError(
+                f"{self.name}: actions must have shape ({x.shape[0]}, {self.action_dim}), "
+                f"got {tuple(u.shape)}"
+            )
+        return x, self.clip_action(u)
+
+
+def as_tensor(values, dtype=DTYPE) -> torch.Tensor:
+    return torch.tensor(values, dtype=dtype)

@@ -1,0 +1,74 @@
+"""3-D mountain car: drive to the corner (0.5, 0.5) of a bowl and hold it there."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import torch
+
+from .base import System, as_tensor
+
+
+@dataclasses.dataclass(frozen=True)
+class MountainCar3D(System):
+    """The 3-D extension of mountain car: a car on the surface ``sin(3x) + sin(3y)``.
+
+    - State ``[x, y, x_dot, y_dot]``: positions in ``[min_position, max_position]``,
+      velocities in ``[-max_speed, max_speed]`` (per map step).
+    - Action ``[a_x, a_y]``: thrust in ``[-1, 1]^2``.
+    - Dynamics, one map step: ``v <- clip(v + power a - 0.0025 cos(3 p))``, ``p <- clip(p + v)``,
+      and a coordinate that hits a position bound while moving outward stops.
+    - Reward ``-(|x - 0.5| + |y - 0.5|)`` of the current state.
+    - Start: at rest at the bottom ``x = y = -pi/6``. Holding the goal on its slope
+      takes a steady thrust of ``0.0025 cos(1.5) / 0.001 = 0.177``, which no action of
+      the coarse set {-1, 0, 1}^2 gives.
+    """
+
+    name = "mountain_car_3d"
+    state_names = ("x", "y", "x_dot", "y_dot")
+    action_names = ("a_x", "a_y")
+    periodic = (False, False, False, False)
+    goal = (0.5, 0.5, 0.0, 0.0)
+    error_dims = (0, 1)
+    success_tolerance = 0.05
+
+    dt: float = 1.0  # one map step
+    gamma: float = 0.99
+    power: float = 0.001  # velocity gain per unit thrust
+    gravity: float = 0.0025  # slope coefficient
+    min_position: float = -1.2
+    max_position: float = 0.6
+    max_speed: float = 0.07
+    goal_position: float = 0.5
+
+    def state_bounds(self):
+        lo, hi, s = self.min_position, self.max_position, self.max_speed
+        return as_tensor([lo, lo, -s, -s]), as_tensor([hi, hi, s, s])
+
+    def action_bounds(self):
+        return as_tensor([-1.0, -1.0]), as_tensor([1.0, 1.0])
+
+    def discrete_actions(self):
+        return [[-1.0, 0.0, 1.0], [-1.0, 0.0, 1.0]]
+
+    def canonical_start(self):
+        return as_tensor([-math.pi / 6, -math.pi / 6, 0.0, 0.0])
+
+    def initial_state_box(self):
+        return as_tensor([-0.9, -0.9, 0.0, 0.0]), as_tensor([-0.2, -0.2, 0.0, 0.0])
+
+    def step(self, x, u):
+        x, u = self._as_batch(x, u)
+        pos, vel = x[:, :2], x[:, 2:]
+        vel = (vel + self.power * u - self.gravity * torch.cos(3 * pos)).clamp(
+            -self.max_speed, self.max_speed
+        )
+        pos = pos + vel
+        hit = ((pos <= self.min_position) & (vel < 0)) | ((pos >= self.max_position) & (vel > 0))
+        pos = pos.clamp(self.min_position, self.max_position)
+        vel = torch.where(hit, torch.zeros_like(vel), vel)
+        return torch.cat([pos, vel], dim=1)
+
+    def reward(self, x, u, x_next=None):
+        return -((x[:, 0] - self.goal_position).abs() + (x[:, 1] - self.goal_position).abs())

@@ -1,0 +1,86 @@
+"""The V-function artifact: values at the cores of a fuzzy partition, with its provenance."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import torch
+
+from . import systems
+from .fuzzy import FuzzyPartition
+from .io import ArtifactError, load_artifact, save_artifact
+from .systems.base import System
+
+
+@dataclasses.dataclass
+class VFunction:
+    """``V_hat(x) = sum_k phi_k(x) values[k]`` for ``system`` on ``partition``.
+
+    ``actions`` is the discrete set U it was computed for; ``residuals`` the
+    ``||dV||_inf`` of every V-iteration sweep.
+    """
+
+    system: System
+    partition: FuzzyPartition
+    values: torch.Tensor
+    actions: torch.Tensor
+    gamma: float
+    epsilon: float
+    iterations: int
+    residuals: list[float]
+    converged: bool
+    wall_time: float
+    config_hash: str = ""
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        """Interpolated value at states ``x`` ``(..., n)``."""
+        return self.partition.interpolate(self.values, x)
+
+    def save(self, path: str | os.PathLike) -> None:
+        save_artifact(
+            path,
+            "vfunction",
+            {
+                "system": self.system.name,
+                "params": self.system.params(),
+                "cores": [c.clone() for c in self.partition.cores],
+                "periodic": list(self.partition.periodic),
+                "values": self.values.clone(),
+                "actions": self.actions.clone(),
+                "gamma": float(self.gamma),
+                "epsilon": float(self.epsilon),
+                "iterations": int(self.iterations),
+                "residuals": [float(r) for r in self.residuals],
+                "converged": bool(self.converged),
+                "wall_time": float(self.wall_time),
+                "config_hash": self.config_hash,
+            },
+        )
+
+    @classmethod
+    def load(
+        cls, path: str | os.PathLike, *, config_hash: str | None = None, system: str | None = None
+    ) -> VFunction:
+        """Load a V-function; with ``config_hash``/``system``, insist it matches them."""
+        data = load_artifact(path, "vfunction", config_hash=config_hash)
+        if system is not None and data["system"] != system:
+            raise ArtifactError(f"{path} holds a V-function of {data['system']!r}, not {system!r}")
+        partition = FuzzyPartition(data["cores"], data["periodic"])
+        if data["values"].shape != (partition.num_cores,):
+            raise ArtifactError(
+                f"{path}: {tuple(data['values'].shape)} values for {partition.num_cores} cores"
+            )
+        return cls(
+            system=systems.make(data["system"], **data["params"]),
+            partition=partition,
+            values=data["values"],
+            actions=data["actions"],
+            gamma=data["gamma"],
+            epsilon=data["epsilon"],
+            iterations=data["iterations"],
+            residuals=data["residuals"],
+            converged=data["converged"],
+            wall_time=data["wall_time"],
+            config_hash=data["config_hash"],
+        )
