@@ -1,0 +1,35 @@
+# The full reproduction: `snakemake --cores 2` runs this config.
+run: paper
+seed: 2016
+systems:
+  pendulum:
+    params: {}
+    grid:
+      - {count: 40}
+      - {count: 41, exponent: 1.5}
+    actions: null
+    viteration: {epsilon: 1.0e-5, max_iterations: 5000}
+    evaluation: {horizon: 100, initial_states: 8, trajectories: 2}
+  double_pendulum:
+    params: {}
+    grid:
+      - {count: 12}
+      - {count: 9}
+      - {count: 12}
+      - {count: 9}
+    actions: null
+    viteration: {epsilon: 1.0e-4, max_iterations: 5000}
+    evaluation: {horizon: 100, initial_states: 8, trajectories: 2}
+  mountain_car_3d:
+    params: {}
+    grid:
+      - {count: 13}
+      - {count: 13}
+      - {count: 9}
+      - {count: 9}
+    actions: null
+    viteration: {epsilon: 1.0e-4, max_iterations: 5000}
+    evaluation: {horizon: 200, initial_states: 8, trajectories: 2}
+methods:
+  discrete: {}
+  fine_grid: {points: 11}
