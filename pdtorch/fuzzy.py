@@ -37,31 +37,53 @@ def make_cores(
     core. A non-periodic dimension needs an odd ``count`` when a center is given; a
     periodic one an even ``count`` (its grid excludes ``high``, the image of ``low``).
     """
+    if isinstance(count, bool) or int(count) != count:
+        raise ValueError(f"the core count must be an integer, got count={count!r}")
+    count = int(count)
     if count < 2:
         raise ValueError(f"a grid dimension needs at least 2 cores, got count={count}")
-    if not high > low:
-        raise ValueError(f"grid bounds must satisfy low < high, got low={low}, high={high}")
-    if exponent < 1.0:
-        raise ValueError(f"exponent must be >= 1 (densify toward the center), got {exponent}")
+    if not (math.isfinite(low) and math.isfinite(high) and high > low):
+        raise ValueError(f"grid bounds must be finite with low < high, got low={low}, high={high}")
+    if not (math.isfinite(exponent) and exponent >= 1.0):
+        raise ValueError(f"exponent must be finite and >= 1 (densify toward the center), got {exponent}")
     if periodic:
         if (low, high) != (-math.pi, math.pi):
             raise ValueError(f"a periodic dimension spans [-pi, pi), got [{low}, {high})")
         if count % 2:
             raise ValueError(f"a periodic dimension needs an even core count, got {count}")
-        s = torch.arange(count, dtype=DTYPE) * (2.0 / count) - 1.0
+        # (i - h) / h with integer h: exactly -1 at i = 0 and exactly 0 at the center index
+        half = count // 2
+        s = (torch.arange(count, dtype=DTYPE) - half) / half
         center = 0.0 if center is None else center
     else:
         if center is None:
             if exponent != 1.0:
                 raise ValueError("a non-uniform grid (exponent > 1) needs a center")
-            return torch.linspace(low, high, count, dtype=DTYPE)
+            # not torch.linspace: its midpoint of a symmetric range can be 4e-16 instead of 0
+            frac = torch.arange(count, dtype=DTYPE) / (count - 1)
+            cores = low + (high - low) * frac
+            cores[-1] = high
+            return cores
         if count % 2 == 0:
             raise ValueError(f"a grid centred on {center} needs an odd core count, got {count}")
-        s = torch.linspace(-1.0, 1.0, count, dtype=DTYPE)
-    if not low <= center <= high:
-        raise ValueError(f"center {center} lies outside [{low}, {high}]")
+        half = (count - 1) // 2
+        s = (torch.arange(count, dtype=DTYPE) - half) / half  # exact -1, 0, 1
+    # A center on a bound would collapse half of the cores onto it.
+    lo_ok = low <= center if periodic else low < center
+    if not (lo_ok and center < high):
+        side = "[" if periodic else "("
+        raise ValueError(f"center {center} must lie inside {side}{low}, {high})")
     warped = torch.sign(s) * s.abs() ** exponent
     cores = torch.where(warped < 0, center + warped * (center - low), center + warped * (high - center))
+    cores[0] = low  # exact end points despite rounding in the rescaling
+    if not periodic:
+        cores[-1] = high
+    if not (cores[1:] > cores[:-1]).all():
+        # a large exponent can push cores next to the center below float resolution
+        raise ValueError(
+            f"exponent {exponent} with {count} cores gives cores that are not strictly "
+            f"increasing in float64 near center {center}; use a smaller exponent or count"
+        )
     return cores
 
 

@@ -32,31 +32,61 @@ class VIResult:
     wall_time: float
 
 
-def transition_matrix(transitions: Transitions) -> torch.Tensor:
-    """The CSR matrix ``P`` (rows: state-action pairs, columns: cores), terminal rows zero."""
+def transition_matrix(transitions: Transitions, dtype: torch.dtype | None = None) -> torch.Tensor:
+    """The CSR matrix ``P`` (rows: state-action pairs, columns: cores), terminal rows zero.
+
+    ``dtype`` of the weights defaults to that of ``transitions.next_w``; float32 reads a
+    third fewer bytes per sweep but then the values must be float32 too (torch's sparse
+    mat-vec does not mix dtypes), which limits the reachable epsilon.
+    """
     n, m, k = transitions.next_idx.shape
     rows = n * m
     if rows * k >= 2**31:
         raise ValueError(f"{rows} x {k} memberships exceed the int32 index range of the kernel")
-    weights = transitions.next_w * (~transitions.terminal).unsqueeze(-1).to(transitions.next_w)
+    weights = transitions.next_w.to(dtype or transitions.next_w.dtype)
+    if transitions.terminal.any():  # no future value after an absorbing state
+        weights = weights * (~transitions.terminal).unsqueeze(-1).to(weights)
     crow = torch.arange(0, rows * k + 1, k, dtype=torch.int32)
+    cols = transitions.next_idx.reshape(-1)
+    if cols.dtype != torch.int32:
+        cols = cols.to(torch.int32)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
         return torch.sparse_csr_tensor(
-            crow,
-            transitions.next_idx.reshape(-1),
-            weights.reshape(-1),
-            size=(rows, n),
-            check_invariants=False,
+            crow, cols, weights.reshape(-1), size=(rows, n), check_invariants=False
         )
 
 
 def bellman_sweep(
-    matrix: torch.Tensor, reward: torch.Tensor, values: torch.Tensor, gamma: float
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """One synchronous Bellman backup: (new values ``(N,)``, greedy action index ``(N,)``)."""
-    q = torch.addcmul(reward, torch.mv(matrix, values).view_as(reward), reward.new_tensor(gamma))
-    return q.max(dim=1)
+    matrix: torch.Tensor,
+    reward: torch.Tensor,
+    values: torch.Tensor,
+    gamma: float,
+    *,
+    out: torch.Tensor | None = None,
+    q_buffer: torch.Tensor | None = None,
+    greedy: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """One synchronous Bellman backup: (new values ``(N,)``, greedy action index ``(N,)``).
+
+    ``q = r + gamma P V`` in one fused sparse ``addmv``, then the max over actions.
+    ``out`` ``(N,)`` and ``q_buffer`` ``(N*M,)`` are reused when given (large fresh
+    allocations are slow on this kind of machine: DESIGN.md §7); ``out`` must not alias
+    ``values``. With ``greedy=False`` the argmax is skipped (None): a max that also
+    returns indices costs ~20x more than ``amax`` over 9 actions, measured.
+    """
+    n, m = reward.shape
+    if q_buffer is None:
+        q_buffer = torch.empty(n * m, dtype=values.dtype)
+    q = torch.addmv(reward.reshape(-1), matrix, values, alpha=gamma, out=q_buffer).view(n, m)
+    if greedy:
+        best, index = q.max(dim=1)
+        if out is not None:
+            best = out.copy_(best)
+        return best, index
+    if out is None:
+        return torch.amax(q, dim=1), None
+    return torch.amax(q, dim=1, out=out), None
 
 
 def check_parameters(gamma: float, epsilon: float, max_iterations: int) -> None:
@@ -87,17 +117,24 @@ def fuzzy_v_iteration(
     if values.shape != (n,):
         raise ValueError(f"initial values must have shape ({n},), got {tuple(values.shape)}")
     start = time.perf_counter()
-    matrix = transition_matrix(transitions)
+    matrix = transition_matrix(transitions, dtype=reward.dtype)
+    values = values.to(reward.dtype)
+    # two value buffers used in turn, one q buffer: no large allocation inside the loop
+    spare = torch.empty_like(values)
+    q_buffer = torch.empty(reward.numel(), dtype=reward.dtype)
+    diff = torch.empty_like(values)
     residuals: list[float] = []
     bar = tqdm(total=max_iterations, desc="V-iteration", disable=not progress, unit="sweep")
     converged = False
     for it in range(1, max_iterations + 1):
-        new_values, _ = bellman_sweep(matrix, reward, values, gamma)
-        residual = float((new_values - values).abs().max())
+        new_values, _ = bellman_sweep(
+            matrix, reward, values, gamma, out=spare, q_buffer=q_buffer, greedy=False
+        )
+        residual = float(torch.sub(new_values, values, out=diff).abs_().max())
         if not math.isfinite(residual):
             raise FloatingPointError(f"V-iteration: non-finite value at iteration {it}")
         residuals.append(residual)
-        values = new_values
+        values, spare = new_values, values
         bar.update(1)
         if it % 10 == 0:
             bar.set_postfix(residual=f"{residual:.3g}")

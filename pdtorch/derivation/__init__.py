@@ -9,12 +9,24 @@ from __future__ import annotations
 import dataclasses
 
 from .base import Derivation, Method, Objective
+from .binary_search import BinarySearch
+from .cem import CEM
+from .chebyshev import Chebyshev
+from .chebyshev_separable import ChebyshevSeparable
 from .discrete import Discrete
 from .fine_grid import FineGrid
+from .gradient import Gradient
+from .monte_carlo import MonteCarlo
 
 REGISTRY: dict[str, type[Method]] = {
     "discrete": Discrete,
     "fine_grid": FineGrid,
+    "chebyshev": Chebyshev,
+    "chebyshev_separable": ChebyshevSeparable,
+    "gradient": Gradient,
+    "monte_carlo": MonteCarlo,
+    "binary_search": BinarySearch,
+    "cem": CEM,
 }
 
 

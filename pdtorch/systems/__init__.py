@@ -10,6 +10,8 @@ import dataclasses
 
 from .base import DTYPE, System, wrap_angle
 from .double_pendulum import DoublePendulum
+from .gym_mountain_car import GymMountainCar
+from .gym_pendulum import GymPendulum
 from .mountain_car_3d import MountainCar3D
 from .pendulum import Pendulum
 
@@ -17,6 +19,8 @@ REGISTRY: dict[str, type[System]] = {
     "pendulum": Pendulum,
     "double_pendulum": DoublePendulum,
     "mountain_car_3d": MountainCar3D,
+    "gym_pendulum": GymPendulum,
+    "gym_mountain_car": GymMountainCar,
 }
 
 

@@ -19,7 +19,9 @@ DTYPE = torch.float64
 
 def wrap_angle(a: torch.Tensor) -> torch.Tensor:
     """Wrap angles to [-pi, pi)."""
-    return torch.remainder(a + math.pi, 2 * math.pi) - math.pi
+    w = torch.remainder(a + math.pi, 2 * math.pi) - math.pi
+    # remainder() of a tiny negative number rounds up to 2*pi, which would give +pi
+    return torch.where(w >= math.pi, w - 2 * math.pi, w)
 
 
 def rk4(

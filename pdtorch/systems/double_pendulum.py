@@ -71,6 +71,10 @@ class DoublePendulum(System):
     def canonical_start(self):
         return as_tensor([-math.pi, 0.0, 0.0, 0.0])
 
+    def initial_state_box(self):
+        # any configuration, nearly at rest
+        return as_tensor([-math.pi, -1.0, -math.pi, -1.0]), as_tensor([math.pi, 1.0, math.pi, 1.0])
+
     def derivative(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """Continuous-time ``dx/dt`` (unsaturated), solving the 2x2 mass matrix in closed form."""
         p1, p2, p3, g1, g2 = self.coefficients

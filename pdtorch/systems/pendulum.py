@@ -43,7 +43,9 @@ class Pendulum(System):
     R: float = 9.5  # Ohm, armature resistance
     max_voltage: float = 3.0  # V
     max_speed: float = 15 * math.pi  # rad/s
-    substeps: int = 5
+    # 20 RK4 substeps (h = 2.5 ms): one step agrees with a DOP853 reference to < 1e-6 and
+    # the undamped energy drifts < 1e-6 of m g l over 10 s; 5 substeps gave 1e-5 / 1e-4.
+    substeps: int = 20
 
     def state_bounds(self):
         return as_tensor([-math.pi, -self.max_speed]), as_tensor([math.pi, self.max_speed])
@@ -52,10 +54,18 @@ class Pendulum(System):
         return as_tensor([-self.max_voltage]), as_tensor([self.max_voltage])
 
     def discrete_actions(self):
-        return [[-self.max_voltage, 0.0, self.max_voltage]]
+        # Five levels, not three: one full-voltage step changes theta_dot by ~4.4 rad/s, so
+        # with {-3, 0, 3} the discrete policy's limit cycle at upright measures ~0.24 rad
+        # (100x101 grid), while {-3, -1, 0, 1, 3} holds |theta| < 0.1 rad.
+        v = self.max_voltage
+        return [[-v, -v / 3, 0.0, v / 3, v]]
 
     def canonical_start(self):
         return as_tensor([-math.pi, 0.0])
+
+    def initial_state_box(self):
+        # any angle, moderate speed: every start is a swing-up or a catch
+        return as_tensor([-math.pi, -2 * math.pi]), as_tensor([math.pi, 2 * math.pi])
 
     def derivative(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """Continuous-time ``dx/dt`` (unsaturated)."""

@@ -33,3 +33,9 @@ systems:
 methods:
   discrete: {}
   fine_grid: {points: 11}
+  chebyshev: {degree: 4}
+  chebyshev_separable: {degree: 4, sweeps: 1}
+  gradient: {steps: 4}
+  monte_carlo: {samples: 25, seed: 0}
+  binary_search: {levels: 6}
+  cem: {population: 10, iterations: 3, elites: 3, seed: 0}

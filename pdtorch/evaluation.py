@@ -1,0 +1,354 @@
+"""Closed-loop evaluation: long-horizon rollouts of a derived policy and per-episode metrics.
+
+A policy is a derivation method applied to the objective G of a V-function (eq. 7): at
+every time step the method chooses actions for the whole batch of current states in one
+``derive`` call, and the system advances all of them together.
+
+Metrics of an episode of horizon ``T`` with rewards ``r_0 .. r_{T-1}`` (``r_k = r(x_k, u_k)``):
+
+- ``avg_reward``: eq. (5) for a finite run, ``(1/T) sum_k r_k`` over the ``T`` steps (the
+  paper's sum starts at ``k = 1``; we count every step the policy takes).
+- ``discounted_return``: ``sum_k gamma^k r_k``.
+- The *final window* is the last ``w = ceil(T/4)`` steps (the final 25 % of the horizon):
+  ``ss_error`` is the mean ``system.state_error`` of the ``w`` states reached in it,
+  ``x_{T-w+1} .. x_T``; ``chattering`` the mean over its steps ``k = T-w .. T-1`` (``k >= 1``)
+  of ``|u_k - u_{k-1}| / (high - low)``, averaged over action dimensions; ``success`` is
+  true when every one of those ``w`` states is within ``system.success_tolerance``.
+- ``evals_per_decision``: model evaluations of G per decision (deterministic cost);
+  ``ms_per_decision``: wall time of ``derive`` per decision (batch time / batch size).
+
+Systems with terminal (absorbing) states: once a row reaches a terminal state its episode
+is over. The row is frozen: its state stays the terminal state, its action repeats the last
+applied one (zeros if it never acted), its reward is 0 from then on, and it takes no further
+decisions; ``Rollout.lengths`` holds the number of steps each row actually took. A reward of 0
+after termination matches V-iteration, where a terminal state has no future value, and makes
+``avg_reward`` (still divided by ``T``) comparable between rows that end early and rows that
+do not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import math
+import time
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm.auto import tqdm
+
+from .derivation.base import Method, Objective
+from .systems.base import DTYPE, System
+from .vfunction import VFunction
+
+log = logging.getLogger("pdtorch.evaluation")
+
+TABLE_COLUMNS = [
+    "system",
+    "method",
+    "initial_state",
+    "avg_reward",
+    "discounted_return",
+    "ss_error",
+    "chattering",
+    "success",
+    "evals_per_decision",
+    "ms_per_decision",
+]
+TRAJECTORY_ARRAYS = ("states", "actions", "rewards", "initial_state")
+
+
+def initial_states(system: System, count: int, seed: int) -> torch.Tensor:
+    """``(count, n)`` evaluation start states: row 0 the canonical start, the rest uniform.
+
+    The others are drawn uniformly from ``system.initial_state_box()`` with a
+    ``torch.Generator`` seeded by ``seed``, so every method sees the same set.
+    """
+    if int(count) != count or count < 1:
+        raise ValueError(f"count of initial states must be an integer >= 1, got {count!r}")
+    count = int(count)
+    low, high = (t.to(DTYPE) for t in system.initial_state_box())
+    gen = torch.Generator().manual_seed(int(seed))
+    u = torch.rand(count - 1, system.state_dim, generator=gen, dtype=DTYPE)
+    rest = low + (high - low) * u
+    return torch.cat([system.canonical_start().to(DTYPE).unsqueeze(0), rest], dim=0)
+
+
+@dataclasses.dataclass
+class Rollout:
+    """A batch of closed-loop episodes.
+
+    ``states`` ``(T+1, B, n)``, ``actions`` ``(T, B, m)`` (as applied, i.e. clipped),
+    ``rewards`` ``(T, B)``, ``lengths`` ``(B,)`` steps taken before termination (``T`` if
+    never), ``evaluations`` model evaluations of G per decision, ``seconds_per_decision``
+    wall time of ``derive`` per decision; ``system`` and ``gamma`` for the metrics.
+    """
+
+    states: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    evaluations: float
+    seconds_per_decision: float
+    lengths: torch.Tensor
+    system: System
+    gamma: float
+
+    @property
+    def horizon(self) -> int:
+        return self.rewards.shape[0]
+
+    @property
+    def batch_size(self) -> int:
+        return self.rewards.shape[1]
+
+
+def rollout(
+    objective: Objective,
+    method: Method,
+    x0: torch.Tensor,
+    horizon: int,
+    *,
+    progress: bool = False,
+) -> Rollout:
+    """Run ``method`` on ``objective`` in closed loop from each row of ``x0`` ``(B, n)``.
+
+    ``horizon`` steps, one ``derive`` call per time step for all still-running rows; see
+    the module docstring for how terminal states freeze a row.
+    """
+    system = objective.system
+    if int(horizon) != horizon or horizon < 1:
+        raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+    horizon = int(horizon)
+    if x0.ndim != 2 or x0.shape[1] != system.state_dim or x0.shape[0] < 1:
+        raise ValueError(
+            f"{system.name}: initial states must have shape (B >= 1, {system.state_dim}), "
+            f"got {tuple(x0.shape)}"
+        )
+    b, n, m = x0.shape[0], system.state_dim, system.action_dim
+    x = x0.to(DTYPE).clone()
+    states = torch.empty(horizon + 1, b, n, dtype=DTYPE)
+    actions = torch.zeros(horizon, b, m, dtype=DTYPE)
+    rewards = torch.zeros(horizon, b, dtype=DTYPE)
+    lengths = torch.full((b,), horizon, dtype=torch.long)
+    states[0] = x
+    u_last = torch.zeros(b, m, dtype=DTYPE)
+    terminal = system.has_terminal_states
+    active = ~system.terminal(x) if terminal else torch.ones(b, dtype=torch.bool)
+    lengths[~active] = 0
+    seconds, evaluations, decisions = 0.0, 0, 0
+    for k in tqdm(range(horizon), desc=f"{system.name}/{method.name}", disable=not progress):
+        if not terminal or bool(active.all()):
+            rows, xa = None, x
+        else:
+            rows = active.nonzero().squeeze(1)
+            if rows.numel() == 0:  # every episode is over: the rest stays frozen
+                states[k + 1 :] = x
+                actions[k:] = u_last
+                break
+            xa = x[rows]
+        start = time.perf_counter()
+        derivation = method.derive(objective, xa)
+        seconds += time.perf_counter() - start
+        evaluations += int(derivation.evaluations) * xa.shape[0]
+        decisions += xa.shape[0]
+        with torch.no_grad():
+            u = system.clip_action(derivation.actions.detach().to(DTYPE))
+            x_next, r, done = system.transition(xa, u)
+        if rows is None:
+            x, u_last, rewards[k] = x_next, u, r
+            rows = torch.arange(b)
+        else:
+            x, u_last = x.clone(), u_last.clone()
+            x[rows], u_last[rows], rewards[k, rows] = x_next, u, r
+        if terminal:
+            ended = rows[done]
+            active[ended] = False
+            lengths[ended] = k + 1
+        states[k + 1] = x
+        actions[k] = u_last
+    per_decision = evaluations / decisions if decisions else 0.0
+    return Rollout(
+        states=states,
+        actions=actions,
+        rewards=rewards,
+        evaluations=int(per_decision) if float(per_decision).is_integer() else per_decision,
+        seconds_per_decision=seconds / decisions if decisions else 0.0,
+        lengths=lengths,
+        system=system,
+        gamma=float(objective.gamma),
+    )
+
+
+def final_window(horizon: int) -> int:
+    """Steps in the final 25 % of a horizon: ``ceil(T / 4)``, at least 1."""
+    return max(1, math.ceil(horizon / 4))
+
+
+def episode_metrics(roll: Rollout) -> dict[str, torch.Tensor]:
+    """Per-row metrics ``(B,)`` of a rollout (see the module docstring for the definitions)."""
+    system, t = roll.system, roll.horizon
+    w = final_window(t)
+    discount = roll.gamma ** torch.arange(t, dtype=DTYPE)
+    error = system.state_error(roll.states[t - w + 1 :].clone())  # (w, B)
+    low, high = (v.to(DTYPE) for v in system.action_bounds())
+    span = torch.where(high > low, high - low, torch.ones_like(high))  # a fixed action: no change
+    first = max(1, t - w)
+    if first < t:
+        change = (roll.actions[first:] - roll.actions[first - 1 : t - 1]).abs() / span
+        chattering = change.mean(dim=(0, 2))
+    else:  # a one-step run has no change of action
+        chattering = torch.zeros(roll.batch_size, dtype=DTYPE)
+    return {
+        "avg_reward": roll.rewards.mean(dim=0),
+        "discounted_return": (discount[:, None] * roll.rewards).sum(dim=0),
+        "ss_error": error.mean(dim=0),
+        "chattering": chattering,
+        "success": (error <= system.success_tolerance).all(dim=0),
+    }
+
+
+def episode_table(
+    system_name: str,
+    method_name: str,
+    roll: Rollout,
+    initial_state: list[int] | None = None,
+) -> pd.DataFrame:
+    """One row per initial state, columns :data:`TABLE_COLUMNS`.
+
+    ``initial_state`` indexes the rows in the run's set of initial states (default 0..B-1).
+    """
+    metrics = episode_metrics(roll)
+    b = roll.batch_size
+    index = list(range(b)) if initial_state is None else [int(i) for i in initial_state]
+    if len(index) != b:
+        raise ValueError(f"{len(index)} initial_state indices for a batch of {b} episodes")
+    table = pd.DataFrame(
+        {
+            "system": [system_name] * b,
+            "method": [method_name] * b,
+            "initial_state": np.asarray(index, dtype=np.int64),
+            **{k: v.numpy() for k, v in metrics.items()},
+            "evals_per_decision": [roll.evaluations] * b,
+            "ms_per_decision": [1e3 * roll.seconds_per_decision] * b,
+        }
+    )
+    return table[TABLE_COLUMNS]
+
+
+def evaluate(
+    vfunction: VFunction,
+    method: Method,
+    x0: torch.Tensor,
+    horizon: int,
+    trajectory_rows: list[int] | range,
+    *,
+    progress: bool = False,
+) -> tuple[pd.DataFrame, dict[str, np.ndarray]]:
+    """Roll out ``method`` on ``vfunction`` from ``x0``: (episode table, trajectories).
+
+    The trajectories of ``trajectory_rows`` are numpy arrays ``states`` ``(K, T+1, n)``,
+    ``actions`` ``(K, T, m)``, ``rewards`` ``(K, T)`` and ``initial_state`` ``(K,)``.
+    """
+    rows = [int(r) for r in trajectory_rows]
+    bad = [r for r in rows if not 0 <= r < x0.shape[0]]
+    if bad:
+        raise ValueError(f"trajectory rows {bad} outside the {x0.shape[0]} initial states")
+    roll = rollout(Objective(vfunction), method, x0, horizon, progress=progress)
+    table = episode_table(vfunction.system.name, method.name, roll)
+    idx = torch.tensor(rows, dtype=torch.long)
+    trajectories = {
+        "states": roll.states[:, idx].permute(1, 0, 2).contiguous().numpy(),
+        "actions": roll.actions[:, idx].permute(1, 0, 2).contiguous().numpy(),
+        "rewards": roll.rewards[:, idx].T.contiguous().numpy(),
+        "initial_state": np.asarray(rows, dtype=np.int64),
+    }
+    return table, trajectories
+
+
+# ---------------------------------------------------------------------------- CLI
+def evaluation_settings(config: dict, system: str) -> dict[str, int]:
+    """``systems.<system>.evaluation`` with defaults: horizon, initial_states, trajectories."""
+    from . import config as cfg
+
+    ev = cfg.system_config(config, system).get("evaluation")
+    if not isinstance(ev, dict):
+        raise cfg.ConfigError(
+            f"systems.{system}.evaluation: needed to evaluate {system!r} "
+            f"(a mapping with horizon, initial_states, trajectories), got {ev!r}"
+        )
+    settings = {
+        "horizon": ev.get("horizon", 200),
+        "initial_states": ev.get("initial_states", 100),
+        "trajectories": ev.get("trajectories", 3),
+    }
+    for key, value in settings.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise cfg.ConfigError(
+                f"systems.{system}.evaluation.{key}: must be an integer >= 1, got {value!r}"
+            )
+    return settings
+
+
+def build_method(config: dict, name: str) -> Method:
+    """The method ``name`` with its parameters from ``methods.<name>`` of the config."""
+    from . import config as cfg
+    from . import derivation
+
+    methods = config.get("methods") or {}
+    if name not in methods:
+        raise cfg.ConfigError(
+            f"methods.{name}: not in this config; it has: {', '.join(methods) or '(none)'}"
+        )
+    try:
+        return derivation.make(name, **(methods[name] or {}))
+    except (ValueError, TypeError) as exc:
+        raise cfg.ConfigError(f"methods.{name}: {exc}") from exc
+
+
+def cmd_evaluate(args: argparse.Namespace) -> None:
+    from . import config as cfg
+    from .io import atomic_write
+
+    config = cfg.load(args.config)
+    system = cfg.build_system(config, args.system)
+    settings = evaluation_settings(config, args.system)
+    method = build_method(config, args.method)
+    vfunction = VFunction.load(
+        args.vfunction, config_hash=cfg.viteration_hash(config, args.system), system=args.system
+    )
+    x0 = initial_states(system, settings["initial_states"], int(config.get("seed", 0)))
+    rows = range(min(settings["trajectories"], settings["initial_states"]))
+    table, trajectories = evaluate(
+        vfunction, method, x0, settings["horizon"], rows, progress=args.progress
+    )
+    atomic_write(args.out_table, lambda tmp: table.to_csv(tmp, index=False))
+
+    def write_npz(tmp: str) -> None:
+        with open(tmp, "wb") as f:  # a file object: np.savez would append ".npz" to a name
+            np.savez_compressed(f, **trajectories)
+
+    atomic_write(args.out_trajectories, write_npz)
+    log.info(
+        "%s/%s: %d episodes x %d steps, mean avg_reward %.4g, success %.0f %%, "
+        "%s evals and %.3g ms per decision",
+        system.name,
+        method.name,
+        len(table),
+        settings["horizon"],
+        table["avg_reward"].mean(),
+        100 * table["success"].mean(),
+        table["evals_per_decision"].iloc[0],
+        table["ms_per_decision"].iloc[0],
+    )
+
+
+def register_cli(sub, stage) -> None:
+    """Add ``pdtorch evaluate`` to the command line."""
+    p = stage("evaluate", cmd_evaluate, "closed-loop evaluation of one method on one system")
+    p.add_argument("--system", required=True)
+    p.add_argument("--method", required=True, help="a method of the config's `methods` block")
+    p.add_argument("--vfunction", required=True, help="V-function artifact from `pdtorch viterate`")
+    p.add_argument("--out-table", required=True, help="episode table (.csv) to write")
+    p.add_argument("--out-trajectories", required=True, help="trajectories (.npz) to write")

@@ -1,0 +1,447 @@
+"""Build the self-contained HTML report of a run from its tables and artifacts.
+
+Inputs follow the workflow layout (``results/<run>/``): ``summary.csv``, ``tests.csv``,
+``episodes.csv``, ``<system>/vfunction.pt``, ``<system>/viteration.json``,
+``<system>/eval/<method>.npz``, optionally ``gym_eval.csv``, and the Snakemake benchmark
+files under ``benchmarks/``. The output is one HTML file: CSS inline, figures embedded
+as base64 PNG, no external ``src``/``href`` - it opens offline in any browser.
+"""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import datetime as dt
+import importlib.metadata
+import logging
+import math
+import platform
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import numpy as np
+import pandas as pd
+import torch
+import yaml
+
+from .. import config as cfg
+from .. import derivation
+from ..derivation.base import Objective
+from ..io import ArtifactError, atomic_write_text
+from ..vfunction import VFunction
+from . import claims as claims_mod
+from . import figures
+
+log = logging.getLogger("pdtorch.report")
+
+PACKAGES = (
+    "pdtorch", "torch", "numpy", "scipy", "pandas", "matplotlib", "seaborn", "jinja2",
+    "pyyaml", "jsonschema", "snakemake", "gymnasium",
+)  # fmt: skip
+
+# The state of the paper's Fig. 2, per system with a 2-D action box (a named choice):
+# near the upright unstable equilibrium, where the derived actions decide balancing.
+FIG2_STATES: dict[str, tuple[str, tuple[float, ...]]] = {
+    "double_pendulum": (
+        "near upright: θ1 = 0.2 rad, θ̇1 = −0.5 rad/s, θ2 = −0.3 rad, θ̇2 = 0.5 rad/s",
+        (0.2, -0.5, -0.3, 0.5),
+    ),
+}
+
+
+@dataclasses.dataclass
+class Figure:
+    """An embedded figure: file stem, caption, base64 PNG."""
+
+    name: str
+    caption: str
+    data: str
+    title: str = ""
+
+
+@dataclasses.dataclass
+class Inputs:
+    """Everything the report is made of, loaded."""
+
+    config: dict[str, Any]
+    config_text: str
+    summary: pd.DataFrame
+    tests: pd.DataFrame
+    episodes: pd.DataFrame
+    systems: list[str]
+    eval_systems: list[str]
+    methods: list[str]
+    vfunctions: dict[str, VFunction]
+    viteration: dict[str, dict]
+    trajectories: dict[str, dict[str, dict[str, np.ndarray]]]
+    gym: pd.DataFrame | None
+    benchmarks: pd.DataFrame
+
+
+# ---------------------------------------------------------------------------- loading
+def _read_csv(path: Path) -> pd.DataFrame:
+    if not path.exists():
+        raise ArtifactError(f"report input {path} does not exist (run `pdtorch stats` first)")
+    return pd.read_csv(path)
+
+
+def load_benchmarks(directory: Path) -> pd.DataFrame:
+    """Snakemake benchmark files ``<rule>/<job>.tsv`` (or ``<rule>.tsv``): one row per job."""
+    rows = []
+    for path in sorted(directory.rglob("*.tsv")) if directory.is_dir() else []:
+        rel = path.relative_to(directory).with_suffix("")
+        parts = rel.parts
+        try:
+            bench = pd.read_csv(path, sep="\t")
+        except (pd.errors.ParserError, pd.errors.EmptyDataError):
+            continue
+        if bench.empty or "s" not in bench:
+            continue
+        last = bench.iloc[-1]
+        rows.append(
+            {
+                "rule": parts[0],
+                "job": "/".join(parts[1:]) or "-",
+                "seconds": float(last["s"]),
+                "max_rss_mb": float(last.get("max_rss", float("nan"))),
+                "cpu_seconds": float(last.get("cpu_time", float("nan"))),
+            }
+        )
+    return pd.DataFrame(rows, columns=["rule", "job", "seconds", "max_rss_mb", "cpu_seconds"])
+
+
+def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
+    """Load the config, tables and artifacts of the run in ``results``."""
+    results = Path(results)
+    config = cfg.load(config_path)
+    summary = _read_csv(results / "summary.csv")
+    tests = _read_csv(results / "tests.csv")
+    episodes = _read_csv(results / "episodes.csv")
+    systems = list(config["systems"])
+    eval_systems = [s for s in systems if config["systems"][s].get("evaluation")]
+    methods = list(config.get("methods") or {})
+    vfunctions, viteration, trajectories = {}, {}, {}
+    for system in systems:
+        vfunctions[system] = VFunction.load(
+            results / system / "vfunction.pt", config_hash=cfg.viteration_hash(config, system),
+            system=system,
+        )
+        summary_path = results / system / "viteration.json"
+        viteration[system] = yaml.safe_load(summary_path.read_text()) if summary_path.exists() else {}
+    for system in eval_systems:
+        trajectories[system] = {}
+        for method in methods:
+            path = results / system / "eval" / f"{method}.npz"
+            if not path.exists():
+                raise ArtifactError(f"report input {path} does not exist (run `pdtorch evaluate`)")
+            with np.load(path) as data:
+                trajectories[system][method] = {k: data[k] for k in data.files}
+    gym_path = results / "gym_eval.csv"
+    gym = pd.read_csv(gym_path) if config.get("gym_eval") and gym_path.exists() else None
+    return Inputs(
+        config=config,
+        config_text=Path(config_path).read_text(),
+        summary=summary,
+        tests=tests,
+        episodes=episodes,
+        systems=systems,
+        eval_systems=eval_systems,
+        methods=methods,
+        vfunctions=vfunctions,
+        viteration=viteration,
+        trajectories=trajectories,
+        gym=gym,
+        benchmarks=load_benchmarks(results / "benchmarks"),
+    )
+
+
+# ---------------------------------------------------------------------------- formatting
+def number(value: Any, column: str, *, digits: int = 4, scale: float = 1.0, suffix: str = "") -> dict:
+    """A table number: shown with ``digits`` significant digits, full value kept for checks."""
+    v = float(value)
+    if not math.isfinite(v):
+        return {"text": "–", "value": repr(v), "col": column, "digits": digits, "scale": scale}
+    text = f"{v * scale:.{digits}g}"
+    if text.startswith("-"):
+        text = "−" + text[1:]  # a typographic minus (the checks map it back)
+    return {"text": text, "value": repr(v), "col": column, "digits": digits, "scale": scale}
+
+
+def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
+    """Per system, one row per method: the cells of the report's results table."""
+    tables: dict[str, list[dict]] = {}
+    tests = inputs.tests
+    for system in inputs.eval_systems:
+        rows = []
+        sel = inputs.summary[inputs.summary["system"] == system]
+        best = sel["mean_avg_reward"].max()
+        for _, r in sel.iterrows():
+            cells: dict[str, Any] = {
+                "method": r["method"],
+                "best": bool(r["mean_avg_reward"] == best),
+                "n": int(r["n"]),
+                "mean": number(r["mean_avg_reward"], "mean_avg_reward"),
+                "mean_ci": (number(r["mean_ci_low"], "mean_ci_low"), number(r["mean_ci_high"], "mean_ci_high")),
+                "iqm": number(r["iqm_avg_reward"], "iqm_avg_reward"),
+                "iqm_ci": (number(r["iqm_ci_low"], "iqm_ci_low"), number(r["iqm_ci_high"], "iqm_ci_high")),
+                "success": number(r["success_rate"], "success_rate", digits=3, scale=100.0),
+                "ss_error": number(r["mean_ss_error"], "mean_ss_error", digits=3),
+                "chattering": number(r["mean_chattering"], "mean_chattering", digits=3),
+                "evals": number(r["evals_per_decision"], "evals_per_decision", digits=6),
+                "ms": number(r["ms_per_decision"], "ms_per_decision", digits=3),
+            }
+            for baseline in ("discrete", "fine_grid"):
+                t = tests[
+                    (tests["system"] == system)
+                    & (tests["method"] == r["method"])
+                    & (tests["baseline"] == baseline)
+                ]
+                if t.empty:
+                    cells[baseline] = None
+                    continue
+                t = t.iloc[0]
+                cell = number(t["p_holm"], "p_holm", digits=2)
+                cell["significant"] = claims_mod.significant(float(t["p_holm"]))
+                cell["better"] = float(t["prob_improvement"]) > 0.5
+                cell["prob"] = float(t["prob_improvement"])
+                cells[baseline] = cell
+            rows.append(cells)
+        tables[system] = rows
+    return tables
+
+
+# ---------------------------------------------------------------------------- figures
+def _embed(fig, name: str, caption: str, figures_dir: Path | None, title: str = "") -> Figure:
+    png = figures.png_bytes(fig)
+    if figures_dir is not None:
+        (figures_dir / f"{name}.png").write_bytes(png)
+    return Figure(name, caption, base64.b64encode(png).decode("ascii"), title)
+
+
+def fig2(inputs: Inputs, colors, figures_dir: Path | None) -> Figure | None:
+    """The paper's Fig. 2 for the first evaluated system with a 2-D action box."""
+    candidates = [s for s in inputs.eval_systems if inputs.vfunctions[s].system.action_dim == 2]
+    if not candidates:
+        return None
+    system = next((s for s in candidates if s in FIG2_STATES), candidates[0])
+    vf = inputs.vfunctions[system]
+    if system in FIG2_STATES:
+        description, values = FIG2_STATES[system]
+        state = torch.tensor(values, dtype=torch.float64)
+    else:
+        description, state = "the canonical start", vf.system.canonical_start().double()
+    objective = Objective(vf)
+    chosen = {}
+    for method in inputs.methods:
+        m = derivation.make(method, **(inputs.config["methods"][method] or {}))
+        with torch.enable_grad():
+            chosen[method] = m.derive(objective, state.unsqueeze(0)).actions[0].detach().numpy()
+    fig = figures.objective_landscape(
+        objective, state, chosen, colors, title=f"{system}, x = {description.split(':')[0]}"
+    )
+    caption = (
+        f"The paper's Fig. 2 re-made: G(x, u) = r(x, u) + γ V̂(f(x, u)) over the action box of "
+        f"{system} for one state x ({description}), evaluated on a dense 161 × 161 grid of the "
+        f"objective; each marker is the action the method chooses at x, the white cross the "
+        f"grid's maximum."
+    )
+    return _embed(fig, "fig2_objective", caption, figures_dir, "Fig. 2: G over the action box")
+
+
+def all_figures(inputs: Inputs, figures_dir: Path | None) -> dict[str, Any]:
+    """Every figure of the report, keyed by section."""
+    colors = figures.palette(inputs.methods)
+    out: dict[str, Any] = {"fig2": fig2(inputs, colors, figures_dir), "trajectories": [], "slices": []}
+    for system in inputs.eval_systems:
+        vf = inputs.vfunctions[system]
+        runs = {}
+        for method, arrays in inputs.trajectories[system].items():
+            rows = np.flatnonzero(arrays["initial_state"] == 0)
+            if rows.size:
+                runs[method] = {"states": arrays["states"][rows[0]], "actions": arrays["actions"][rows[0]]}
+        if runs:
+            s = vf.system
+            start = ", ".join(f"{figures._label(n)} = {v:.3g}" for n, v in zip(s.state_names, s.canonical_start().tolist(), strict=True))
+            fig = figures.trajectories(
+                system, s.state_names, s.periodic, s.action_names, s.dt, runs, colors
+            )
+            out["trajectories"].append(
+                _embed(fig, f"trajectories_{system}",
+                       f"{system}: states and actions from the canonical start ({start}) under "
+                       f"every method.", figures_dir, system)
+            )
+    for system in inputs.systems:
+        vf = inputs.vfunctions[system]
+        d0, d1 = figures.slice_dims(vf)
+        names = vf.system.state_names
+        out["slices"].append(
+            _embed(figures.vfunction_slice(vf), f"vslice_{system}",
+                   f"{system}: V̂ over ({names[d0]}, {names[d1]}), the other state variables at the "
+                   f"goal; star: the goal, dots: the fuzzy cores.", figures_dir, system)
+        )
+    out["convergence"] = _embed(
+        figures.convergence(inputs.vfunctions), "viteration_convergence",
+        "Residual of every V-iteration sweep (log scale); the dashed lines are the stopping "
+        "thresholds ε, below which ‖V − V*‖∞ ≤ γε/(1 − γ).", figures_dir,
+    )
+    if inputs.eval_systems:
+        out["distributions"] = _embed(
+            figures.distributions(inputs.episodes, inputs.eval_systems, inputs.methods, colors),
+            "avg_reward_distributions",
+            "Average reward of every episode (one point per initial state; the same states for "
+            "every method) with box plots per method.", figures_dir,
+        )
+        out["cost"] = _embed(
+            figures.cost_vs_return(inputs.summary, inputs.eval_systems, inputs.methods, colors),
+            "cost_vs_return",
+            "Mean average reward (bars: 95 % bootstrap CI) against model evaluations of G per "
+            "decision (log scale): up and to the left is better.", figures_dir,
+        )
+    return out
+
+
+# ---------------------------------------------------------------------------- provenance
+def package_versions() -> list[tuple[str, str]]:
+    out = [("python", platform.python_version())]
+    for name in PACKAGES:
+        try:
+            out.append((name, importlib.metadata.version(name)))
+        except importlib.metadata.PackageNotFoundError:
+            out.append((name, "not installed"))
+    return out
+
+
+def git_commit(path: Path | None = None) -> str:
+    """The commit of the pdtorch checkout (``+ uncommitted changes`` if dirty), else ``unknown``."""
+    where = path or Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(where), "rev-parse", "HEAD"],
+            capture_output=True, text=True, timeout=10, check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(  # --no-optional-locks: never touch the repository's index
+            ["git", "--no-optional-locks", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True, text=True, timeout=10, check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return f"{commit} + uncommitted changes" if dirty else commit or "unknown"
+
+
+def runtime_tables(bench: pd.DataFrame) -> tuple[list[dict], list[dict]]:
+    """(per rule: jobs, total and max seconds; per job rows) from the benchmark files."""
+    if bench.empty:
+        return [], []
+    per_rule = (
+        bench.groupby("rule", sort=False)
+        .agg(jobs=("seconds", "size"), total=("seconds", "sum"), longest=("seconds", "max"),
+             rss=("max_rss_mb", "max"))
+        .reset_index()
+    )
+    order = ["sample", "viterate", "evaluate", "gym_eval", "stats", "report"]
+    per_rule["key"] = per_rule["rule"].map(lambda r: order.index(r) if r in order else len(order))
+    per_rule = per_rule.sort_values(["key", "rule"]).drop(columns="key")
+    return per_rule.to_dict("records"), bench.to_dict("records")
+
+
+# ---------------------------------------------------------------------------- render
+def _gym_section(inputs: Inputs) -> dict | None:
+    if inputs.gym is None:
+        return None
+    references = None
+    try:
+        from .. import gym as gym_mod
+
+        if hasattr(gym_mod, "reference_returns"):
+            references = gym_mod.reference_returns()
+    except ImportError:  # gymnasium missing: the table alone
+        references = None
+    return {
+        "table": inputs.gym.to_dict("records"),
+        "columns": list(inputs.gym.columns),
+        "references": None if references is None else references.to_dict("records"),
+        "ref_columns": None if references is None else list(references.columns),
+    }
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float | np.floating):
+        return "–" if not math.isfinite(value) else f"{value:.4g}".replace("-", "−")
+    return str(value)
+
+
+def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
+    """The report's HTML."""
+    start = time.perf_counter()
+    if figures_dir is not None:
+        figures_dir.mkdir(parents=True, exist_ok=True)
+    env = jinja2.Environment(
+        loader=jinja2.PackageLoader("pdtorch.report", "templates"),
+        autoescape=jinja2.select_autoescape(["html"]),
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+    env.filters["fmt"] = _fmt
+    figs = all_figures(inputs, figures_dir)
+    per_rule, per_job = runtime_tables(inputs.benchmarks)
+    claim_list = claims_mod.check_claims(inputs.summary, inputs.tests, inputs.episodes, inputs.eval_systems)
+    system_info = []
+    for system in inputs.systems:
+        vf = inputs.vfunctions[system]
+        sc = inputs.config["systems"][system]
+        system_info.append(
+            {
+                "name": system,
+                "states": ", ".join(vf.system.state_names),
+                "actions": ", ".join(vf.system.action_names),
+                "grid": " × ".join(str(len(c)) for c in vf.partition.cores),
+                "cores": vf.partition.num_cores,
+                "discrete_actions": int(vf.actions.shape[0]),
+                "gamma": vf.gamma,
+                "epsilon": vf.epsilon,
+                "iterations": vf.iterations,
+                "residual": vf.residuals[-1] if vf.residuals else float("nan"),
+                "converged": vf.converged,
+                "vi_seconds": vf.wall_time,
+                "evaluation": sc.get("evaluation"),
+            }
+        )
+    html = env.get_template("report.html").render(
+        run=inputs.config["run"],
+        generated=dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        systems=inputs.systems,
+        eval_systems=inputs.eval_systems,
+        methods=inputs.methods,
+        system_info=system_info,
+        tables=results_tables(inputs),
+        figs=figs,
+        claims=claim_list,
+        alpha=claims_mod.ALPHA,
+        gym=_gym_section(inputs),
+        config_text=inputs.config_text,
+        versions=package_versions(),
+        commit=git_commit(),
+        per_rule=per_rule,
+        per_job=per_job,
+        n_episodes=len(inputs.episodes),
+    )
+    log.info("report rendered in %.1f s (%d kB)", time.perf_counter() - start, len(html) // 1024)
+    return html
+
+
+def build(
+    config_path: str | Path, results: str | Path, out: str | Path, figures_dir: str | Path | None = None
+) -> Path:
+    """Load a run's outputs and write its report to ``out`` (and the PNGs to ``figures_dir``)."""
+    inputs = load_inputs(config_path, results)
+    html = render(inputs, Path(figures_dir) if figures_dir else None)
+    atomic_write_text(out, html)
+    return Path(out)
+
+
+__all__ = ["FIG2_STATES", "Inputs", "build", "load_inputs", "render", "results_tables"]
+

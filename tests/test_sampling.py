@@ -1,0 +1,126 @@
+"""Transition sampling on the cores of a fuzzy partition."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from pdtorch import systems
+from pdtorch.fuzzy import FuzzyPartition, make_cores
+from pdtorch.sampling import Transitions, action_grid, sample_transitions
+
+F64 = torch.float64
+
+
+def pendulum_setup():
+    system = systems.make("pendulum")
+    part = FuzzyPartition(
+        [make_cores(-math.pi, math.pi, 8, periodic=True), make_cores(-30.0, 30.0, 7, center=0.0)],
+        system.periodic,
+    )
+    return system, part, action_grid(system.discrete_actions())
+
+
+def car_setup():
+    system = systems.make("mountain_car_3d")
+    part = FuzzyPartition(
+        [
+            make_cores(-1.2, 0.6, 5, center=0.5),
+            make_cores(-1.2, 0.6, 5, center=0.5),
+            make_cores(-0.07, 0.07, 3, center=0.0),
+            make_cores(-0.07, 0.07, 3, center=0.0),
+        ],
+        system.periodic,
+    )
+    return system, part, action_grid(system.discrete_actions())
+
+
+def test_action_grid_order_and_errors():
+    grid = action_grid([[-1.0, 1.0], [0.0, 2.0, 3.0]])
+    assert grid.tolist() == [[-1, 0], [-1, 2], [-1, 3], [1, 0], [1, 2], [1, 3]]
+    with pytest.raises(ValueError, match="at least one value"):
+        action_grid([[1.0], []])
+
+
+@pytest.mark.parametrize("setup", [pendulum_setup, car_setup])
+def test_shapes_and_dtypes(setup):
+    system, part, actions = setup()
+    tr = sample_transitions(system, part, actions)
+    n, m, k = part.num_cores, actions.shape[0], 2**system.state_dim
+    assert tr.next_idx.shape == (n, m, k) and tr.next_idx.dtype == torch.int32
+    assert tr.next_w.shape == (n, m, k) and tr.next_w.dtype == F64
+    assert tr.reward.shape == (n, m) and tr.terminal.shape == (n, m)
+    assert tr.terminal.dtype == torch.bool and not tr.terminal.any()
+    assert torch.equal(tr.actions, actions)
+    assert tr.num_states == n and tr.num_actions == m
+    assert (tr.next_idx >= 0).all() and (tr.next_idx < n).all()
+    assert torch.allclose(tr.next_w.sum(-1), torch.ones(n, m, dtype=F64), atol=1e-12)
+    assert (tr.next_w >= 0).all()
+
+
+@pytest.mark.parametrize("setup", [pendulum_setup, car_setup])
+def test_chunked_equals_unchunked(setup):
+    system, part, actions = setup()
+    whole = sample_transitions(system, part, actions, chunk_size=10**6)
+    for chunk in (1, 7, 50):
+        parts = sample_transitions(system, part, actions, chunk_size=chunk)
+        for name in ("next_idx", "next_w", "reward", "terminal"):
+            assert torch.equal(getattr(parts, name), getattr(whole, name)), (chunk, name)
+
+
+@pytest.mark.parametrize("setup", [pendulum_setup, car_setup])
+def test_entries_equal_system_step_and_reward(setup):
+    system, part, actions = setup()
+    tr = sample_transitions(system, part, actions, chunk_size=5)
+    cores = part.core_states()
+    for i in (0, 3, part.num_cores // 2, part.num_cores - 1):
+        for j in range(actions.shape[0]):
+            x, u = cores[i : i + 1], actions[j : j + 1]
+            x_next = system.step(x, u)
+            assert float(tr.reward[i, j]) == float(system.reward(x, u, x_next)[0])
+            idx, w = part.memberships(x_next)
+            assert torch.equal(tr.next_idx[i, j].long(), idx[0])
+            assert torch.equal(tr.next_w[i, j], w[0])
+
+
+def test_memberships_reproduce_next_states():
+    """sum_k phi_k(x') c_k = x' for next states inside the (non-periodic) grid: the stored
+    indices point at the right cores, not just any cores with the right weights."""
+    system, part, actions = car_setup()
+    tr = sample_transitions(system, part, actions)
+    cores = part.core_states()
+    recon = (cores[tr.next_idx.long()] * tr.next_w.unsqueeze(-1)).sum(-2)  # (N, M, n)
+    x = cores.repeat_interleave(actions.shape[0], 0)
+    x_next = system.step(x, actions.repeat(part.num_cores, 1)).view(part.num_cores, -1, 4)
+    assert torch.allclose(recon, x_next, atol=1e-12)
+
+
+def test_bad_inputs_are_rejected():
+    system, part, actions = pendulum_setup()
+    with pytest.raises(ValueError, match=r"actions must have shape \(M, 1\)"):
+        sample_transitions(system, part, actions.flatten())
+    with pytest.raises(ValueError, match=r"actions must have shape \(M, 1\)"):
+        sample_transitions(system, part, torch.zeros(3, 2, dtype=F64))
+    with pytest.raises(ValueError, match="chunk_size"):
+        sample_transitions(system, part, actions, chunk_size=0)
+    _, car_part, _ = car_setup()
+    with pytest.raises(ValueError, match="4 dimensions but pendulum has 2"):
+        sample_transitions(system, car_part, actions)
+
+
+def test_non_finite_transition_is_reported():
+    system = systems.make("pendulum", J=0.0)  # division by zero inertia
+    part = FuzzyPartition([make_cores(-math.pi, math.pi, 4, periodic=True), torch.tensor([-1.0, 1.0])], [True, False])
+    with pytest.raises(FloatingPointError, match="non-finite transition"):
+        sample_transitions(system, part, action_grid(system.discrete_actions()))
+
+
+def test_save_load_round_trip(tmp_path):
+    system, part, actions = pendulum_setup()
+    tr = sample_transitions(system, part, actions)
+    tr.save(tmp_path / "t.pt", system=system, config_hash="abc")
+    back = Transitions.load(tmp_path / "t.pt", config_hash="abc")
+    for name in ("next_idx", "next_w", "reward", "terminal", "actions"):
+        assert torch.equal(getattr(back, name), getattr(tr, name))

@@ -1,0 +1,275 @@
+"""Dynamics of the benchmark systems: conservation, equilibria, a reference integrator,
+hand-computed mountain-car steps, wrapping/saturation, rewards, and the registry."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from scipy.integrate import solve_ivp
+
+from pdtorch import systems
+from pdtorch.systems import wrap_angle
+
+F64 = torch.float64
+
+
+def t(rows) -> torch.Tensor:
+    return torch.tensor(rows, dtype=F64)
+
+
+def _max_energy_drift(system, x0: torch.Tensor, seconds: float = 10.0) -> float:
+    """Largest |E(t) - E(0)| over ``seconds`` of unforced step() calls, relative to the
+    system's potential-energy scale (energy itself can be ~0, so not relative to E(0))."""
+    if system.name == "pendulum":
+        scale = system.m * system.g * system.l
+    else:
+        _, _, _, g1, g2 = system.coefficients
+        scale = g1 + g2
+    u = torch.zeros(x0.shape[0], system.action_dim, dtype=F64)
+    e0 = system.energy(x0)
+    x, worst = x0, 0.0
+    for _ in range(round(seconds / system.dt)):
+        x = system.step(x, u)
+        worst = max(worst, float(((system.energy(x) - e0).abs() / scale).max()))
+    return worst
+
+
+PENDULUM_STARTS = t([[math.pi / 2, 0.0], [-math.pi + 0.1, 5.0], [0.3, -20.0], [2.0, 10.0]])
+DOUBLE_STARTS = t(
+    [[math.pi / 2, 0.0, 0.0, 0.0], [-math.pi + 0.3, 1.0, 0.5, -2.0], [0.3, -2.0, 2.0, 3.0]]
+)
+
+
+def test_pendulum_conserves_energy_when_undamped():
+    # b = 0 and K = 0 remove friction and back-EMF damping. With the default 20 RK4
+    # substeps the drift over 10 s is ~1e-7 of m g l (measured); bound 1e-6. The starts
+    # include full rotations (20 rad/s) that cross the +-pi wrap many times.
+    pend = systems.make("pendulum", b=0.0, K=0.0)
+    assert _max_energy_drift(pend, PENDULUM_STARTS) < 1e-6
+
+
+def test_double_pendulum_conserves_energy_when_undamped():
+    # Large max_speed so saturation never clips (speeds reach ~25 rad/s).
+    # Default 5 substeps (DESIGN §2): drift ~3.6e-5 of (g1 + g2); 20 substeps: ~6e-8.
+    dp = systems.make("double_pendulum", b1=0.0, b2=0.0, max_speed=1e3)
+    assert _max_energy_drift(dp, DOUBLE_STARTS) < 1e-4
+    fine = systems.make("double_pendulum", b1=0.0, b2=0.0, max_speed=1e3, substeps=20)
+    assert _max_energy_drift(fine, DOUBLE_STARTS) < 1e-6
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides", "starts"),
+    [
+        ("pendulum", {"b": 0.0, "K": 0.0}, PENDULUM_STARTS),
+        ("double_pendulum", {"b1": 0.0, "b2": 0.0, "max_speed": 1e3}, DOUBLE_STARTS),
+    ],
+)
+def test_energy_drift_is_integration_error(name, overrides, starts):
+    """The drift shrinks at least 8x when the step halves (RK4: ~16-32x measured); a
+    modelling error (a wrong Coriolis or gravity term) would give drift that does not."""
+    coarse = _max_energy_drift(systems.make(name, substeps=5, **overrides), starts, 5.0)
+    fine = _max_energy_drift(systems.make(name, substeps=10, **overrides), starts, 5.0)
+    assert coarse > 0 and fine < coarse / 8
+
+
+def test_damping_dissipates_energy():
+    pend = systems.make("pendulum")
+    x = t([[0.3, -20.0]])
+    e0 = pend.energy(x)
+    for _ in range(40):
+        x = pend.step(x, t([[0.0]]))
+    assert float(pend.energy(x)) < float(e0) - 1e-3
+
+
+@pytest.mark.parametrize(
+    ("name", "states"),
+    [
+        ("pendulum", [[0.0, 0.0], [math.pi, 0.0], [-math.pi, 0.0]]),
+        (
+            "double_pendulum",
+            [
+                [0.0, 0.0, 0.0, 0.0],
+                [math.pi, 0.0, 0.0, 0.0],
+                [-math.pi, 0.0, 0.0, 0.0],
+                [0.0, 0.0, -math.pi, 0.0],
+                [-math.pi, 0.0, -math.pi, 0.0],
+            ],
+        ),
+    ],
+)
+def test_equilibria_under_zero_action(name, states):
+    system = systems.make(name)
+    x = t(states)
+    u = torch.zeros(x.shape[0], system.action_dim, dtype=F64)
+    for _ in range(20):
+        x_next = system.step(x, u)
+        diff = x_next - x
+        for d, per in enumerate(system.periodic):
+            if per:
+                diff[:, d] = wrap_angle(diff[:, d])
+        assert diff.abs().max() < 1e-12
+        x = x_next
+
+
+@pytest.mark.parametrize(("name", "angle_dim"), [("pendulum", 0), ("double_pendulum", 0)])
+def test_upright_is_unstable_and_hanging_is_stable(name, angle_dim):
+    """Angle 0 is upright: a small offset there grows, at pi it stays small."""
+    system = systems.make(name)
+    n = system.state_dim
+    up, down = torch.zeros(1, n, dtype=F64), torch.zeros(1, n, dtype=F64)
+    up[0, angle_dim], down[0, angle_dim] = 1e-3, math.pi - 1e-3
+    u = torch.zeros(1, system.action_dim, dtype=F64)
+    for _ in range(40):  # 2 s
+        up, down = system.step(up, u), system.step(down, u)
+    assert abs(float(up[0, angle_dim])) > 0.1
+    assert abs(float(wrap_angle(down[0, angle_dim] - math.pi))) < 2e-3
+
+
+@pytest.mark.parametrize("name", ["pendulum", "double_pendulum"])
+def test_step_matches_dop853_reference(name):
+    system = systems.make(name)
+    n, m = system.state_dim, system.action_dim
+    gen = torch.Generator().manual_seed(7)
+    low, high = system.state_bounds()
+    speed = torch.tensor([0.0 if p else 0.3 for p in system.periodic], dtype=F64)
+    scale = torch.where(speed > 0, speed, torch.ones_like(speed))
+    x = low * scale + (high - low) * scale * torch.rand(10, n, generator=gen, dtype=F64)
+    a_low, a_high = system.action_bounds()
+    # actions up to 1.5x the bounds: step() must clip them before integrating
+    u = 1.5 * (a_low + (a_high - a_low) * torch.rand(10, m, generator=gen, dtype=F64))
+    got = system.step(x, u)
+    for i in range(x.shape[0]):
+        ui = torch.clamp(u[i : i + 1], a_low, a_high)
+
+        def f(_t, y, ui=ui):
+            return system.derivative(torch.tensor(y[None], dtype=F64), ui)[0].numpy()
+
+        sol = solve_ivp(f, (0.0, system.dt), x[i].numpy(), method="DOP853", rtol=1e-10, atol=1e-12)
+        ref = torch.tensor(sol.y[:, -1], dtype=F64)
+        diff = got[i] - ref
+        for d, per in enumerate(system.periodic):
+            if per:
+                diff[d] = wrap_angle(diff[d : d + 1])[0]
+            else:
+                # the reference too is saturated like the model (rarely active here)
+                diff[d] = got[i, d] - ref[d].clamp(low[d], high[d])
+        assert diff.abs().max() < 1e-6, (i, diff)
+
+
+def test_pendulum_angles_wrap_and_speeds_saturate():
+    pend = systems.make("pendulum", max_speed=1.0)
+    # theta = pi - 0.01 moving up at 0.99 rad/s crosses pi -> wraps to near -pi
+    x = pend.step(t([[math.pi - 0.01, 0.99], [0.5, 0.99], [-0.5, -0.99]]), t([[0.0], [3.0], [-3.0]]))
+    assert -math.pi <= float(x[0, 0]) < -math.pi + 0.1
+    # gravity + full voltage accelerate beyond 1 rad/s: saturated exactly at the bound
+    assert float(x[1, 1]) == 1.0 and float(x[2, 1]) == -1.0
+    # many steps of a free rotation: always inside [-pi, pi)
+    free = systems.make("pendulum", b=0.0, K=0.0)
+    x = t([[0.0, 25.0], [1.0, -25.0]])
+    for _ in range(100):
+        x = free.step(x, torch.zeros(2, 1, dtype=F64))
+        assert ((x[:, 0] >= -math.pi) & (x[:, 0] < math.pi)).all()
+
+
+def test_double_pendulum_saturates_both_speeds():
+    dp = systems.make("double_pendulum")
+    s = dp.max_speed
+    x = dp.step(t([[0.0, s - 1e-3, 0.0, -s + 1e-3]]), t([[3.0, -1.0]]))
+    assert float(x[0, 1]) == s and float(x[0, 3]) == -s
+
+
+def test_wrap_angle_range_including_float_edge_cases():
+    a = t([np.nextafter(-math.pi, -4.0), -math.pi, math.pi, 3 * math.pi, -3 * math.pi, 7.0, -7.0])
+    w = wrap_angle(a)
+    assert ((w >= -math.pi) & (w < math.pi)).all(), w
+    assert torch.allclose(torch.cos(w), torch.cos(a)) and torch.allclose(torch.sin(w), torch.sin(a))
+
+
+# -------------------------------------------------------------- mountain car
+# Hand-computed from DESIGN §2: v <- clip(v + 0.001 a - 0.0025 cos(3 p), +-0.07),
+# p <- p + v, clip p to [-1.2, 0.6] and zero v where a bound is hit moving outward.
+# The cosines are written out: cos(-1.5) = 0.0707372016677029, cos(0.9) = 0.6216099682706644,
+# cos(-3) = -0.9899924966004454, cos(-3.54) = -0.9216800341052034,
+# cos(1.74) = -0.16839744794907702, cos(1.8) = -0.2272020946930871,
+# cos(-3.6) = -0.896758416334147, cos(1.77) = -0.197888814609109.
+_VX_A = 0.01 + 0.001 * 1.0 - 0.0025 * 0.0707372016677029
+_VY_A = -0.02 + 0.001 * -0.5 - 0.0025 * 0.6216099682706644
+_VY_D = 0.0 - 0.0025 * -0.896758416334147
+_VX_E = 0.01 + 0.001 * -1.0 - 0.0025 * -0.896758416334147
+MOUNTAIN_CAR_CASES = [
+    # plain step
+    ([-0.5, 0.3, 0.01, -0.02], [1.0, -0.5], [-0.5 + _VX_A, 0.3 + _VY_A, _VX_A, _VY_A]),
+    # a_x = 2 is clipped to 1; vx = 0.068 + 0.001 + 0.0025 * 0.98999 = 0.0715 -> 0.07,
+    # vy = -0.069 - 0.001 - 0.0025 = -0.0725 -> -0.07
+    ([-1.0, 0.0, 0.068, -0.069], [2.0, -1.0], [-1.0 + 0.07, 0.0 - 0.07, 0.07, -0.07]),
+    # x below min moving left, y above max moving right: both stop at the bounds
+    # (vx = -0.05 + 0.0025 * 0.92168 < 0, vy = 0.05 + 0.0025 * 0.16840 > 0)
+    ([-1.18, 0.58, -0.05, 0.05], [0.0, 0.0], [-1.2, 0.6, 0.0, 0.0]),
+    # at rest on the bounds: x = 0.6 is pulled outward (vx = +0.000568) -> stays, stops;
+    # y = -1.2 is pulled inward (vy = +0.002242) -> moves, keeps its velocity
+    ([0.6, -1.2, 0.0, 0.0], [0.0, 0.0], [0.6, -1.2 + _VY_D, 0.0, _VY_D]),
+    # per coordinate: x leaves the min bound inward, y hits the max bound
+    # (vy = 0.03 + 0.001 + 0.0025 * 0.19789 = 0.0315 -> y = 0.6215 > 0.6)
+    ([-1.2, 0.59, 0.01, 0.03], [-1.0, 1.0], [-1.2 + _VX_E, 0.6, _VX_E, 0.0]),
+]
+
+
+@pytest.mark.parametrize(("x", "u", "expected"), MOUNTAIN_CAR_CASES)
+def test_mountain_car_hand_computed_step(x, u, expected):
+    car = systems.make("mountain_car_3d")
+    got = car.step(t([x]), t([u]))[0]
+    assert torch.allclose(got, t(expected), rtol=0, atol=1e-15), (got.tolist(), expected)
+
+
+def test_mountain_car_batched_equals_rowwise():
+    car = systems.make("mountain_car_3d")
+    xs = t([c[0] for c in MOUNTAIN_CAR_CASES])
+    us = t([c[1] for c in MOUNTAIN_CAR_CASES])
+    assert torch.allclose(car.step(xs, us), t([c[2] for c in MOUNTAIN_CAR_CASES]), atol=1e-15)
+
+
+# -------------------------------------------------------------- rewards
+def test_rewards_hand_computed():
+    pend = systems.make("pendulum")
+    # theta = 2 pi - 0.5 wraps to -0.5; u = 4 V is clipped to 3 V
+    r = pend.reward(t([[2 * math.pi - 0.5, 2.0]]), t([[4.0]]))
+    assert float(r) == pytest.approx(-(5 * 0.25 + 0.1 * 4.0 + 9.0), abs=1e-12)
+    dp = systems.make("double_pendulum")
+    r = dp.reward(t([[0.5, 1.0, -0.2, 2.0]]), t([[1.0, 1.0]]))
+    assert float(r) == pytest.approx(-(0.25 + 0.05 * 1.0 + 0.04 + 0.05 * 4.0), abs=1e-12)
+    car = systems.make("mountain_car_3d")
+    r = car.reward(t([[0.2, 0.7, 0.01, 0.0]]), t([[1.0, 0.0]]))
+    assert float(r) == pytest.approx(-(0.3 + 0.2), abs=1e-12)
+
+
+def test_step_rejects_bad_shapes():
+    pend = systems.make("pendulum")
+    with pytest.raises(ValueError, match=r"states must have shape \(B, 2\)"):
+        pend.step(t([0.0, 0.0]), t([[0.0]]))
+    with pytest.raises(ValueError, match=r"actions must have shape \(1, 1\)"):
+        pend.step(t([[0.0, 0.0]]), t([[0.0, 1.0]]))
+
+
+# -------------------------------------------------------------- registry
+def test_registry_names_and_make():
+    assert {"double_pendulum", "mountain_car_3d", "pendulum"} <= set(systems.names())
+    assert systems.make("pendulum", b=0.0).b == 0.0
+    assert systems.make("pendulum").params()["R"] == 9.5
+
+
+def test_unknown_system_lists_valid_ones():
+    with pytest.raises(ValueError, match="unknown system 'cartpole'") as err:
+        systems.make("cartpole")
+    for name in systems.names():
+        assert name in str(err.value)
+
+
+def test_unknown_override_lists_valid_parameters():
+    with pytest.raises(ValueError, match="'mass'") as err:
+        systems.make("pendulum", mass=1.0)
+    msg = str(err.value)
+    for field in ("J", "m", "b", "K", "R", "max_voltage", "substeps"):
+        assert f" {field}" in msg or f"{field}," in msg

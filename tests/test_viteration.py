@@ -1,0 +1,165 @@
+"""Fuzzy V-iteration against a naive loop implementation and MDPs with known values."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from pdtorch import systems
+from pdtorch.fuzzy import FuzzyPartition, make_cores
+from pdtorch.sampling import Transitions, action_grid, sample_transitions
+from pdtorch.viteration import bellman_sweep, fuzzy_v_iteration, transition_matrix
+
+F64 = torch.float64
+
+
+def naive_bellman(tr: Transitions, values: list[float], gamma: float) -> list[float]:
+    """The fuzzy Bellman operator, element by element in plain Python."""
+    n, m, k = tr.next_idx.shape
+    idx, w = tr.next_idx.tolist(), tr.next_w.tolist()
+    r, term = tr.reward.tolist(), tr.terminal.tolist()
+    out = []
+    for i in range(n):
+        best = -math.inf
+        for j in range(m):
+            future = 0.0
+            if not term[i][j]:
+                for q in range(k):
+                    future += w[i][j][q] * values[idx[i][j][q]]
+            best = max(best, r[i][j] + gamma * future)
+        out.append(best)
+    return out
+
+
+def random_transitions(n: int, m: int, k: int, seed: int, terminal_rate: float = 0.2) -> Transitions:
+    g = torch.Generator().manual_seed(seed)
+    w = torch.rand(n, m, k, generator=g, dtype=F64)
+    return Transitions(
+        next_idx=torch.randint(0, n, (n, m, k), generator=g, dtype=torch.int32),
+        next_w=w / w.sum(-1, keepdim=True),
+        reward=-5 * torch.rand(n, m, generator=g, dtype=F64),
+        terminal=torch.rand(n, m, generator=g) < terminal_rate,
+        actions=torch.arange(m, dtype=F64)[:, None],
+    )
+
+
+def tiny_pendulum() -> Transitions:
+    system = systems.make("pendulum")
+    part = FuzzyPartition(
+        [make_cores(-math.pi, math.pi, 6, periodic=True), make_cores(-30.0, 30.0, 5, center=0.0)],
+        system.periodic,
+    )
+    return sample_transitions(system, part, action_grid(system.discrete_actions()))
+
+
+@pytest.mark.parametrize("make", [lambda: random_transitions(12, 3, 4, 0), tiny_pendulum])
+def test_sweep_equals_naive_operator(make):
+    tr = make()
+    matrix = transition_matrix(tr)
+    v = torch.randn(tr.num_states, generator=torch.Generator().manual_seed(1), dtype=F64)
+    new, greedy = bellman_sweep(matrix, tr.reward, v, 0.9)
+    ref = torch.tensor(naive_bellman(tr, v.tolist(), 0.9), dtype=F64)
+    assert torch.allclose(new, ref, rtol=0, atol=1e-10)
+    # the greedy index attains the max
+    q = tr.reward + 0.9 * (~tr.terminal) * (v[tr.next_idx.long()] * tr.next_w).sum(-1)
+    assert torch.allclose(q.gather(1, greedy[:, None])[:, 0], ref, atol=1e-10)
+
+
+@pytest.mark.parametrize("make", [lambda: random_transitions(15, 4, 8, 2), tiny_pendulum])
+def test_iteration_equals_naive_iteration(make):
+    tr = make()
+    result = fuzzy_v_iteration(tr, 0.95, 1e-6)
+    v = [0.0] * tr.num_states
+    for _ in range(result.iterations):
+        v = naive_bellman(tr, v, 0.95)
+    assert torch.allclose(result.values, torch.tensor(v, dtype=F64), rtol=0, atol=1e-10)
+    assert result.converged and result.residuals[-1] <= 1e-6
+
+
+def test_residuals_contract_and_error_bound():
+    tr = random_transitions(20, 3, 4, 3, terminal_rate=0.0)
+    gamma, eps = 0.9, 1e-4
+    result = fuzzy_v_iteration(tr, gamma, eps)
+    res = result.residuals
+    assert len(res) == result.iterations > 10
+    for a, b in zip(res, res[1:], strict=False):
+        assert b <= gamma * a + 1e-12
+    assert res[-1] <= eps < res[-2]  # stops at the first sweep under epsilon
+    star = fuzzy_v_iteration(tr, gamma, 1e-13, max_iterations=100_000).values
+    err = float((result.values - star).abs().max())
+    assert err <= gamma * eps / (1 - gamma) + 1e-12
+    assert err > 0  # not trivially converged
+
+
+def test_one_state_mdp_value():
+    gamma = 0.9
+    tr = Transitions(
+        next_idx=torch.zeros(1, 2, 1, dtype=torch.int32),
+        next_w=torch.ones(1, 2, 1, dtype=F64),
+        reward=torch.tensor([[-2.0, 1.5]], dtype=F64),
+        terminal=torch.zeros(1, 2, dtype=torch.bool),
+        actions=torch.tensor([[0.0], [1.0]], dtype=F64),
+    )
+    eps = 1e-9
+    result = fuzzy_v_iteration(tr, gamma, eps)
+    assert abs(float(result.values[0]) - 1.5 / (1 - gamma)) <= gamma * eps / (1 - gamma)
+
+
+def test_terminal_transitions_have_no_future():
+    """Chain 0 -> 1 -> 2 -> 3 -> goal 4: 'right' costs 1 and entering 4 is terminal;
+    'stay' costs 2. The goal's own row pays +5 forever, which must not leak back."""
+    gamma, n = 0.9, 5
+    idx = torch.zeros(n, 2, 1, dtype=torch.int32)
+    reward = torch.zeros(n, 2, dtype=F64)
+    terminal = torch.zeros(n, 2, dtype=torch.bool)
+    for i in range(n - 1):
+        idx[i, 0, 0], reward[i, 0], terminal[i, 0] = i + 1, -1.0, i + 1 == n - 1
+        idx[i, 1, 0], reward[i, 1] = i, -2.0
+    idx[n - 1, :, 0], reward[n - 1] = n - 1, 5.0
+    tr = Transitions(idx, torch.ones(n, 2, 1, dtype=F64), reward, terminal, torch.zeros(2, 1))
+    result = fuzzy_v_iteration(tr, gamma, 1e-12)
+    # V(i) = -(1 + gamma + ... + gamma^(3 - i)) for i < 4, V(4) = 5 / (1 - gamma)
+    expected = [-sum(gamma**s for s in range(4 - i)) for i in range(4)] + [5 / (1 - gamma)]
+    assert torch.allclose(result.values, torch.tensor(expected, dtype=F64), atol=1e-9)
+
+
+def test_not_converged_is_reported():
+    tr = random_transitions(10, 2, 2, 4, terminal_rate=0.0)
+    result = fuzzy_v_iteration(tr, 0.99, 1e-12, max_iterations=5)
+    assert not result.converged and result.iterations == 5 and len(result.residuals) == 5
+
+
+def test_initial_values_are_used():
+    tr = random_transitions(10, 2, 2, 5)
+    star = fuzzy_v_iteration(tr, 0.9, 1e-12).values
+    warm = fuzzy_v_iteration(tr, 0.9, 1e-12, initial=star)
+    assert warm.iterations == 1 and torch.allclose(warm.values, star, atol=1e-11)
+    with pytest.raises(ValueError, match=r"initial values must have shape \(10,\)"):
+        fuzzy_v_iteration(tr, 0.9, 1e-6, initial=torch.zeros(3, dtype=F64))
+
+
+@pytest.mark.parametrize("gamma", [0.0, 1.0, 1.5, -0.5, math.nan])
+def test_bad_gamma(gamma):
+    with pytest.raises(ValueError, match="gamma must lie in"):
+        fuzzy_v_iteration(random_transitions(4, 2, 2, 0), gamma, 1e-6)
+
+
+@pytest.mark.parametrize("epsilon", [0.0, -1e-3, math.inf, math.nan])
+def test_bad_epsilon(epsilon):
+    with pytest.raises(ValueError, match="epsilon must be a positive"):
+        fuzzy_v_iteration(random_transitions(4, 2, 2, 0), 0.9, epsilon)
+
+
+def test_bad_max_iterations():
+    with pytest.raises(ValueError, match="max_iterations"):
+        fuzzy_v_iteration(random_transitions(4, 2, 2, 0), 0.9, 1e-6, max_iterations=0)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_rewards(bad):
+    tr = random_transitions(4, 2, 2, 0)
+    tr.reward[2, 1] = bad
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        fuzzy_v_iteration(tr, 0.9, 1e-6)

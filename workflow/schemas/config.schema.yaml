@@ -1,0 +1,196 @@
+# JSON Schema of a pdtorch run config, validated by the Snakefile before any job starts.
+#
+# Structure and types are checked here. System names, method names and their parameter
+# *names* are open at this level on purpose: the registries in pdtorch.systems and
+# pdtorch.derivation are the source of truth for them (adding a system or a method must
+# not need an edit here), and pdtorch.config.check() rejects unknown ones right after this
+# schema, naming the key and listing the valid choices.
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: pdtorch run config
+type: object
+additionalProperties: false
+required: [run, systems, methods]
+properties:
+  run:
+    description: Run name; outputs go to results/<run>/ and reports/<run>/.
+    type: string
+    pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+  seed:
+    description: Seed of the evaluation initial states and of the bootstrap.
+    type: integer
+    minimum: 0
+    default: 0
+  systems:
+    description: The systems to sample, V-iterate and (with an evaluation block) evaluate.
+    type: object
+    minProperties: 1
+    propertyNames: {$ref: "#/$defs/identifier"}
+    additionalProperties: {$ref: "#/$defs/system"}
+  methods:
+    description: >-
+      Derivation methods with their parameters (null or {} for the defaults); each is
+      evaluated on every system that has an evaluation block.
+    type: object
+    minProperties: 1
+    propertyNames: {$ref: "#/$defs/identifier"}
+    additionalProperties: {$ref: "#/$defs/method"}
+  stats:
+    description: Statistics settings (pdtorch stats).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      resamples:
+        description: Bootstrap resamples per confidence interval.
+        type: integer
+        minimum: 100
+        default: 9999
+      confidence:
+        description: Level of the bootstrap confidence intervals.
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: 0.95
+  gym_eval:
+    # Hook for the Gymnasium stage (workflow/rules/gym.smk, pdtorch gym-eval): when present,
+    # results/<run>/gym_eval.csv is made and the report gets a Gymnasium section.
+    # Its keys are owned by pdtorch.gym; tighten this sub-schema together with that module.
+    description: Gymnasium evaluation of derived policies (pdtorch gym-eval).
+    type: object
+
+$defs:
+  identifier:
+    type: string
+    pattern: "^[a-z][a-z0-9_]*$"
+
+  system:
+    type: object
+    additionalProperties: false
+    required: [grid]
+    properties:
+      params:
+        description: >-
+          Overrides of the system's constants (dataclass fields of the System subclass,
+          checked against it by pdtorch.config.check).
+        type: object
+        default: {}
+        propertyNames: {$ref: "#/$defs/identifier"}
+        additionalProperties:
+          type: [number, integer, boolean]
+        properties:
+          gamma:
+            description: Discount factor; V-iteration is a contraction only for 0 < gamma < 1.
+            type: number
+            exclusiveMinimum: 0
+            exclusiveMaximum: 1
+          dt:
+            description: Sampling period Ts in seconds.
+            type: number
+            exclusiveMinimum: 0
+          substeps:
+            description: RK4 steps per sampling period.
+            type: integer
+            minimum: 1
+      grid:
+        description: One entry per state dimension, in the system's state order.
+        type: array
+        minItems: 1
+        items: {$ref: "#/$defs/grid_axis"}
+      actions:
+        description: >-
+          The discrete action set U as one list of values per action dimension (its tensor
+          grid); null for the system's default coarse set.
+        type: [array, "null"]
+        minItems: 1
+        items:
+          type: array
+          minItems: 1
+          uniqueItems: true
+          items: {type: number}
+        default: null
+      viteration:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          epsilon:
+            description: Stop when the sup-norm of the V update is at most epsilon.
+            type: number
+            exclusiveMinimum: 0
+            default: 1.0e-6
+          max_iterations:
+            type: integer
+            minimum: 1
+            default: 10000
+      evaluation:
+        description: >-
+          Closed-loop evaluation settings; a system without this block is only sampled
+          and V-iterated (e.g. one used only by gym_eval).
+        type: object
+        additionalProperties: false
+        properties:
+          horizon:
+            description: Steps per closed-loop episode.
+            type: integer
+            minimum: 1
+            default: 200
+          initial_states:
+            description: Initial states per system (the canonical start included); paired tests need at least 2.
+            type: integer
+            minimum: 2
+            default: 100
+          trajectories:
+            description: Episodes whose full trajectories are stored (index 0, the canonical start, always).
+            type: integer
+            minimum: 1
+            default: 3
+
+  grid_axis:
+    description: >-
+      Cores of one state dimension: either {count, exponent?, center?} (count cores,
+      denser near center for exponent > 1; periodic dimensions span [-pi, pi)) or an
+      explicit strictly increasing list {cores}.
+    type: object
+    additionalProperties: false
+    properties:
+      count: {type: integer, minimum: 2}
+      exponent: {type: number, exclusiveMinimum: 0}
+      center: {type: number}
+      cores:
+        type: array
+        minItems: 2
+        items: {type: number}
+    x-message: "give either count (with optional exponent and center) or cores, not both"
+    oneOf:
+      - required: [count]
+        not: {required: [cores]}
+      - required: [cores]
+        not:
+          anyOf:
+            - required: [count]
+            - required: [exponent]
+            - required: [center]
+
+  method:
+    description: >-
+      A derivation method's parameters (names checked against the method's dataclass
+      fields by pdtorch.config.check; values by the method).
+    type: [object, "null"]
+    propertyNames: {$ref: "#/$defs/identifier"}
+    additionalProperties:
+      type: [number, integer, boolean, string, "null"]
+    properties:
+      points: {type: integer, minimum: 2}
+      degree: {type: integer, minimum: 1}
+      samples: {type: integer, minimum: 1}
+      seed: {type: integer, minimum: 0}
+      steps: {type: integer, minimum: 0}
+      newton_steps: {type: integer, minimum: 0}
+      starts: {type: integer, minimum: 1}
+      levels: {type: integer, minimum: 1}
+      sweeps: {type: integer, minimum: 1}
+      population: {type: integer, minimum: 2}
+      elites: {type: integer, minimum: 1}
+      iterations: {type: integer, minimum: 1}
+      radius: {type: number, exclusiveMinimum: 0}
+      safeguard: {type: boolean}
