@@ -30,7 +30,7 @@ def make_cores(
     exponent: float = 1.0,
     periodic: bool = False,
 ) -> torch.Tensor:
-    """Cores on [low, high] (periodic: [low, high) = [-pi, pi)), denser near ``center`` for exponent > 1.
+    """Cores on [low, high] (periodic: [-pi, pi)), denser near ``center`` for exponent > 1.
 
     Uniform points s on [-1, 1] are mapped to ``sign(s) |s|^exponent`` and scaled to
     [low, center] on the left and [center, high] on the right, so ``center`` is always a
@@ -45,7 +45,9 @@ def make_cores(
     if not (math.isfinite(low) and math.isfinite(high) and high > low):
         raise ValueError(f"grid bounds must be finite with low < high, got low={low}, high={high}")
     if not (math.isfinite(exponent) and exponent >= 1.0):
-        raise ValueError(f"exponent must be finite and >= 1 (densify toward the center), got {exponent}")
+        raise ValueError(
+            f"exponent must be finite and >= 1 (densify toward the center), got {exponent}"
+        )
     if periodic:
         if (low, high) != (-math.pi, math.pi):
             raise ValueError(f"a periodic dimension spans [-pi, pi), got [{low}, {high})")
@@ -74,7 +76,9 @@ def make_cores(
         side = "[" if periodic else "("
         raise ValueError(f"center {center} must lie inside {side}{low}, {high})")
     warped = torch.sign(s) * s.abs() ** exponent
-    cores = torch.where(warped < 0, center + warped * (center - low), center + warped * (high - center))
+    cores = torch.where(
+        warped < 0, center + warped * (center - low), center + warped * (high - center)
+    )
     cores[0] = low  # exact end points despite rounding in the rescaling
     if not periodic:
         cores[-1] = high
@@ -104,7 +108,9 @@ class FuzzyPartition:
             if not torch.isfinite(c).all():
                 raise ValueError(f"dimension {d}: cores must be finite, got {c.tolist()}")
             if not (c[1:] > c[:-1]).all():
-                raise ValueError(f"dimension {d}: cores must be strictly increasing, got {c.tolist()}")
+                raise ValueError(
+                    f"dimension {d}: cores must be strictly increasing, got {c.tolist()}"
+                )
             if per and (c[0] < -math.pi or c[-1] >= math.pi):
                 raise ValueError(
                     f"dimension {d} is periodic: cores must lie in [-pi, pi), "
@@ -171,7 +177,9 @@ class FuzzyPartition:
     def interpolate(self, values: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """Value ``sum_k phi_k(x) values[k]`` at states ``x`` of shape ``(..., n)``."""
         if values.shape != (self.num_cores,):
-            raise ValueError(f"values must have shape ({self.num_cores},), got {tuple(values.shape)}")
+            raise ValueError(
+                f"values must have shape ({self.num_cores},), got {tuple(values.shape)}"
+            )
         lead = x.shape[:-1]
         idx, w = self.memberships(x.reshape(-1, self.ndim))
         return (values[idx] * w).sum(-1).reshape(lead)

@@ -71,13 +71,15 @@ def sample_transitions(
     partition: FuzzyPartition,
     actions: torch.Tensor,
     *,
-    chunk_size: int = 65536,
+    chunk_size: int = 4096,
     progress: bool = False,
 ) -> Transitions:
     """Next states, rewards and next-state memberships for every core and every action.
 
     The cores are processed ``chunk_size`` at a time (times all actions), so peak memory
-    beyond the output is bounded by the chunk.
+    beyond the output is bounded by the chunk. Small chunks are also faster here: the
+    temporaries stay cached instead of being freshly mapped (double pendulum, 90k cores:
+    2048 -> 2.9 s, 8192 -> 3.7 s, 65536 -> 4.2-6.2 s, measured on a loaded machine).
     """
     if actions.ndim != 2 or actions.shape[1] != system.action_dim:
         raise ValueError(

@@ -28,7 +28,9 @@ def test_sample_and_viterate_produce_loadable_artifacts(tmp_path):
     assert torch.equal(tr.actions, cfg.build_actions(conf, "pendulum"))
     viterate = ["viterate", *args, "--transitions", str(tr_path), "--out", str(vf_path)]
     assert main([*viterate, "--summary", str(summary)]) == 0
-    vf = VFunction.load(vf_path, config_hash=cfg.viteration_hash(conf, "pendulum"), system="pendulum")
+    vf = VFunction.load(
+        vf_path, config_hash=cfg.viteration_hash(conf, "pendulum"), system="pendulum"
+    )
     assert vf.values.shape == (partition.num_cores,) and vf.converged
     assert vf.epsilon == float(conf["systems"]["pendulum"]["viteration"]["epsilon"])
     assert vf.residuals[-1] <= vf.epsilon and len(vf.residuals) == vf.iterations
@@ -36,7 +38,9 @@ def test_sample_and_viterate_produce_loadable_artifacts(tmp_path):
     assert info["iterations"] == vf.iterations and info["num_cores"] == partition.num_cores
     # the upright state is worth more than the hanging one
     assert float(vf.values.max()) <= 0.0
-    assert vf.partition.interpolate(vf.values, vf.system.canonical_start()[None])[0] < vf.values.max()
+    assert (
+        vf.partition.interpolate(vf.values, vf.system.canonical_start()[None])[0] < vf.values.max()
+    )
 
 
 def test_viterate_refuses_transitions_of_another_config(tmp_path, caplog):
@@ -50,8 +54,17 @@ def test_viterate_refuses_transitions_of_another_config(tmp_path, caplog):
     out = tmp_path / "v.pt"
     with caplog.at_level(logging.ERROR, logger="pdtorch"):
         code = main(
-            ["viterate", "--config", str(other), "--system", "pendulum",
-             "--transitions", str(tr_path), "--out", str(out)]
+            [
+                "viterate",
+                "--config",
+                str(other),
+                "--system",
+                "pendulum",
+                "--transitions",
+                str(tr_path),
+                "--out",
+                str(out),
+            ]
         )
     assert code == 2
     assert "config hash" in caplog.text and "rerun" in caplog.text
@@ -60,5 +73,7 @@ def test_viterate_refuses_transitions_of_another_config(tmp_path, caplog):
 
 def test_unknown_system_exit_code(tmp_path, caplog):
     with caplog.at_level(logging.ERROR, logger="pdtorch"):
-        code = main(["sample", "--config", str(QUICK), "--system", "nope", "--out", str(tmp_path / "t.pt")])
+        code = main(
+            ["sample", "--config", str(QUICK), "--system", "nope", "--out", str(tmp_path / "t.pt")]
+        )
     assert code == 2 and "systems.nope" in caplog.text

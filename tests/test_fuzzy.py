@@ -173,7 +173,9 @@ def test_saturation_outside_the_grid(data):
     i1, w1 = part.memberships(x)
     i2, w2 = part.memberships(clamped)
     np.testing.assert_allclose(
-        dense_from_sparse(i1, w1, part.num_cores), dense_from_sparse(i2, w2, part.num_cores), atol=1e-12
+        dense_from_sparse(i1, w1, part.num_cores),
+        dense_from_sparse(i2, w2, part.num_cores),
+        atol=1e-12,
     )
 
 
@@ -273,7 +275,9 @@ def test_make_cores_off_center_keeps_center_on_a_core():
     cores = make_cores(-1.2, 0.6, 13, center=0.5, exponent=1.5)
     assert (cores == 0.5).sum() == 1 and float(cores[0]) == -1.2 and float(cores[-1]) == 0.6
     assert (cores.diff() > 0).all()
-    assert torch.equal(make_cores(0.0, 1.0, 5), torch.tensor([0.0, 0.25, 0.5, 0.75, 1.0], dtype=F64))
+    assert torch.equal(
+        make_cores(0.0, 1.0, 5), torch.tensor([0.0, 0.25, 0.5, 0.75, 1.0], dtype=F64)
+    )
     # a uniform grid of an odd count on a symmetric range has 0 exactly on its middle core
     for count in (7, 9, 13, 41):
         assert float(make_cores(-2 * math.pi, 2 * math.pi, count)[count // 2]) == 0.0

@@ -60,7 +60,9 @@ def test_artifact_round_trip_and_format_tag(tmp_path):
 
 def test_load_refuses_wrong_kind(tmp_path):
     save_artifact(tmp_path / "a.pt", "vfunction", {"config_hash": ""})
-    with pytest.raises(ArtifactError, match=r"format 'pdtorch.vfunction/1', expected 'pdtorch.transitions/1'"):
+    with pytest.raises(
+        ArtifactError, match=r"format 'pdtorch.vfunction/1', expected 'pdtorch.transitions/1'"
+    ):
         load_artifact(tmp_path / "a.pt", "transitions")
 
 
@@ -123,7 +125,15 @@ def test_vfunction_round_trip(tmp_path):
     for a, b in zip(back.partition.cores, vf.partition.cores, strict=True):
         assert torch.equal(a, b)
     assert torch.equal(back.values, vf.values) and torch.equal(back.actions, vf.actions)
-    for name in ("gamma", "epsilon", "iterations", "residuals", "converged", "wall_time", "config_hash"):
+    for name in (
+        "gamma",
+        "epsilon",
+        "iterations",
+        "residuals",
+        "converged",
+        "wall_time",
+        "config_hash",
+    ):
         assert getattr(back, name) == getattr(vf, name), name
     x = torch.tensor([[0.3, 1.0], [-3.0, -25.0]], dtype=F64)
     assert torch.equal(back(x), vf(x))

@@ -112,7 +112,9 @@ def test_bad_inputs_are_rejected():
 
 def test_non_finite_transition_is_reported():
     system = systems.make("pendulum", J=0.0)  # division by zero inertia
-    part = FuzzyPartition([make_cores(-math.pi, math.pi, 4, periodic=True), torch.tensor([-1.0, 1.0])], [True, False])
+    part = FuzzyPartition(
+        [make_cores(-math.pi, math.pi, 4, periodic=True), torch.tensor([-1.0, 1.0])], [True, False]
+    )
     with pytest.raises(FloatingPointError, match="non-finite transition"):
         sample_transitions(system, part, action_grid(system.discrete_actions()))
 

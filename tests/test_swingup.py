@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import torch
-
 from pdtorch import systems
 from pdtorch.fuzzy import FuzzyPartition, make_cores
 from pdtorch.sampling import action_grid, sample_transitions

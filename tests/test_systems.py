@@ -162,7 +162,9 @@ def test_step_matches_dop853_reference(name):
 def test_pendulum_angles_wrap_and_speeds_saturate():
     pend = systems.make("pendulum", max_speed=1.0)
     # theta = pi - 0.01 moving up at 0.99 rad/s crosses pi -> wraps to near -pi
-    x = pend.step(t([[math.pi - 0.01, 0.99], [0.5, 0.99], [-0.5, -0.99]]), t([[0.0], [3.0], [-3.0]]))
+    x = pend.step(
+        t([[math.pi - 0.01, 0.99], [0.5, 0.99], [-0.5, -0.99]]), t([[0.0], [3.0], [-3.0]])
+    )
     assert -math.pi <= float(x[0, 0]) < -math.pi + 0.1
     # gravity + full voltage accelerate beyond 1 rad/s: saturated exactly at the bound
     assert float(x[1, 1]) == 1.0 and float(x[2, 1]) == -1.0

@@ -33,7 +33,9 @@ def naive_bellman(tr: Transitions, values: list[float], gamma: float) -> list[fl
     return out
 
 
-def random_transitions(n: int, m: int, k: int, seed: int, terminal_rate: float = 0.2) -> Transitions:
+def random_transitions(
+    n: int, m: int, k: int, seed: int, terminal_rate: float = 0.2
+) -> Transitions:
     g = torch.Generator().manual_seed(seed)
     w = torch.rand(n, m, k, generator=g, dtype=F64)
     return Transitions(
@@ -163,3 +165,22 @@ def test_non_finite_rewards(bad):
     tr.reward[2, 1] = bad
     with pytest.raises(FloatingPointError, match="non-finite"):
         fuzzy_v_iteration(tr, 0.9, 1e-6)
+
+
+def test_sweep_options_agree():
+    """Reused buffers, greedy=False and the default call give the same values."""
+    tr = random_transitions(30, 4, 4, 6)
+    matrix = transition_matrix(tr)
+    v = torch.randn(30, generator=torch.Generator().manual_seed(2), dtype=F64)
+    ref, greedy = bellman_sweep(matrix, tr.reward, v, 0.9)
+    out, q = torch.full((30,), math.nan, dtype=F64), torch.empty(120, dtype=F64)
+    fast, none = bellman_sweep(matrix, tr.reward, v, 0.9, out=out, q_buffer=q, greedy=False)
+    assert none is None and fast.data_ptr() == out.data_ptr()
+    assert torch.equal(fast, ref)
+    again, idx = bellman_sweep(matrix, tr.reward, v, 0.9, out=out, q_buffer=q)
+    assert torch.equal(again, ref) and torch.equal(idx, greedy)
+    # float32 weights: same result to float32 precision
+    m32 = transition_matrix(tr, dtype=torch.float32)
+    assert m32.values().dtype == torch.float32
+    v32, _ = bellman_sweep(m32, tr.reward.float(), v.float(), 0.9, greedy=False)
+    assert torch.allclose(v32.double(), ref, atol=1e-5)

@@ -13,8 +13,8 @@ from ..vfunction import VFunction
 class Objective:
     """``G(x, u) = r(x, u) + gamma * V_hat(f(x, u))`` (eq. 7), batched over states and candidates.
 
-    A transition into a terminal state earns its reward and no future value. Every call
-    counts its model evaluations per state in ``evaluations`` (reset by the caller).
+    A transition into a terminal state earns its reward and no future value. Each
+    (state, candidate) pair of a call is one model evaluation of G.
     """
 
     def __init__(self, vfunction: VFunction, *, chunk_size: int = 1 << 18):

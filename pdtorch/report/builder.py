@@ -15,6 +15,7 @@ import datetime as dt
 import importlib.metadata
 import logging
 import math
+import os
 import platform
 import subprocess
 import time
@@ -440,6 +441,9 @@ def build(
     inputs = load_inputs(config_path, results)
     html = render(inputs, Path(figures_dir) if figures_dir else None)
     atomic_write_text(out, html)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(out, 0o666 & ~umask)  # the atomic write's temp file is private; a report is not
     return Path(out)
 
 

@@ -14,6 +14,7 @@ import matplotlib
 matplotlib.use("Agg")  # no display, no GUI toolkit: figures are rendered to PNG only
 
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import seaborn as sns  # noqa: E402
@@ -115,7 +116,9 @@ def trajectories(
     n, m = len(state_names), len(action_names)
     rows = n + m
     with plt.rc_context(STYLE):
-        fig, axes = plt.subplots(rows, 1, figsize=(7.2, 1.35 * rows + 0.6), sharex=True)
+        fig, axes = plt.subplots(
+            rows, 1, figsize=(7.6, 1.3 * rows + 0.9), sharex=True, layout="constrained"
+        )
         axes = np.atleast_1d(axes)
         for method, run in runs.items():
             states, actions = run["states"], run["actions"]
@@ -134,10 +137,9 @@ def trajectories(
         for d, name in enumerate(action_names):
             axes[n + d].set_ylabel(_label(name))
         axes[-1].set_xlabel("time (s)")
-        axes[0].legend(ncol=min(len(runs), 6), loc="lower left", bbox_to_anchor=(0, 1.0))
-        axes[0].set_title(f"{system_name}: closed loop from the canonical start", loc="right")
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center",
+                   ncol=min(len(runs), 4))
         fig.align_ylabels(axes)
-        fig.tight_layout(h_pad=0.4)
     return fig
 
 
@@ -236,6 +238,10 @@ def cost_vs_return(
                 ax.errorbar(r["evals_per_decision"], y, yerr=np.abs(err), fmt=MARKERS[j % len(MARKERS)],
                             color=colors[method], ms=6, capsize=2, mec="black", mew=0.5, label=method)
             ax.set_xscale("log")
+            evals = rows["evals_per_decision"].to_numpy(float)
+            if evals.size and np.all(evals > 0):  # at least a decade, labelled at powers of 10
+                ax.set_xlim(evals.min() / 2, evals.max() * 2)
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
             ax.set_title(system)
             ax.set_xlabel("model evaluations per decision")
             ax.set_ylabel("mean average reward")

@@ -32,6 +32,23 @@ systems:
     actions: null                   # {-1, 0, 1}^2
     viteration: {epsilon: 1.0e-5, max_iterations: 10000}
     evaluation: {horizon: 400, initial_states: 100, trajectories: 3}
+  # Mirrors of Gymnasium's Pendulum-v1 and MountainCarContinuous-v0, for gym_eval only (no
+  # evaluation block: sampled and V-iterated). Gymnasium's returns are undiscounted, so
+  # gamma is close to 1 (on the mountain car the cheap way up is slow: 0.999 loses ~3.5).
+  gym_pendulum:
+    params: {gamma: 0.999}
+    grid:
+      - {count: 200}                # theta, periodic
+      - {count: 201}                # theta_dot in [-8, 8]
+    actions: null                   # {-2, -1, 0, 1, 2} N m
+    viteration: {epsilon: 1.0e-4, max_iterations: 10000}
+  gym_mountain_car:
+    params: {gamma: 0.99998}
+    grid:
+      - {count: 151}                # position in [-1.2, 0.6]
+      - {count: 151}                # velocity in [-0.07, 0.07]
+    actions: null                   # {-1, -0.5, -0.25, -0.1, 0, 0.1, 0.25, 0.5, 1}
+    viteration: {epsilon: 1.0e-5, max_iterations: 20000}
 methods:
   discrete: {}
   fine_grid: {points: 11}
@@ -41,3 +58,13 @@ methods:
   monte_carlo: {samples: 100, seed: 0}
   binary_search: {levels: 10}
   cem: {population: 20, iterations: 5, elites: 5, seed: 0}
+gym_eval:
+  # Gymnasium's own environments as the referee (pdtorch gym-eval); seeds seed, seed+1, ...
+  envs:
+    Pendulum-v1: {system: gym_pendulum, episodes: 750}
+    MountainCarContinuous-v0: {system: gym_mountain_car, episodes: 200}
+  methods:                          # 1-D actions: own parameters (null: the methods block's)
+    discrete: {}
+    fine_grid: {points: 41}
+    chebyshev: {degree: 8, starts: 1, newton_steps: 10}
+    gradient: {steps: 10, radius: 0.25, expand: 1.5}

@@ -30,6 +30,20 @@ systems:
     actions: null
     viteration: {epsilon: 1.0e-4, max_iterations: 5000}
     evaluation: {horizon: 200, initial_states: 8, trajectories: 2}
+  gym_pendulum:                     # for gym_eval only (no evaluation block)
+    params: {gamma: 0.999}
+    grid:
+      - {count: 40}
+      - {count: 41}
+    actions: null
+    viteration: {epsilon: 1.0e-4, max_iterations: 5000}
+  gym_mountain_car:
+    params: {gamma: 0.99998}
+    grid:
+      - {count: 41}
+      - {count: 41}
+    actions: null
+    viteration: {epsilon: 1.0e-5, max_iterations: 5000}
 methods:
   discrete: {}
   fine_grid: {points: 11}
@@ -39,3 +53,12 @@ methods:
   monte_carlo: {samples: 25, seed: 0}
   binary_search: {levels: 6}
   cem: {population: 10, iterations: 3, elites: 3, seed: 0}
+gym_eval:
+  envs:
+    Pendulum-v1: {system: gym_pendulum, episodes: 20}
+    MountainCarContinuous-v0: {system: gym_mountain_car, episodes: 10}
+  methods:                          # null: the methods block's parameters
+    discrete: null
+    fine_grid: {points: 21}         # 11 points (smallest force 0.2) strands 7 of 10 cars here
+    chebyshev: null
+    gradient: null

@@ -57,6 +57,44 @@ properties:
     # Its keys are owned by pdtorch.gym; tighten this sub-schema together with that module.
     description: Gymnasium evaluation of derived policies (pdtorch gym-eval).
     type: object
+    additionalProperties: false
+    required: [envs]
+    properties:
+      envs:
+        description: >-
+          Gymnasium environment id -> the config system whose V-function drives it
+          (Pendulum-v1: gym_pendulum, MountainCarContinuous-v0: gym_mountain_car) and the
+          number of seeded episodes.
+        type: object
+        minProperties: 1
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [system]
+          properties:
+            system: {$ref: "#/$defs/identifier"}
+            episodes: {type: integer, minimum: 2, default: 100}
+      methods:
+        description: >-
+          Methods to run: a list of names (parameters from the methods block) or a mapping
+          name -> parameters (null: from the methods block).
+        oneOf:
+          - type: array
+            minItems: 1
+            items: {$ref: "#/$defs/identifier"}
+          - type: object
+            minProperties: 1
+            propertyNames: {$ref: "#/$defs/identifier"}
+            additionalProperties: {$ref: "#/$defs/method"}
+      seed:
+        description: Seed of the first episode (episode i uses seed + i); default the run's seed.
+        type: integer
+        minimum: 0
+      batch:
+        description: Episodes run in parallel in one vector environment.
+        type: integer
+        minimum: 1
+        default: 1000
 
 $defs:
   identifier:
