@@ -62,7 +62,12 @@ METHODS = list(config["methods"])
 GYM = bool(config.get("gym_eval"))
 
 
-CONFIG = _write_effective_config()
+CONFIG = RESULTS / "config.yaml"
+
+
+onstart:
+    # only when jobs are about to run: a dry run, --lint or --report writes nothing
+    write_effective_config(CONFIG)
 
 
 wildcard_constraints:

@@ -1,7 +1,7 @@
 """Gymnasium bridge: pdtorch systems as environments, a V-function agent, an external referee.
 
-- :func:`register_envs` registers every pdtorch system as a Gymnasium environment
-  (``pdtorch/PendulumSwingUp-v0``, ``pdtorch/DoublePendulumSwingUp-v0``,
+- :func:`register_envs` (run on import too) registers every pdtorch system as a Gymnasium
+  environment (``pdtorch/PendulumSwingUp-v0``, ``pdtorch/DoublePendulumSwingUp-v0``,
   ``pdtorch/MountainCar3D-v0``, ``pdtorch/GymPendulum-v0``,
   ``pdtorch/GymMountainCarContinuous-v0``, see :data:`ENV_IDS`).
 - :class:`Agent` turns a V-function and a derivation method into ``action = agent(obs)``
@@ -228,6 +228,13 @@ def register_envs() -> list[str]:
             )
         ids.append(eid)
     return ids
+
+
+# Classes exist at import (entry points resolve in fresh processes too), and importing
+# pdtorch.gym registers the environments, as Gymnasium plugin packages do.
+for _name in systems.names():
+    env_class(_name)
+register_envs()
 
 
 # --------------------------------------------------------------------------- the agent

@@ -372,3 +372,31 @@ def test_gym_eval_cli_writes_the_table(tmp_path):
     config["systems"]["gym_pendulum"]["params"]["gamma"] = 0.97
     cpath.write_text(yaml.safe_dump(config, sort_keys=False))
     assert cli.main(argv) == 2
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        (lambda c: c["gym_eval"]["envs"].update({"NoSuchEnv-v9": {"system": "gym_pendulum"}}),
+         "gym_eval.envs.NoSuchEnv-v9"),
+        (lambda c: c["gym_eval"]["envs"]["Pendulum-v1"].update(system="pendulum"),
+         "gym_eval.envs.Pendulum-v1.system"),
+        (lambda c: c["systems"].pop("gym_mountain_car"),
+         "gym_eval.envs.MountainCarContinuous-v0.system"),
+        (lambda c: c["gym_eval"]["envs"]["Pendulum-v1"].update(episodes=1), "episodes"),
+        (lambda c: c["gym_eval"].update(methods={"fine_grid": {"points": 1}}),
+         "gym_eval.methods.fine_grid"),
+        (lambda c: c["gym_eval"].update(methods=["no_such_method"]),
+         "gym_eval.methods.no_such_method"),
+    ],
+)  # fmt: skip
+def test_gym_eval_settings_name_the_bad_key(change, match):
+    from pdtorch.config import ConfigError
+
+    config = yaml.safe_load((ROOT / "workflow/config/quick.yaml").read_text())
+    settings = pg.gym_eval_settings(config)
+    assert settings["methods"]["fine_grid"] == {"points": 21}
+    assert settings["methods"]["chebyshev"] == config["methods"]["chebyshev"]  # null: methods block
+    change(config)
+    with pytest.raises(ConfigError, match=match):
+        pg.gym_eval_settings(config)

@@ -24,9 +24,10 @@ def register_cli(sub, stage) -> None:
     """Add ``pdtorch report`` to the command line."""
     p = stage("report", cmd_report, "render the self-contained HTML report of a run")
     p.add_argument(
-        "--results", required=True,
+        "--results",
+        required=True,
         help="the run's results directory (results/<run>: summary.csv, tests.csv, episodes.csv, "
         "<system>/vfunction.pt, <system>/eval/<method>.npz, benchmarks/)",
-    )  # fmt: skip
+    )
     p.add_argument("--out", required=True, help="HTML file to write (reports/<run>/report.html)")
     p.add_argument("--figures", help="also write every figure as a PNG into this directory")

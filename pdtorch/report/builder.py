@@ -39,9 +39,19 @@ from . import figures
 log = logging.getLogger("pdtorch.report")
 
 PACKAGES = (
-    "pdtorch", "torch", "numpy", "scipy", "pandas", "matplotlib", "seaborn", "jinja2",
-    "pyyaml", "jsonschema", "snakemake", "gymnasium",
-)  # fmt: skip
+    "pdtorch",
+    "torch",
+    "numpy",
+    "scipy",
+    "pandas",
+    "matplotlib",
+    "seaborn",
+    "jinja2",
+    "pyyaml",
+    "jsonschema",
+    "snakemake",
+    "gymnasium",
+)
 
 # The state of the paper's Fig. 2, per system with a 2-D action box (a named choice):
 # near the upright unstable equilibrium, where the derived actions decide balancing.
@@ -127,11 +137,14 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     vfunctions, viteration, trajectories = {}, {}, {}
     for system in systems:
         vfunctions[system] = VFunction.load(
-            results / system / "vfunction.pt", config_hash=cfg.viteration_hash(config, system),
+            results / system / "vfunction.pt",
+            config_hash=cfg.viteration_hash(config, system),
             system=system,
         )
         summary_path = results / system / "viteration.json"
-        viteration[system] = yaml.safe_load(summary_path.read_text()) if summary_path.exists() else {}
+        viteration[system] = (
+            yaml.safe_load(summary_path.read_text()) if summary_path.exists() else {}
+        )
     for system in eval_systems:
         trajectories[system] = {}
         for method in methods:
@@ -160,7 +173,9 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
 
 
 # ---------------------------------------------------------------------------- formatting
-def number(value: Any, column: str, *, digits: int = 4, scale: float = 1.0, suffix: str = "") -> dict:
+def number(
+    value: Any, column: str, *, digits: int = 4, scale: float = 1.0, suffix: str = ""
+) -> dict:
     """A table number: shown with ``digits`` significant digits, full value kept for checks."""
     v = float(value)
     if not math.isfinite(v):
@@ -185,9 +200,15 @@ def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
                 "best": bool(r["mean_avg_reward"] == best),
                 "n": int(r["n"]),
                 "mean": number(r["mean_avg_reward"], "mean_avg_reward"),
-                "mean_ci": (number(r["mean_ci_low"], "mean_ci_low"), number(r["mean_ci_high"], "mean_ci_high")),
+                "mean_ci": (
+                    number(r["mean_ci_low"], "mean_ci_low"),
+                    number(r["mean_ci_high"], "mean_ci_high"),
+                ),
                 "iqm": number(r["iqm_avg_reward"], "iqm_avg_reward"),
-                "iqm_ci": (number(r["iqm_ci_low"], "iqm_ci_low"), number(r["iqm_ci_high"], "iqm_ci_high")),
+                "iqm_ci": (
+                    number(r["iqm_ci_low"], "iqm_ci_low"),
+                    number(r["iqm_ci_high"], "iqm_ci_high"),
+                ),
                 "success": number(r["success_rate"], "success_rate", digits=3, scale=100.0),
                 "ss_error": number(r["mean_ss_error"], "mean_ss_error", digits=3),
                 "chattering": number(r["mean_chattering"], "mean_chattering", digits=3),
@@ -255,51 +276,75 @@ def fig2(inputs: Inputs, colors, figures_dir: Path | None) -> Figure | None:
 def all_figures(inputs: Inputs, figures_dir: Path | None) -> dict[str, Any]:
     """Every figure of the report, keyed by section."""
     colors = figures.palette(inputs.methods)
-    out: dict[str, Any] = {"fig2": fig2(inputs, colors, figures_dir), "trajectories": [], "slices": []}
+    out: dict[str, Any] = {
+        "fig2": fig2(inputs, colors, figures_dir),
+        "trajectories": [],
+        "slices": [],
+    }
     for system in inputs.eval_systems:
         vf = inputs.vfunctions[system]
         runs = {}
         for method, arrays in inputs.trajectories[system].items():
             rows = np.flatnonzero(arrays["initial_state"] == 0)
             if rows.size:
-                runs[method] = {"states": arrays["states"][rows[0]], "actions": arrays["actions"][rows[0]]}
+                runs[method] = {
+                    "states": arrays["states"][rows[0]],
+                    "actions": arrays["actions"][rows[0]],
+                }
         if runs:
             s = vf.system
-            start = ", ".join(f"{figures._label(n)} = {v:.3g}" for n, v in zip(s.state_names, s.canonical_start().tolist(), strict=True))
+            start = ", ".join(
+                f"{figures._label(n)} = {v:.3g}"
+                for n, v in zip(s.state_names, s.canonical_start().tolist(), strict=True)
+            )
             fig = figures.trajectories(
                 system, s.state_names, s.periodic, s.action_names, s.dt, runs, colors
             )
             out["trajectories"].append(
-                _embed(fig, f"trajectories_{system}",
-                       f"{system}: states and actions from the canonical start ({start}) under "
-                       f"every method.", figures_dir, system)
+                _embed(
+                    fig,
+                    f"trajectories_{system}",
+                    f"{system}: states and actions from the canonical start ({start}) under "
+                    f"every method.",
+                    figures_dir,
+                    system,
+                )
             )
     for system in inputs.systems:
         vf = inputs.vfunctions[system]
         d0, d1 = figures.slice_dims(vf)
         names = vf.system.state_names
         out["slices"].append(
-            _embed(figures.vfunction_slice(vf), f"vslice_{system}",
-                   f"{system}: V̂ over ({names[d0]}, {names[d1]}), the other state variables at the "
-                   f"goal; star: the goal, dots: the fuzzy cores.", figures_dir, system)
+            _embed(
+                figures.vfunction_slice(vf),
+                f"vslice_{system}",
+                f"{system}: V̂ over ({names[d0]}, {names[d1]}), the other state variables at the "
+                f"goal; star: the goal, dots: the fuzzy cores.",
+                figures_dir,
+                system,
+            )
         )
     out["convergence"] = _embed(
-        figures.convergence(inputs.vfunctions), "viteration_convergence",
+        figures.convergence(inputs.vfunctions),
+        "viteration_convergence",
         "Residual of every V-iteration sweep (log scale); the dashed lines are the stopping "
-        "thresholds ε, below which ‖V − V*‖∞ ≤ γε/(1 − γ).", figures_dir,
+        "thresholds ε, below which ‖V − V*‖∞ ≤ γε/(1 − γ).",
+        figures_dir,
     )
     if inputs.eval_systems:
         out["distributions"] = _embed(
             figures.distributions(inputs.episodes, inputs.eval_systems, inputs.methods, colors),
             "avg_reward_distributions",
             "Average reward of every episode (one point per initial state; the same states for "
-            "every method) with box plots per method.", figures_dir,
+            "every method) with box plots per method.",
+            figures_dir,
         )
         out["cost"] = _embed(
             figures.cost_vs_return(inputs.summary, inputs.eval_systems, inputs.methods, colors),
             "cost_vs_return",
             "Mean average reward (bars: 95 % bootstrap CI) against model evaluations of G per "
-            "decision (log scale): up and to the left is better.", figures_dir,
+            "decision (log scale): up and to the left is better.",
+            figures_dir,
         )
     return out
 
@@ -321,11 +366,25 @@ def git_commit(path: Path | None = None) -> str:
     try:
         commit = subprocess.run(
             ["git", "-C", str(where), "rev-parse", "HEAD"],
-            capture_output=True, text=True, timeout=10, check=True,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
         ).stdout.strip()
         dirty = subprocess.run(  # --no-optional-locks: never touch the repository's index
-            ["git", "--no-optional-locks", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True, text=True, timeout=10, check=True,
+            [
+                "git",
+                "--no-optional-locks",
+                "-C",
+                str(where),
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -338,8 +397,12 @@ def runtime_tables(bench: pd.DataFrame) -> tuple[list[dict], list[dict]]:
         return [], []
     per_rule = (
         bench.groupby("rule", sort=False)
-        .agg(jobs=("seconds", "size"), total=("seconds", "sum"), longest=("seconds", "max"),
-             rss=("max_rss_mb", "max"))
+        .agg(
+            jobs=("seconds", "size"),
+            total=("seconds", "sum"),
+            longest=("seconds", "max"),
+            rss=("max_rss_mb", "max"),
+        )
         .reset_index()
     )
     order = ["sample", "viterate", "evaluate", "gym_eval", "stats", "report"]
@@ -389,7 +452,9 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
     env.filters["fmt"] = _fmt
     figs = all_figures(inputs, figures_dir)
     per_rule, per_job = runtime_tables(inputs.benchmarks)
-    claim_list = claims_mod.check_claims(inputs.summary, inputs.tests, inputs.episodes, inputs.eval_systems)
+    claim_list = claims_mod.check_claims(
+        inputs.summary, inputs.tests, inputs.episodes, inputs.eval_systems
+    )
     system_info = []
     for system in inputs.systems:
         vf = inputs.vfunctions[system]
@@ -435,7 +500,10 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
 
 
 def build(
-    config_path: str | Path, results: str | Path, out: str | Path, figures_dir: str | Path | None = None
+    config_path: str | Path,
+    results: str | Path,
+    out: str | Path,
+    figures_dir: str | Path | None = None,
 ) -> Path:
     """Load a run's outputs and write its report to ``out`` (and the PNGs to ``figures_dir``)."""
     inputs = load_inputs(config_path, results)
@@ -448,4 +516,3 @@ def build(
 
 
 __all__ = ["FIG2_STATES", "Inputs", "build", "load_inputs", "render", "results_tables"]
-

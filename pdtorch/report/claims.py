@@ -88,7 +88,10 @@ def _lower_is_better(
     summary_column: str,
     deciding: set[tuple[str, str, str]],
 ) -> dict[str, list[bool]]:
-    """Rows comparing ``column`` (lower is better) for (system, method, baseline) pairs, Holm over them."""
+    """Rows comparing ``column`` (lower is better) for (system, method, baseline) pairs.
+
+    p-values: paired Wilcoxon on the episodes, Holm-corrected over all ``pairs``.
+    """
     raw = []
     for system, method, baseline in pairs:
         x, y = _paired(episodes, system, method, baseline, column)
@@ -139,8 +142,13 @@ def check_claims(
         if "discrete" not in present[system]:
             continue
         base = _lookup(summary, system, "discrete")
-        for method in (m for m in summary.loc[summary["system"] == system, "method"] if m != "discrete"):
-            row, test = _lookup(summary, system, method), _test_row(tests, system, method, "discrete")
+        for method in (
+            m for m in summary.loc[summary["system"] == system, "method"] if m != "discrete"
+        ):
+            row, test = (
+                _lookup(summary, system, method),
+                _test_row(tests, system, method, "discrete"),
+            )
             ph = float(test["p_holm"]) if test is not None else float("nan")
             holds = bool(row["mean_avg_reward"] > base["mean_avg_reward"] and ph < ALPHA)
             decides = method in PAPER_METHODS
@@ -198,7 +206,9 @@ def check_claims(
         for b in ("discrete", "fine_grid")
         if b in present[s]
     ]
-    res = _lower_is_better(c3, episodes, summary, pairs, "chattering", "mean_chattering", set(pairs))
+    res = _lower_is_better(
+        c3, episodes, summary, pairs, "chattering", "mean_chattering", set(pairs)
+    )
     c3.verdict = _verdict([all(v) and len(v) == 2 for v in res.values()])
     claims.append(c3)
 

@@ -84,16 +84,45 @@ def objective_landscape(
         fig, ax = plt.subplots(figsize=(6.4, 4.6))
         ax.grid(False)
         mesh = ax.pcolormesh(a0.numpy(), a1.numpy(), g.T, shading="auto", cmap="viridis")
-        ax.contour(a0.numpy(), a1.numpy(), g.T, levels=14, colors="white", linewidths=0.5,
-                   linestyles="solid", alpha=0.45)
+        ax.contour(
+            a0.numpy(),
+            a1.numpy(),
+            g.T,
+            levels=14,
+            colors="white",
+            linewidths=0.5,
+            linestyles="solid",
+            alpha=0.45,
+        )
         fig.colorbar(mesh, ax=ax, label="G(x, u) = r(x, u) + γ V̂(f(x, u))")
         i, j = np.unravel_index(np.argmax(g), g.shape)
-        ax.plot(a0[i], a1[j], marker="X", color="white", mec="black", mew=0.8, ms=11, ls="none",
-                clip_on=False, zorder=4, label=f"max of the {points}×{points} grid")
+        ax.plot(
+            a0[i],
+            a1[j],
+            marker="X",
+            color="white",
+            mec="black",
+            mew=0.8,
+            ms=11,
+            ls="none",
+            clip_on=False,
+            zorder=4,
+            label=f"max of the {points}×{points} grid",
+        )
         for k, (method, action) in enumerate(chosen.items()):
-            ax.plot(action[0], action[1], marker=MARKERS[k % len(MARKERS)], ms=8, ls="none",
-                    mec="black", mew=0.8, color=colors.get(method, "grey"), label=method,
-                    clip_on=False, zorder=5)
+            ax.plot(
+                action[0],
+                action[1],
+                marker=MARKERS[k % len(MARKERS)],
+                ms=8,
+                ls="none",
+                mec="black",
+                mew=0.8,
+                color=colors.get(method, "grey"),
+                label=method,
+                clip_on=False,
+                zorder=5,
+            )
         ax.set_xlabel(f"{_label(names[0])} (action 1)")
         ax.set_ylabel(f"{_label(names[1])} (action 2)")
         ax.set_xlim(float(low[0]), float(high[0]))
@@ -137,8 +166,9 @@ def trajectories(
         for d, name in enumerate(action_names):
             axes[n + d].set_ylabel(_label(name))
         axes[-1].set_xlabel("time (s)")
-        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center",
-                   ncol=min(len(runs), 4))
+        fig.legend(
+            *axes[0].get_legend_handles_labels(), loc="outside upper center", ncol=min(len(runs), 4)
+        )
         fig.align_ylabels(axes)
     return fig
 
@@ -178,7 +208,9 @@ def vfunction_slice(vfunction: VFunction, *, points: int = 151) -> plt.Figure:
         ax.set_xlabel(_label(names[d0]))
         ax.set_ylabel(_label(names[d1]))
         others = [names[d] for d in range(system.state_dim) if d not in (d0, d1)]
-        ax.set_title(system.name + (f" ({', '.join(map(_label, others))} at the goal)" if others else ""))
+        ax.set_title(
+            system.name + (f" ({', '.join(map(_label, others))} at the goal)" if others else "")
+        )
     return fig
 
 
@@ -189,11 +221,16 @@ def convergence(vfunctions: Mapping[str, VFunction]) -> plt.Figure:
         fig, ax = plt.subplots(figsize=(6.4, 3.4))
         for k, (name, vf) in enumerate(vfunctions.items()):
             res = np.asarray(vf.residuals, dtype=float)
-            ax.semilogy(np.arange(1, len(res) + 1), res, color=colors[k], lw=1.2,
-                        label=f"{name} ({vf.iterations} sweeps)")
+            ax.semilogy(
+                np.arange(1, len(res) + 1),
+                res,
+                color=colors[k],
+                lw=1.2,
+                label=f"{name} ({vf.iterations} sweeps)",
+            )
             ax.axhline(vf.epsilon, color=colors[k], ls="--", lw=0.8, alpha=0.7)
         ax.set_xlabel("sweep l")
-        ax.set_ylabel("‖V_{l+1} − V_l‖∞")
+        ax.set_ylabel(r"$\|V_{l+1} - V_l\|_\infty$")
         ax.set_title("Fuzzy V-iteration convergence (dashed: ε)")
         ax.legend()
     return fig
@@ -210,11 +247,32 @@ def distributions(
             data = episodes[episodes["system"] == system]
             order = [m for m in methods if m in set(data["method"])]
             pal = {m: colors[m] for m in order}
-            sns.boxplot(data=data, x="avg_reward", y="method", order=order, hue="method",
-                        palette=pal, ax=ax, fliersize=0, width=0.6, boxprops={"alpha": 0.45},
-                        legend=False)
-            sns.stripplot(data=data, x="avg_reward", y="method", order=order, hue="method",
-                          palette=pal, ax=ax, size=3, jitter=0.2, alpha=0.8, legend=False)
+            sns.boxplot(
+                data=data,
+                x="avg_reward",
+                y="method",
+                order=order,
+                hue="method",
+                palette=pal,
+                ax=ax,
+                fliersize=0,
+                width=0.6,
+                boxprops={"alpha": 0.45},
+                legend=False,
+            )
+            sns.stripplot(
+                data=data,
+                x="avg_reward",
+                y="method",
+                order=order,
+                hue="method",
+                palette=pal,
+                ax=ax,
+                size=3,
+                jitter=0.2,
+                alpha=0.8,
+                legend=False,
+            )
             ax.set_title(system)
             ax.set_xlabel("average reward per episode")
             ax.set_ylabel("")
@@ -235,8 +293,18 @@ def cost_vs_return(
                 r = rows.loc[method]
                 y = r["mean_avg_reward"]
                 err = [[y - r["mean_ci_low"]], [r["mean_ci_high"] - y]]
-                ax.errorbar(r["evals_per_decision"], y, yerr=np.abs(err), fmt=MARKERS[j % len(MARKERS)],
-                            color=colors[method], ms=6, capsize=2, mec="black", mew=0.5, label=method)
+                ax.errorbar(
+                    r["evals_per_decision"],
+                    y,
+                    yerr=np.abs(err),
+                    fmt=MARKERS[j % len(MARKERS)],
+                    color=colors[method],
+                    ms=6,
+                    capsize=2,
+                    mec="black",
+                    mew=0.5,
+                    label=method,
+                )
             ax.set_xscale("log")
             evals = rows["evals_per_decision"].to_numpy(float)
             if evals.size and np.all(evals > 0):  # at least a decade, labelled at powers of 10
@@ -246,7 +314,12 @@ def cost_vs_return(
             ax.set_xlabel("model evaluations per decision")
             ax.set_ylabel("mean average reward")
         handles, labels = axes[0][0].get_legend_handles_labels()
-        fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 8),
-                   bbox_to_anchor=(0.5, -0.06))
+        fig.legend(
+            handles,
+            labels,
+            loc="lower center",
+            ncol=min(len(labels), 8),
+            bbox_to_anchor=(0.5, -0.06),
+        )
         fig.tight_layout()
     return fig

@@ -51,7 +51,7 @@ systems:
     viteration: {epsilon: 1.0e-5, max_iterations: 20000}
 methods:
   discrete: {}
-  fine_grid: {points: 11}
+  fine_grid: {points: 31}
   chebyshev: {degree: 8, grid: 0, starts: 4, newton_steps: 25}
   chebyshev_separable: {degree: 8, sweeps: 2, safeguard: true, newton_steps: 25}
   gradient: {steps: 10, radius: 0.25, expand: 1.5}
@@ -65,6 +65,6 @@ gym_eval:
     MountainCarContinuous-v0: {system: gym_mountain_car, episodes: 200}
   methods:                          # 1-D actions: own parameters (null: the methods block's)
     discrete: {}
-    fine_grid: {points: 41}
+    fine_grid: {points: 31}
     chebyshev: {degree: 8, starts: 1, newton_steps: 10}
     gradient: {steps: 10, radius: 0.25, expand: 1.5}

@@ -41,21 +41,19 @@ def _explain(error) -> str:
     return f"config key {key}: {error.message}"
 
 
-def _write_effective_config() -> Path:
-    """The validated, defaulted config the `pdtorch` commands read: results/<run>/config.yaml.
+def write_effective_config(path: Path) -> None:
+    """Write the validated, defaulted config that the `pdtorch` commands read.
 
     Rewritten only when its content changes, and not an input of any job (its mtime would
     re-run everything): what a change re-runs is decided by each job's params, the part of
     the config that job depends on.
     """
-    path = RESULTS / "config.yaml"
     text = yaml.safe_dump(config, sort_keys=False, default_flow_style=None)
     if not path.exists() or path.read_text() != text:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".yaml.tmp")
         tmp.write_text(text)
         tmp.replace(path)
-    return path
 
 
 def as_key(obj) -> str:

@@ -1,0 +1,172 @@
+"""End-to-end tests of the Snakemake workflow on quick.yaml (through Snakemake's command line)."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+from conftest import QUICK, ROOT, snakemake, snakemake_env
+
+pytestmark = pytest.mark.slow
+
+TIMING = ["ms_per_decision"]
+
+
+def eval_systems(config: dict) -> list[str]:
+    return [s for s, c in config["systems"].items() if c.get("evaluation")]
+
+
+def job_counts(dry_run_output: str) -> dict[str, int]:
+    """The 'Job stats' table of a dry run: rule -> number of jobs."""
+    counts, in_table = {}, False
+    for line in dry_run_output.splitlines():
+        if line.startswith("job ") and "count" in line:
+            in_table = True
+            continue
+        if in_table:
+            parts = line.split()
+            if not parts or parts[0].startswith("-"):
+                continue
+            if parts[0] == "total":
+                break
+            counts[parts[0]] = int(parts[1])
+    return counts
+
+
+def test_outputs_exist_with_a_row_per_system_method_state(quick_run):
+    cfg = quick_run.config
+    res = quick_run.results
+    assert quick_run.report.exists()
+    episodes = pd.read_csv(res / "episodes.csv")
+    expected = {
+        (s, m, i)
+        for s in eval_systems(cfg)
+        for m in cfg["methods"]
+        for i in range(cfg["systems"][s]["evaluation"]["initial_states"])
+    }
+    got = list(zip(episodes["system"], episodes["method"], episodes["initial_state"], strict=True))
+    assert len(got) == len(set(got)), "duplicate episodes"
+    assert set(got) == expected
+    summary = pd.read_csv(res / "summary.csv")
+    assert set(zip(summary["system"], summary["method"], strict=True)) == {
+        (s, m) for s in eval_systems(cfg) for m in cfg["methods"]
+    }
+    for system in cfg["systems"]:
+        assert (res / system / "vfunction.pt").exists()
+        assert (res / "logs" / "viterate" / f"{system}.log").exists()
+        assert (res / "benchmarks" / "viterate" / f"{system}.tsv").exists()
+    for system in eval_systems(cfg):
+        for method in cfg["methods"]:
+            table = pd.read_csv(res / system / "eval" / f"{method}.csv")
+            assert len(table) == cfg["systems"][system]["evaluation"]["initial_states"]
+            with np.load(res / system / "eval" / f"{method}.npz") as npz:
+                assert 0 in npz["initial_state"]
+
+
+def test_progress_is_logged(quick_run):
+    """Long stages get --progress: their logs show tqdm bars."""
+    system = next(iter(quick_run.config["systems"]))
+    log = (quick_run.results / "logs" / "viterate" / f"{system}.log").read_text()
+    assert re.search(r"\d+%\|", log) or "it/s" in log or "s/it" in log, log[-2000:]
+
+
+def test_second_run_has_nothing_to_do(quick_run):
+    proc = snakemake(quick_run.workdir, "-n", "--cores", "2")
+    assert "Nothing to be done" in proc.stdout + proc.stderr, proc.stdout[-3000:]
+
+
+def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_path):
+    cfg = yaml.safe_load(QUICK.read_text())
+    method = "fine_grid"
+    params = dict(cfg["methods"][method] or {})
+    params["points"] = int(params.get("points", 21)) + 2
+    cfg["methods"][method] = params
+    edited = tmp_path / "edited.yaml"
+    edited.write_text(yaml.safe_dump(cfg))
+    proc = snakemake(quick_run.workdir, "-n", "--cores", "2", configfile=edited)
+    out = proc.stdout + proc.stderr
+    counts = job_counts(out)
+    expected = {"evaluate": len(eval_systems(cfg)), "stats": 1, "report": 1, "all": 1}
+    gym = cfg.get("gym_eval") or {}
+    if method in (gym.get("methods") or []):
+        expected["gym_eval"] = 1  # the Gymnasium stage runs the same method's parameters
+    assert counts == expected, out[-4000:]
+    evaluated = set(re.findall(r"wildcards: system=\w+, method=(\w+)", out))
+    assert evaluated == {method}
+    assert "rule sample:" not in out and "rule viterate:" not in out
+
+
+def test_snakemake_report(quick_run):
+    out = quick_run.workdir / "snakemake_report.zip"
+    snakemake(quick_run.workdir, "--report", str(out), "--cores", "1")
+    assert out.exists() and out.stat().st_size > 10_000
+
+
+def test_lint_is_clean(quick_run):
+    proc = snakemake(quick_run.workdir, "--lint", "--cores", "1", check=False)
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 0 and "Lints for" not in text, text[-3000:]
+
+
+def _read_tables(results: Path) -> dict[str, pd.DataFrame]:
+    return {
+        "episodes": pd.read_csv(results / "episodes.csv").drop(columns=TIMING),
+        "summary": pd.read_csv(results / "summary.csv").drop(columns=TIMING),
+        "tests": pd.read_csv(results / "tests.csv"),
+    }
+
+
+def test_killed_during_viterate_then_rerun_gives_the_same_tables(quick_run, tmp_path):
+    workdir = tmp_path / "killed"
+    workdir.mkdir()
+    run = quick_run.config["run"]
+    logs = workdir / "results" / run / "logs" / "viterate"
+    cmd = [
+        sys.executable,
+        "-m",
+        "snakemake",
+        "--snakefile",
+        str(ROOT / "Snakefile"),
+        "--directory",
+        str(workdir),
+        "--configfile",
+        str(QUICK),
+        "--cores",
+        "2",
+    ]
+    proc = subprocess.Popen(
+        cmd,
+        env=snakemake_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # its own process group: the kill reaches every job
+    )
+    deadline = time.monotonic() + 600
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if logs.is_dir() and any(p.stat().st_size > 0 for p in logs.glob("*.log")):
+                break  # a V-iteration job is running
+            time.sleep(0.05)
+        assert proc.poll() is None, "the workflow finished before V-iteration could be killed"
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=60)
+    vfunctions = [
+        workdir / "results" / run / s / "vfunction.pt" for s in quick_run.config["systems"]
+    ]
+    assert not all(p.exists() for p in vfunctions), "kill came after V-iteration"
+    assert not (workdir / "results" / run / "summary.csv").exists()
+    snakemake(workdir, "--unlock", "--cores", "1")
+    snakemake(workdir, "--cores", "2", "--rerun-incomplete")
+    killed, clean = _read_tables(workdir / "results" / run), _read_tables(quick_run.results)
+    for name in clean:
+        pd.testing.assert_frame_equal(killed[name], clean[name], check_exact=False, rtol=1e-10)
