@@ -65,6 +65,6 @@ gym_eval:
     MountainCarContinuous-v0: {system: gym_mountain_car, episodes: 200}
   methods:                          # 1-D actions: own parameters (null: the methods block's)
     discrete: {}
-    fine_grid: {points: 31}
+    fine_grid: {points: 41}
     chebyshev: {degree: 8, starts: 1, newton_steps: 10}
     gradient: {steps: 10, radius: 0.25, expand: 1.5}
