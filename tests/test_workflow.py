@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 import re
 import signal
@@ -85,7 +86,8 @@ def test_second_run_has_nothing_to_do(quick_run):
 
 
 def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_path):
-    cfg = yaml.safe_load(QUICK.read_text())
+    original = yaml.safe_load(QUICK.read_text())
+    cfg = copy.deepcopy(original)
     method = "fine_grid"
     params = dict(cfg["methods"][method] or {})
     params["points"] = int(params.get("points", 21)) + 2
@@ -96,9 +98,11 @@ def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_p
     out = proc.stdout + proc.stderr
     counts = job_counts(out)
     expected = {"evaluate": len(eval_systems(cfg)), "stats": 1, "report": 1, "all": 1}
-    gym = cfg.get("gym_eval") or {}
-    if method in (gym.get("methods") or []):
-        expected["gym_eval"] = 1  # the Gymnasium stage runs the same method's parameters
+    if cfg.get("gym_eval"):  # the Gymnasium stage re-runs iff the method's gym settings changed
+        from pdtorch.gym import gym_eval_settings
+
+        if gym_eval_settings(cfg) != gym_eval_settings(original):
+            expected["gym_eval"] = 1
     assert counts == expected, out[-4000:]
     evaluated = set(re.findall(r"wildcards: system=\w+, method=(\w+)", out))
     assert evaluated == {method}
@@ -169,4 +173,6 @@ def test_killed_during_viterate_then_rerun_gives_the_same_tables(quick_run, tmp_
     snakemake(workdir, "--cores", "2", "--rerun-incomplete")
     killed, clean = _read_tables(workdir / "results" / run), _read_tables(quick_run.results)
     for name in clean:
-        pd.testing.assert_frame_equal(killed[name], clean[name], check_exact=False, rtol=1e-10)
+        # Not bitwise: two uninterrupted runs already differ by ~1e-9 relative (multi-threaded
+        # V-iteration sums in another order); resuming from a corrupt artifact would differ more.
+        pd.testing.assert_frame_equal(killed[name], clean[name], check_exact=False, rtol=1e-6)
