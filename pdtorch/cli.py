@@ -33,12 +33,19 @@ def cmd_sample(args: argparse.Namespace) -> None:
     actions = cfg.build_actions(config, args.system, system)
     log.info(
         "sampling %s: %d cores x %d actions (grid %s)",
-        system.name, partition.num_cores, actions.shape[0], "x".join(map(str, partition.shape)),
+        system.name,
+        partition.num_cores,
+        actions.shape[0],
+        "x".join(map(str, partition.shape)),
     )
     start = time.perf_counter()
     transitions = sample_transitions(system, partition, actions, progress=args.progress)
-    log.info("sampled %d transitions in %.2f s (%.0f MB)", transitions.reward.numel(),
-             time.perf_counter() - start, transitions.nbytes() / 1e6)
+    log.info(
+        "sampled %d transitions in %.2f s (%.0f MB)",
+        transitions.reward.numel(),
+        time.perf_counter() - start,
+        transitions.nbytes() / 1e6,
+    )
     transitions.save(args.out, system=system, config_hash=cfg.sampling_hash(config, args.system))
 
 
@@ -64,7 +71,11 @@ def cmd_viterate(args: argparse.Namespace) -> None:
     )
     log.info(
         "V-iteration %s: %d sweeps, final residual %.3g, converged=%s, %.2f s",
-        system.name, result.iterations, result.residuals[-1], result.converged, result.wall_time,
+        system.name,
+        result.iterations,
+        result.residuals[-1],
+        result.converged,
+        result.wall_time,
     )
     if not result.converged:
         log.warning("V-iteration stopped at max_iterations before reaching epsilon=%g", epsilon)

@@ -68,7 +68,9 @@ def build_system(config: dict[str, Any], name: str) -> System:
         raise ConfigError(f"systems.{name}.params: {exc}") from exc
 
 
-def build_partition(config: dict[str, Any], name: str, system: System | None = None) -> FuzzyPartition:
+def build_partition(
+    config: dict[str, Any], name: str, system: System | None = None
+) -> FuzzyPartition:
     """The fuzzy partition of ``systems.<name>.grid``, centred on the system's goal."""
     system = system or build_system(config, name)
     grid = system_config(config, name).get("grid")
@@ -109,7 +111,7 @@ def build_partition(config: dict[str, Any], name: str, system: System | None = N
 
 
 def build_actions(config: dict[str, Any], name: str, system: System | None = None) -> torch.Tensor:
-    """The discrete action set U ``(M, m)`` of ``systems.<name>.actions`` (default: the system's)."""
+    """The discrete action set U ``(M, m)`` of ``systems.<name>.actions`` (default: system's)."""
     system = system or build_system(config, name)
     values = system_config(config, name).get("actions") or system.discrete_actions()
     if len(values) != system.action_dim:
@@ -147,7 +149,10 @@ def sampling_key(config: dict[str, Any], name: str) -> dict[str, Any]:
 
 def viteration_key(config: dict[str, Any], name: str) -> dict[str, Any]:
     """What the V-function artifact of ``name`` depends on."""
-    return {**sampling_key(config, name), "viteration": system_config(config, name).get("viteration", {})}
+    return {
+        **sampling_key(config, name),
+        "viteration": system_config(config, name).get("viteration", {}),
+    }
 
 
 def sampling_hash(config: dict[str, Any], name: str) -> str:
@@ -166,7 +171,9 @@ def check(config: dict[str, Any]) -> None:
         raise ConfigError("systems: at least one system is needed")
     for name in config["systems"]:
         if name not in systems.REGISTRY:
-            raise ConfigError(f"systems.{name}: unknown system; valid systems: {', '.join(systems.names())}")
+            raise ConfigError(
+                f"systems.{name}: unknown system; valid systems: {', '.join(systems.names())}"
+            )
         system = build_system(config, name)
         build_partition(config, name, system)
         build_actions(config, name, system)

@@ -169,7 +169,9 @@ class FuzzyPartition:
         # 2 + 4 + ... + 2^n rows instead of n * 2^n, each a contiguous run over the states.
         for d in range(self.ndim):  # loop over dimensions only, never over states
             lo, hi, t = self._dim_cell(x[:, d], d)
-            idx = (idx.unsqueeze(1) * self.shape[d] + torch.stack([lo, hi]).unsqueeze(0)).view(-1, b)
+            idx = (idx.unsqueeze(1) * self.shape[d] + torch.stack([lo, hi]).unsqueeze(0)).view(
+                -1, b
+            )
             w = (w.unsqueeze(1) * torch.stack([1.0 - t, t]).unsqueeze(0)).view(-1, b)
         return idx, w
 

@@ -173,6 +173,5 @@ def test_killed_during_viterate_then_rerun_gives_the_same_tables(quick_run, tmp_
     snakemake(workdir, "--cores", "2", "--rerun-incomplete")
     killed, clean = _read_tables(workdir / "results" / run), _read_tables(quick_run.results)
     for name in clean:
-        # Not bitwise: two uninterrupted runs already differ by ~1e-9 relative (multi-threaded
-        # V-iteration sums in another order); resuming from a corrupt artifact would differ more.
-        pd.testing.assert_frame_equal(killed[name], clean[name], check_exact=False, rtol=1e-6)
+        # Exact: sampling, V-iteration and evaluation are deterministic (timing columns aside).
+        pd.testing.assert_frame_equal(killed[name], clean[name], check_exact=True)

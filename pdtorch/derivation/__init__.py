@@ -36,7 +36,7 @@ def names() -> list[str]:
 
 
 def make(name: str, **params) -> Method:
-    """Build the derivation method ``name`` with ``params``, e.g. ``make("fine_grid", points=41)``."""
+    """Build the derivation method ``name``, e.g. ``make("fine_grid", points=41)``."""
     if name not in REGISTRY:
         raise ValueError(f"unknown derivation method {name!r}; valid methods: {', '.join(names())}")
     cls = REGISTRY[name]

@@ -69,16 +69,20 @@ class Method:
 
 
 def box_grid(low: torch.Tensor, high: torch.Tensor, points: int | list[int]) -> torch.Tensor:
-    """Tensor grid of equidistant points over the box [low, high], ``(K^m, m)``, last dim fastest."""
+    """Equidistant tensor grid over the box [low, high], ``(K^m, m)``, last dim fastest."""
     m = low.numel()
     counts = [points] * m if isinstance(points, int) else list(points)
-    axes = [torch.linspace(float(low[d]), float(high[d]), counts[d], dtype=low.dtype) for d in range(m)]
+    axes = [
+        torch.linspace(float(low[d]), float(high[d]), counts[d], dtype=low.dtype) for d in range(m)
+    ]
     mesh = torch.meshgrid(*axes, indexing="ij")
     return torch.stack([g.reshape(-1) for g in mesh], dim=1)
 
 
-def best_of(objective: Objective, x: torch.Tensor, candidates: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The best of shared ``(K, m)`` or per-state ``(B, K, m)`` candidates: (actions (B, m), G (B,))."""
+def best_of(
+    objective: Objective, x: torch.Tensor, candidates: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Best of shared ``(K, m)`` or per-state ``(B, K, m)`` candidates: (actions (B, m), G (B,))."""
     b = x.shape[0]
     if candidates.ndim == 2:
         candidates = candidates.unsqueeze(0).expand(b, *candidates.shape)

@@ -9,7 +9,10 @@ from .base import Derivation, Method, best_of, box_grid
 
 @dataclasses.dataclass(frozen=True)
 class FineGrid(Method):
-    """Greedy over ``points`` equidistant values per action dimension (bounds included); K^m evaluations."""
+    """Greedy over ``points`` equidistant values per action dimension (bounds included).
+
+    K^m evaluations per decision.
+    """
 
     name = "fine_grid"
     points: int = 21

@@ -63,7 +63,9 @@ class DoublePendulum(System):
         return as_tensor([-math.pi, -s, -math.pi, -s]), as_tensor([math.pi, s, math.pi, s])
 
     def action_bounds(self):
-        return as_tensor([-self.max_tau1, -self.max_tau2]), as_tensor([self.max_tau1, self.max_tau2])
+        return as_tensor([-self.max_tau1, -self.max_tau2]), as_tensor(
+            [self.max_tau1, self.max_tau2]
+        )
 
     def discrete_actions(self):
         return [[-self.max_tau1, 0.0, self.max_tau1], [-self.max_tau2, 0.0, self.max_tau2]]
