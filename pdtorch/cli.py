@@ -7,6 +7,7 @@ artifacts atomically; the Snakemake rules call these.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import logging
 import sys
@@ -111,7 +112,8 @@ def cmd_viterate(args: argparse.Namespace) -> None:
         )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``command``, only that subcommand's module is imported (fast start)."""
     parser = argparse.ArgumentParser(prog="pdtorch", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -134,34 +136,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="V-function artifact (.pt) to write")
     p.add_argument("--summary", help="optional JSON summary (iterations, residual, time)")
 
-    for register in _extra_commands():
+    for register in _extra_commands(command):
         register(sub, stage)
     return parser
 
 
-def _extra_commands():
-    """Subcommands that live with their stage's module (evaluate, stats, report, ...)."""
-    registrars = []
-    for module, attr in [
-        ("pdtorch.evaluation", "register_cli"),
-        ("pdtorch.stats", "register_cli"),
-        ("pdtorch.report", "register_cli"),
-        ("pdtorch.gym", "register_cli"),
-        ("pdtorch.bench", "register_cli"),
-    ]:
-        try:
-            mod = __import__(module, fromlist=[attr])
-        except ModuleNotFoundError as exc:
-            if exc.name != module:
-                raise
-            continue
-        if hasattr(mod, attr):
-            registrars.append(getattr(mod, attr))
-    return registrars
+# Subcommands that live with their stage's module. A job imports only its own module, so
+# that an `evaluate` job does not pay for scipy, matplotlib or gymnasium at start-up.
+COMMAND_MODULES = {
+    "evaluate": "pdtorch.evaluation",
+    "stats": "pdtorch.stats",
+    "report": "pdtorch.report",
+    "gym-eval": "pdtorch.gym",
+    "bench": "pdtorch.bench",
+}
+
+
+def _extra_commands(command: str | None = None):
+    if command in ("sample", "viterate"):
+        return []
+    modules = [COMMAND_MODULES[command]] if command in COMMAND_MODULES else COMMAND_MODULES.values()
+    return [importlib.import_module(module).register_cli for module in dict.fromkeys(modules)]
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    command = next((a for a in argv if not a.startswith("-")), None)
+    args = build_parser(command).parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
