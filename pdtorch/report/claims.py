@@ -28,7 +28,7 @@ from ..stats import holm, wilcoxon_paired
 
 ALPHA = 0.05
 PAPER_METHODS = ("fine_grid", "chebyshev")
-FEWER_FACTOR = 2.0  # "far fewer evaluations": at most half of fine_grid's
+FEWER_FACTOR = 10.0  # "far fewer evaluations": at most a tenth of fine_grid's
 
 
 @dataclasses.dataclass
@@ -216,9 +216,9 @@ def check_claims(
     c4 = Claim(
         4,
         "Chebyshev reaches the average reward of the fine grid with far fewer model evaluations.",
-        f"on a system: chebyshev's mean average reward is at least fine_grid's or not "
-        f"significantly lower (Holm-corrected p ≥ {ALPHA}), and it uses at most 1/{FEWER_FACTOR:g} "
-        f"of fine_grid's evaluations per decision",
+        f"on a system: chebyshev's mean average reward lies at or above the lower end of "
+        f"fine_grid's 95 % bootstrap CI of the mean, with at most 1/{FEWER_FACTOR:g} of "
+        f"fine_grid's evaluations per decision",
         columns=[
             ("chebyshev avg reward", "value"),
             ("fine_grid avg reward", "baseline_value"),
@@ -233,7 +233,7 @@ def check_claims(
         ch, fg = _lookup(summary, system, "chebyshev"), _lookup(summary, system, "fine_grid")
         test = _test_row(tests, system, "chebyshev", "fine_grid")
         ph = float(test["p_holm"]) if test is not None else float("nan")
-        reaches = bool(ch["mean_avg_reward"] >= fg["mean_avg_reward"] or ph >= ALPHA)
+        reaches = bool(ch["mean_avg_reward"] >= fg["mean_ci_low"])
         fewer = bool(ch["evals_per_decision"] * FEWER_FACTOR <= fg["evals_per_decision"])
         holds = reaches and fewer
         holds_all.append(holds)
