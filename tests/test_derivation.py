@@ -21,7 +21,7 @@ CASES = {
     "discrete": ({}, lambda m, nu: nu),
     "fine_grid": ({"points": 5}, lambda m, nu: 5**m),
     "chebyshev": ({"degree": 3}, lambda m, nu: 4**m + 1),
-    "chebyshev_separable": ({"degree": 4, "sweeps": 2}, lambda m, nu: 2 * m * 5 + 1),
+    "chebyshev_separable": ({"degree": 4, "sweeps": 2}, lambda m, nu: nu + 2 * m * 5 + 1),
     "gradient": ({"steps": 4}, lambda m, nu: nu + 2 * 4),
     "monte_carlo": ({"samples": 17, "seed": 3}, lambda m, nu: 17),
     "binary_search": ({"levels": 6}, lambda m, nu: 2 * 6 * m),
@@ -106,6 +106,24 @@ def test_in_bounds_shape_and_honest_count(name, pendulum_vfunction):
         assert ((res.actions >= low) & (res.actions <= high)).all(), label
         assert torch.isfinite(res.actions).all()
         assert not res.actions.requires_grad
+
+
+def test_separable_from_the_box_centre_counts_no_discrete_search(pendulum_vfunction):
+    for label, objective, x in objectives(pendulum_vfunction):
+        counting = Counting(objective)
+        res = make("chebyshev_separable", degree=4, sweeps=2, start="center").derive(counting, x)
+        m = objective.action_dim
+        assert res.evaluations == 2 * m * 5 + 1, label
+        assert counting.total == res.evaluations * x.shape[0], label
+
+
+def test_separable_from_discrete_is_never_worse_than_discrete(pendulum_vfunction):
+    for label, objective, x in objectives(pendulum_vfunction):
+        u_sep = make("chebyshev_separable", degree=4, sweeps=1).derive(objective, x).actions
+        u_dis = make("discrete").derive(objective, x).actions
+        g_sep = objective(x, u_sep.unsqueeze(1)).squeeze(1)
+        g_dis = objective(x, u_dis.unsqueeze(1)).squeeze(1)
+        assert (g_sep >= g_dis - 1e-12).all(), label
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
@@ -219,7 +237,7 @@ def test_chebyshev_never_worse_than_its_best_node_on_the_pendulum(pendulum_vfunc
 
 
 def test_registry_errors_name_the_valid_choices():
-    with pytest.raises(ValueError, match="valid methods: .*chebyshev.*monte_carlo"):
+    with pytest.raises(ValueError, match="valid derivation methods: .*chebyshev.*monte_carlo"):
         make("chebychev")
     with pytest.raises(ValueError, match="valid parameters: population, iterations, elites, seed"):
         make("cem", popsize=3)

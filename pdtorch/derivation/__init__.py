@@ -6,8 +6,7 @@ module with a :class:`Method` subclass plus one line in ``REGISTRY``.
 
 from __future__ import annotations
 
-import dataclasses
-
+from ..registry import build
 from .base import Derivation, Method, Objective
 from .binary_search import BinarySearch
 from .cem import CEM
@@ -37,17 +36,7 @@ def names() -> list[str]:
 
 def make(name: str, **params) -> Method:
     """Build the derivation method ``name``, e.g. ``make("fine_grid", points=41)``."""
-    if name not in REGISTRY:
-        raise ValueError(f"unknown derivation method {name!r}; valid methods: {', '.join(names())}")
-    cls = REGISTRY[name]
-    valid = [f.name for f in dataclasses.fields(cls)]
-    bad = sorted(set(params) - set(valid))
-    if bad:
-        raise ValueError(
-            f"unknown parameter(s) {', '.join(map(repr, bad))} for method {name!r}; "
-            f"valid parameters: {', '.join(valid) or '(none)'}"
-        )
-    return cls(**params)
+    return build(REGISTRY, "derivation method", name, params)
 
 
 __all__ = ["REGISTRY", "Derivation", "Method", "Objective", "make", "names"]

@@ -1,12 +1,13 @@
 """``chebyshev_separable``: ours, coordinate-wise 1-D Chebyshev fits of G, a few sweeps.
 
-Starting from the centre of the action box (no discrete search, so no hidden cost),
+Starting from the discrete argmax over U (``start: discrete``, #U evaluations, so it is
+never worse in G than ``discrete``) or from the centre of the action box (``start: center``),
 each sweep visits the action dimensions in order: G is sampled at the ``d + 1``
 Lobatto points of that dimension with the other coordinates held at the current
 action, the 1-D interpolant is maximised without model calls, and the coordinate
 moves to its maximiser. With ``safeguard`` (default) G is evaluated once at the final
 action, which is kept only if it beats the best of all sampled points. Evaluations per
-decision: ``sweeps * m * (d + 1)``, plus 1 with the safeguard.
+decision: ``sweeps * m * (d + 1)``, plus #U from the discrete start, plus 1 with the safeguard.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import dataclasses
 import torch
 
 from . import chebyshev_poly as cp
-from .base import Derivation, Method
+from .base import Derivation, Method, best_of
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,8 +29,11 @@ class ChebyshevSeparable(Method):
     sweeps: int = 2
     safeguard: bool = True
     newton_steps: int = 25
+    start: str = "discrete"
 
     def __post_init__(self):
+        if self.start not in ("discrete", "center"):
+            raise ValueError(f"start must be 'discrete' or 'center', got {self.start!r}")
         if isinstance(self.degree, bool) or not isinstance(self.degree, int) or self.degree < 1:
             raise ValueError(f"degree must be an int >= 1, got {self.degree!r}")
         if self.sweeps < 1:
@@ -44,8 +48,14 @@ class ChebyshevSeparable(Method):
         b, m = x.shape[0], objective.action_dim
         low, high = objective.low.to(dtype), objective.high.to(dtype)
         nodes = cp.lobatto_nodes(self.degree, dtype)  # (d + 1,)
-        u = (0.5 * (low + high)).expand(b, m).clone()
-        best_g = torch.full((b,), -torch.inf, dtype=dtype)
+        evaluations = self.sweeps * m * nodes.numel()
+        if self.start == "discrete":
+            # measured: from the box centre, two sweeps left the double pendulum off upright
+            u, best_g = best_of(objective, x, objective.vfunction.actions.to(dtype))
+            evaluations += objective.vfunction.actions.shape[0]
+        else:
+            u = (0.5 * (low + high)).expand(b, m).clone()
+            best_g = torch.full((b,), -torch.inf, dtype=dtype)
         best_u = u.clone()
         rows = torch.arange(b)
         for _ in range(self.sweeps):  # loop over sweeps
@@ -64,7 +74,6 @@ class ChebyshevSeparable(Method):
                 )
                 u = u.clone()
                 u[:, i] = cp.from_unit(ubar[:, 0], low[i], high[i])
-        evaluations = self.sweeps * m * nodes.numel()
         if self.safeguard:
             g_final = objective(x, u.unsqueeze(1)).squeeze(1)
             u = torch.where((g_final > best_g)[:, None], u, best_u)

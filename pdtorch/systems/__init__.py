@@ -6,8 +6,7 @@ A new system is one module with a :class:`System` subclass plus one line in ``RE
 
 from __future__ import annotations
 
-import dataclasses
-
+from ..registry import build
 from .base import DTYPE, System, wrap_angle
 from .double_pendulum import DoublePendulum
 from .gym_mountain_car import GymMountainCar
@@ -31,17 +30,7 @@ def names() -> list[str]:
 
 def make(name: str, **overrides) -> System:
     """Build the system ``name`` with some constants overridden, e.g. ``make("pendulum", b=0)``."""
-    if name not in REGISTRY:
-        raise ValueError(f"unknown system {name!r}; valid systems: {', '.join(names())}")
-    cls = REGISTRY[name]
-    valid = [f.name for f in dataclasses.fields(cls)]
-    bad = sorted(set(overrides) - set(valid))
-    if bad:
-        raise ValueError(
-            f"unknown parameter(s) {', '.join(map(repr, bad))} for system {name!r}; "
-            f"valid parameters: {', '.join(valid)}"
-        )
-    return cls(**overrides)
+    return build(REGISTRY, "system", name, overrides)
 
 
 __all__ = ["DTYPE", "REGISTRY", "System", "make", "names", "wrap_angle"]

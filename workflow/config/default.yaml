@@ -53,7 +53,7 @@ methods:
   discrete: {}
   fine_grid: {points: 31}
   chebyshev: {degree: 8, grid: 0, starts: 4, newton_steps: 25}
-  chebyshev_separable: {degree: 8, sweeps: 2, safeguard: true, newton_steps: 25}
+  chebyshev_separable: {degree: 8, sweeps: 2, safeguard: true, newton_steps: 25, start: discrete}
   gradient: {steps: 10, radius: 0.25, expand: 1.5}
   monte_carlo: {samples: 100, seed: 0}
   binary_search: {levels: 10}
