@@ -190,3 +190,15 @@ def test_chebyshev_parameters_are_validated():
     obj = FakeObjective(quadratic([0.0], [-1.0], [1.0]), [-1.0], [1.0])
     with pytest.raises(ValueError, match="2 entries but the action space has 1"):
         Chebyshev(degree=[3, 4]).derive(obj, torch.zeros(1, 1, dtype=DT))
+
+
+def test_autograd_refinement_gives_the_same_actions():
+    """Newton refinement with torch.autograd derivatives equals the analytic-derivative one."""
+    from pdtorch.derivation import make
+    from pdtorch.derivation.landscapes import Landscape
+
+    land = Landscape(2)
+    x = land.states(16, "interior", 3)
+    a = make("chebyshev", degree=6).derive(land, x).actions
+    b = make("chebyshev", degree=6, autograd=True).derive(land, x).actions
+    torch.testing.assert_close(a, b, rtol=0, atol=1e-8)

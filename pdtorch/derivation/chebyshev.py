@@ -54,8 +54,9 @@ class Chebyshev(Method):
     Parameters: ``degree`` (int or one per action dimension), ``grid`` (points per
     dimension of the dense polynomial evaluation that picks starts; 0 = 201/51/21 for
     m = 1/2/3), ``starts`` (local maxima of that grid refined), ``newton_steps``
-    (projected Newton iterations per start). Only the ``prod(d_i + 1)`` node samples and
-    the one safeguard evaluation call the model.
+    (projected Newton iterations per start), ``autograd`` (derivatives of the polynomial by
+    torch.autograd instead of the recurrence: same result, slower). Only the
+    ``prod(d_i + 1)`` node samples and the one safeguard evaluation call the model.
     """
 
     name = "chebyshev"
@@ -63,6 +64,7 @@ class Chebyshev(Method):
     grid: int = 0
     starts: int = 4
     newton_steps: int = 25
+    autograd: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "degree", check_degree(self.degree))
@@ -92,6 +94,7 @@ class Chebyshev(Method):
                 starts=self.starts,
                 steps=self.newton_steps,
                 extra_starts=nodes[best_node[sl]].unsqueeze(1),
+                autograd=self.autograd,
             )
         refined = cp.from_unit(ubar, low, high)
         g_refined = objective(x, refined.unsqueeze(1)).squeeze(1)  # the "+1" evaluation
