@@ -23,9 +23,9 @@ def snakemake_env() -> dict[str, str]:
     return env
 
 
-def snakemake(workdir: Path, *args: str, configfile: Path = QUICK, check: bool = True, **kw):
-    """Run ``snakemake`` on this repository's Snakefile in ``workdir`` (a CompletedProcess)."""
-    cmd = [
+def snakemake_command(workdir: Path, *args: str, configfile: Path = QUICK) -> list[str]:
+    """The command line running this repository's Snakefile in ``workdir``."""
+    return [
         sys.executable,
         "-m",
         "snakemake",
@@ -37,6 +37,11 @@ def snakemake(workdir: Path, *args: str, configfile: Path = QUICK, check: bool =
         str(configfile),
         *args,
     ]
+
+
+def snakemake(workdir: Path, *args: str, configfile: Path = QUICK, check: bool = True, **kw):
+    """Run ``snakemake`` on this repository's Snakefile in ``workdir`` (a CompletedProcess)."""
+    cmd = snakemake_command(workdir, *args, configfile=configfile)
     proc = subprocess.run(cmd, capture_output=True, text=True, env=snakemake_env(), **kw)
     if check and proc.returncode != 0:
         raise AssertionError(

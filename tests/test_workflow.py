@@ -7,7 +7,6 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -15,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import QUICK, ROOT, snakemake, snakemake_env
+from conftest import QUICK, snakemake, snakemake_command, snakemake_env
 
 pytestmark = pytest.mark.slow
 
@@ -134,19 +133,7 @@ def test_killed_during_viterate_then_rerun_gives_the_same_tables(quick_run, tmp_
     workdir.mkdir()
     run = quick_run.config["run"]
     logs = workdir / "results" / run / "logs" / "viterate"
-    cmd = [
-        sys.executable,
-        "-m",
-        "snakemake",
-        "--snakefile",
-        str(ROOT / "Snakefile"),
-        "--directory",
-        str(workdir),
-        "--configfile",
-        str(QUICK),
-        "--cores",
-        "2",
-    ]
+    cmd = snakemake_command(workdir, "--cores", "2")
     proc = subprocess.Popen(
         cmd,
         env=snakemake_env(),
