@@ -201,22 +201,14 @@ def _synthetic(cheb_shift: float, cheb_evals: float = 10.0):
                     "ss_error": ss + 0.01 * rng.random(),
                     "chattering": chat + 0.01 * rng.random(),
                     "evals_per_decision": evals,
+                    "success": True,
+                    "ms_per_decision": 1.0,
                 }
             )
     episodes = pd.DataFrame(rows)
-    summary = (
-        episodes.groupby(["system", "method"], sort=False)
-        .agg(
-            mean_avg_reward=("avg_reward", "mean"),
-            mean_ss_error=("ss_error", "mean"),
-            mean_chattering=("chattering", "mean"),
-            evals_per_decision=("evals_per_decision", "first"),
-        )
-        .reset_index()
-    )
-    from pdtorch.stats import compare
+    from pdtorch.stats import compare, summarize
 
-    return summary, compare(episodes), episodes
+    return summarize(episodes, seed=0, n_resamples=999), compare(episodes), episodes
 
 
 def test_claims_reproduced_when_chebyshev_is_better():
