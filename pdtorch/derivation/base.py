@@ -67,6 +67,16 @@ class Method:
     def params(self) -> dict:
         return dataclasses.asdict(self)
 
+    def _init_generator(self) -> None:
+        """Validate ``self.seed`` and attach the generator of a randomised method.
+
+        Not a field: random state that advances across calls (the dataclass stays frozen).
+        """
+        seed = self.seed  # type: ignore[attr-defined]
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise ValueError(f"seed must be an int, got {seed!r}")
+        object.__setattr__(self, "_generator", torch.Generator().manual_seed(seed))
+
 
 def box_grid(low: torch.Tensor, high: torch.Tensor, points: int | list[int]) -> torch.Tensor:
     """Equidistant tensor grid over the box [low, high], ``(K^m, m)``, last dim fastest."""

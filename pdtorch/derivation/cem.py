@@ -37,9 +37,7 @@ class CEM(Method):
             raise ValueError(
                 f"elites must lie in [1, population={self.population}], got {self.elites}"
             )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ValueError(f"seed must be an int, got {self.seed!r}")
-        object.__setattr__(self, "_generator", torch.Generator().manual_seed(self.seed))
+        self._init_generator()
 
     def derive(self, objective, x):
         dtype = x.dtype

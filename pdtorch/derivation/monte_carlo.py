@@ -26,10 +26,7 @@ class MonteCarlo(Method):
     def __post_init__(self):
         if self.samples < 1:
             raise ValueError(f"samples must be at least 1, got {self.samples}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ValueError(f"seed must be an int, got {self.seed!r}")
-        # not a field: random state that advances across calls (the dataclass stays frozen)
-        object.__setattr__(self, "_generator", torch.Generator().manual_seed(self.seed))
+        self._init_generator()
 
     def derive(self, objective, x):
         dtype = x.dtype
