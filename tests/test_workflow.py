@@ -145,7 +145,10 @@ def test_killed_during_viterate_then_rerun_gives_the_same_tables(quick_run, tmp_
     try:
         while time.monotonic() < deadline and proc.poll() is None:
             if logs.is_dir() and any(p.stat().st_size > 0 for p in logs.glob("*.log")):
-                break  # a V-iteration job is running
+                # a V-iteration job is running; kill it mid-sweep, not in the instant the
+                # job starts (when Snakemake is still recording the previous job's outputs)
+                time.sleep(0.3)
+                break
             time.sleep(0.05)
         assert proc.poll() is None, "the workflow finished before V-iteration could be killed"
         os.killpg(proc.pid, signal.SIGKILL)
