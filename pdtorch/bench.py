@@ -1,4 +1,4 @@
-"""Benchmarks that print ratios measured side by side in one run (DESIGN.md §7).
+"""Benchmarks that print ratios measured side by side in one run, so machine load hits all alike.
 
 ``pdtorch bench viter``: one fuzzy Bellman sweep on identical transition data by
 (a) our kernel (:func:`pdtorch.viteration.bellman_sweep` on :func:`transition_matrix`),

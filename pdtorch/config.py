@@ -35,7 +35,7 @@ import yaml
 from . import systems
 from .fuzzy import FuzzyPartition, make_cores
 from .sampling import action_grid
-from .systems.base import System
+from .systems.base import DTYPE, System
 
 
 class ConfigError(ValueError):
@@ -84,7 +84,7 @@ def build_partition(
     for d, spec in enumerate(grid):
         key = f"systems.{name}.grid[{d}] ({system.state_names[d]})"
         if "cores" in spec:
-            cores.append(torch.tensor(spec["cores"], dtype=torch.float64))
+            cores.append(torch.tensor(spec["cores"], dtype=DTYPE))
             continue
         periodic = system.periodic[d]
         exponent = float(spec.get("exponent", 1.0))

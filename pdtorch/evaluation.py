@@ -41,7 +41,7 @@ from tqdm.auto import tqdm
 
 from .derivation.base import Method, Objective
 from .systems.base import DTYPE, System
-from .vfunction import VFunction
+from .vfunction import ValueFunction, VFunction
 
 log = logging.getLogger("pdtorch.evaluation")
 
@@ -238,7 +238,7 @@ def episode_table(
 
 
 def evaluate(
-    vfunction: VFunction,
+    vfunction: ValueFunction,
     method: Method,
     x0: torch.Tensor,
     horizon: int,

@@ -1,9 +1,15 @@
-"""The V-function artifact: values at the cores of a fuzzy partition, with its provenance."""
+"""V-functions: the interface derivation and evaluation use, and the fuzzy V-function artifact.
+
+:class:`ValueFunction` is what a policy derivation needs from a V-function, whatever
+represents it; :class:`VFunction` (values at the cores of a fuzzy partition, with its
+provenance) is the representation fuzzy V-iteration produces.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import os
+from typing import Protocol, runtime_checkable
 
 import torch
 
@@ -13,9 +19,28 @@ from .io import ArtifactError, load_artifact, save_artifact
 from .systems.base import System
 
 
+@runtime_checkable
+class ValueFunction(Protocol):
+    """A V-function ``V_hat`` of ``system``, as the derivation methods and the evaluation see it.
+
+    - ``__call__(x)``: values ``(...)`` at states ``x`` ``(..., n)``, differentiable with
+      respect to ``x`` (the gradient-based methods backpropagate through it);
+    - ``system``: the model it was computed for (dynamics, rewards, bounds);
+    - ``gamma``: the discount factor it was computed with;
+    - ``actions``: the discrete set U ``(M, m)`` it was computed for.
+    """
+
+    system: System
+    gamma: float
+    actions: torch.Tensor
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor: ...
+
+
 @dataclasses.dataclass
 class VFunction:
-    """``V_hat(x) = sum_k phi_k(x) values[k]`` for ``system`` on ``partition``.
+    """``V_hat(x) = sum_k phi_k(x) values[k]`` for ``system`` on ``partition``: a
+    :class:`ValueFunction`.
 
     ``actions`` is the discrete set U it was computed for; ``residuals`` the
     ``||dV||_inf`` of every V-iteration sweep.

@@ -70,10 +70,11 @@ def bellman_sweep(
     """One synchronous Bellman backup: (new values ``(N,)``, greedy action index ``(N,)``).
 
     ``q = r + gamma P V`` in one fused sparse ``addmv``, then the max over actions.
-    ``out`` ``(N,)`` and ``q_buffer`` ``(N*M,)`` are reused when given (large fresh
-    allocations are slow on this kind of machine: DESIGN.md §7); ``out`` must not alias
-    ``values``. With ``greedy=False`` the argmax is skipped (None): a max that also
-    returns indices costs ~20x more than ``amax`` over 9 actions, measured.
+    ``out`` ``(N,)`` and ``q_buffer`` ``(N*M,)`` are reused when given (a large fresh
+    allocation is slow: the OS maps and zeroes new pages for it; ``pdtorch bench viter``
+    times both calls side by side); ``out`` must not alias ``values``. With
+    ``greedy=False`` the argmax is skipped (None): a max that also returns indices costs
+    ~20x more than ``amax`` over 9 actions, measured.
     """
     n, m = reward.shape
     if q_buffer is None:

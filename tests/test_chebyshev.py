@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import itertools
 import math
-import types
 
 import pytest
 import torch
@@ -12,33 +10,14 @@ import torch
 from pdtorch.derivation import chebyshev_poly as cp
 from pdtorch.derivation import make
 from pdtorch.derivation.chebyshev import Chebyshev
+from pdtorch.testing import BoxObjective, CountingObjective
 
 DT = torch.float64
 
 
-class FakeObjective:
-    """Objective interface around ``f(x (B, n), u (B, K, m)) -> (B, K)``; counts evaluations."""
-
-    def __init__(self, f, low, high):
-        self.f = f
-        self.low = torch.tensor(low, dtype=DT)
-        self.high = torch.tensor(high, dtype=DT)
-        self.gamma = 1.0
-        grid = [[lo, 0.5 * (lo + hi), hi] for lo, hi in zip(low, high, strict=True)]
-        self.vfunction = types.SimpleNamespace(
-            actions=torch.tensor(list(itertools.product(*grid)), dtype=DT)
-        )
-        self.total = 0
-        self.calls = 0
-
-    @property
-    def action_dim(self) -> int:
-        return self.low.numel()
-
-    def __call__(self, x, u):
-        self.total += u.shape[0] * u.shape[1] * (2 if u.requires_grad else 1)
-        self.calls += 1
-        return self.f(x, u)
+def fake_objective(f, low, high) -> CountingObjective:
+    """G = ``f(x (B, n), u (B, K, m)) -> (B, K)`` over the box [low, high], counted."""
+    return CountingObjective(BoxObjective(f, low, high))
 
 
 def test_basis_is_cosine_of_multiple_angles_and_t0_is_one():
@@ -128,7 +107,7 @@ def quadratic(centre, low, high):
 )
 def test_chebyshev_finds_the_maximiser(centre, expected):
     low, high = [-3.0, -1.0][: len(centre)], [3.0, 1.0][: len(centre)]
-    obj = FakeObjective(quadratic(centre, low, high), low, high)
+    obj = fake_objective(quadratic(centre, low, high), low, high)
     x = torch.zeros(2, 1, dtype=DT)
     res = make("chebyshev", degree=4).derive(obj, x)
     assert torch.allclose(res.actions, torch.tensor([expected] * 2, dtype=DT), atol=1e-7)
@@ -136,7 +115,7 @@ def test_chebyshev_finds_the_maximiser(centre, expected):
 
 def test_chebyshev_on_a_non_polynomial_smooth_function_beats_the_nodes():
     """sin-shaped G: the refined maximiser is better than the best node, close to the truth."""
-    obj = FakeObjective(lambda x, u: torch.sin(2.0 * u[..., 0] + x[:, :1]), [-1.0], [1.0])
+    obj = fake_objective(lambda x, u: torch.sin(2.0 * u[..., 0] + x[:, :1]), [-1.0], [1.0])
     x = torch.tensor([[0.1], [0.4], [-0.2]], dtype=DT)
     res = make("chebyshev", degree=8).derive(obj, x)
     truth = (math.pi / 2 - x[:, 0]) / 2.0
@@ -159,7 +138,7 @@ def test_safeguard_returns_the_best_node_when_the_polynomial_misleads():
         on_node = (u[..., 0, None] - nodes).abs().min(-1).values < 1e-12
         return torch.where(on_node, q, torch.full_like(q, -10.0))
 
-    obj = FakeObjective(f, [-1.0], [1.0])
+    obj = fake_objective(f, [-1.0], [1.0])
     x = torch.zeros(1, 1, dtype=DT)
     res = make("chebyshev", degree=d).derive(obj, x)
     best = nodes[torch.argmax(-((nodes - 0.4) ** 2))]
@@ -170,7 +149,7 @@ def test_safeguard_returns_the_best_node_when_the_polynomial_misleads():
 def test_chebyshev_three_action_dimensions_and_evaluation_count():
     low, high = [-3.0, -1.0, -2.0], [3.0, 1.0, 2.0]
     centre = [1.0, 2.0, -0.5]  # second coordinate beyond its bound
-    obj = FakeObjective(quadratic(centre, low, high), low, high)
+    obj = fake_objective(quadratic(centre, low, high), low, high)
     x = torch.zeros(5, 1, dtype=DT)
     res = make("chebyshev", degree=[3, 4, 5]).derive(obj, x)
     assert res.actions.shape == (5, 3)
@@ -187,15 +166,14 @@ def test_chebyshev_parameters_are_validated():
     with pytest.raises(ValueError, match="starts"):
         Chebyshev(starts=0)
     assert Chebyshev(degree=[3, 4]).degree == (3, 4)  # YAML lists become tuples
-    obj = FakeObjective(quadratic([0.0], [-1.0], [1.0]), [-1.0], [1.0])
+    obj = fake_objective(quadratic([0.0], [-1.0], [1.0]), [-1.0], [1.0])
     with pytest.raises(ValueError, match="2 entries but the action space has 1"):
         Chebyshev(degree=[3, 4]).derive(obj, torch.zeros(1, 1, dtype=DT))
 
 
 def test_autograd_refinement_gives_the_same_actions():
     """Newton refinement with torch.autograd derivatives equals the analytic-derivative one."""
-    from pdtorch.derivation import make
-    from pdtorch.derivation.landscapes import Landscape
+    from pdtorch.testing import Landscape
 
     land = Landscape(2)
     x = land.states(16, "interior", 3)

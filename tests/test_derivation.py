@@ -6,12 +6,12 @@ import pytest
 import torch
 
 from pdtorch import derivation, systems
-from pdtorch.derivation import Objective, make
-from pdtorch.derivation.landscapes import Landscape, true_maximum
+from pdtorch.derivation import ActionObjective, Objective, make
 from pdtorch.fuzzy import FuzzyPartition, make_cores
-from pdtorch.sampling import action_grid, sample_transitions
-from pdtorch.vfunction import VFunction
-from pdtorch.viteration import fuzzy_v_iteration
+from pdtorch.sampling import action_grid
+from pdtorch.solve import solve
+from pdtorch.testing import CountingObjective, Landscape, true_maximum
+from pdtorch.vfunction import ValueFunction, VFunction
 
 DT = torch.float64
 
@@ -29,26 +29,6 @@ CASES = {
 }
 
 
-class Counting:
-    """Wraps an objective; counts (state, candidate) evaluations, a differentiable one as 2
-    (value and gradient: one forward and one backward pass)."""
-
-    def __init__(self, objective):
-        self.objective = objective
-        self.low, self.high = objective.low, objective.high
-        self.vfunction = objective.vfunction
-        self.total = 0
-
-    @property
-    def action_dim(self):
-        return self.objective.action_dim
-
-    def __call__(self, x, u):
-        assert u.ndim == 3 and u.shape[0] == x.shape[0]
-        self.total += u.shape[0] * u.shape[1] * (2 if u.requires_grad else 1)
-        return self.objective(x, u)
-
-
 @pytest.fixture(scope="module")
 def pendulum_vfunction() -> VFunction:
     """A tiny pendulum V-function: 12 x 11 cores, 3 actions, a few hundred sweeps (~1 s)."""
@@ -62,20 +42,7 @@ def pendulum_vfunction() -> VFunction:
         system.periodic,
     )
     actions = action_grid(system.discrete_actions())
-    transitions = sample_transitions(system, partition, actions)
-    result = fuzzy_v_iteration(transitions, system.gamma, 1e-3, max_iterations=2000)
-    return VFunction(
-        system,
-        partition,
-        result.values,
-        actions,
-        system.gamma,
-        1e-3,
-        result.iterations,
-        result.residuals,
-        result.converged,
-        result.wall_time,
-    )
+    return solve(system, partition, actions, epsilon=1e-3, max_iterations=2000)
 
 
 def pendulum_states(count: int, seed: int = 0) -> torch.Tensor:
@@ -95,12 +62,12 @@ def objectives(vfunction):
 def test_in_bounds_shape_and_honest_count(name, pendulum_vfunction):
     params, count = CASES[name]
     for label, objective, x in objectives(pendulum_vfunction):
-        counting = Counting(objective)
+        counting = CountingObjective(objective)
         res = make(name, **params).derive(counting, x)
         m = objective.action_dim
         assert res.actions.shape == (x.shape[0], m), label
         assert isinstance(res.evaluations, int)
-        assert res.evaluations == count(m, objective.vfunction.actions.shape[0]), label
+        assert res.evaluations == count(m, objective.actions.shape[0]), label
         assert counting.total == res.evaluations * x.shape[0], (label, counting.total)
         low, high = objective.low.to(DT), objective.high.to(DT)
         assert ((res.actions >= low) & (res.actions <= high)).all(), label
@@ -110,7 +77,7 @@ def test_in_bounds_shape_and_honest_count(name, pendulum_vfunction):
 
 def test_separable_from_the_box_centre_counts_no_discrete_search(pendulum_vfunction):
     for label, objective, x in objectives(pendulum_vfunction):
-        counting = Counting(objective)
+        counting = CountingObjective(objective)
         res = make("chebyshev_separable", degree=4, sweeps=2, start="center").derive(counting, x)
         m = objective.action_dim
         assert res.evaluations == 2 * m * 5 + 1, label
@@ -258,3 +225,63 @@ def test_registry_errors_name_the_valid_choices():
 def test_bad_parameters_are_rejected_with_the_value(name, params, match):
     with pytest.raises(ValueError, match=match):
         make(name, **params)
+
+
+# ------------------------------------------------------------------ interfaces
+def test_the_protocols_are_what_the_pipeline_and_the_fixtures_implement(pendulum_vfunction):
+    assert isinstance(pendulum_vfunction, ValueFunction)
+    objective = Objective(pendulum_vfunction)
+    for obj in (objective, Landscape(2), CountingObjective(objective)):
+        assert isinstance(obj, ActionObjective), obj
+    assert torch.equal(objective.actions, pendulum_vfunction.actions)
+    # a table of values is not a V-function: it has no system, gamma or action set
+    assert not isinstance(pendulum_vfunction.values, ValueFunction)
+    assert not isinstance(lambda x, u: x, ActionObjective)
+
+
+def test_objective_needs_only_the_value_function_protocol(pendulum_vfunction):
+    """G of any ValueFunction, e.g. a closed-form V, equals r + gamma V(f(x, u))."""
+
+    class Quadratic:  # V(x) = -|x|^2, not a fuzzy VFunction
+        system, gamma = pendulum_vfunction.system, 0.5
+        actions = pendulum_vfunction.actions
+
+        def __call__(self, x):
+            return -(x**2).sum(-1)
+
+    v = Quadratic()
+    assert isinstance(v, ValueFunction) and not isinstance(v, VFunction)
+    x, k = pendulum_states(5), v.actions.shape[0]
+    u = v.actions.unsqueeze(0).expand(5, -1, -1)
+    x_next = v.system.step(x.repeat_interleave(k, 0), u.reshape(-1, 1))
+    r = v.system.reward(x.repeat_interleave(k, 0), u.reshape(-1, 1), x_next)
+    expected = (r + 0.5 * v(x_next)).view(5, k)
+    torch.testing.assert_close(Objective(v)(x, u), expected, rtol=0, atol=1e-12)
+    assert make("discrete").derive(Objective(v), x).actions.shape == (5, 1)
+
+
+def test_counting_objective_counts_and_forwards():
+    land = Landscape(2)
+    counting = CountingObjective(land)
+    x = land.states(3, "interior", 0)
+    u = torch.zeros(3, 4, 2, dtype=DT)
+    assert torch.equal(counting(x, u), land(x, u))
+    counting(x, u.clone().requires_grad_(True))
+    assert counting.total == 3 * 4 + 2 * 3 * 4 and counting.calls == 2
+    assert counting.low is land.low and counting.actions is land.actions
+    assert counting.action_dim == 2 and counting.omega == land.omega
+    with pytest.raises(ValueError, match=r"shape \(3, K, m\)"):
+        counting(x, u[0])
+    with pytest.raises(AttributeError):
+        counting.no_such_attribute  # noqa: B018
+
+
+def test_a_method_must_implement_derive():
+    import dataclasses
+
+    @dataclasses.dataclass(frozen=True)
+    class Idle(derivation.Method):
+        name = "idle"
+
+    with pytest.raises(TypeError, match="abstract method '?derive"):
+        Idle()

@@ -24,10 +24,9 @@ from pdtorch.evaluation import (
     initial_states,
     rollout,
 )
-from pdtorch.sampling import sample_transitions
+from pdtorch.solve import solve
 from pdtorch.systems.base import System, as_tensor
 from pdtorch.vfunction import VFunction
-from pdtorch.viteration import fuzzy_v_iteration
 
 TINY = {
     "run": "tiny",
@@ -50,21 +49,7 @@ def vfunction() -> VFunction:
     system = cfg.build_system(TINY, "pendulum")
     partition = cfg.build_partition(TINY, "pendulum", system)
     actions = cfg.build_actions(TINY, "pendulum", system)
-    result = fuzzy_v_iteration(
-        sample_transitions(system, partition, actions), system.gamma, 1e-3, max_iterations=2000
-    )
-    return VFunction(
-        system=system,
-        partition=partition,
-        values=result.values,
-        actions=actions,
-        gamma=system.gamma,
-        epsilon=1e-3,
-        iterations=result.iterations,
-        residuals=result.residuals,
-        converged=result.converged,
-        wall_time=result.wall_time,
-    )
+    return solve(system, partition, actions, epsilon=1e-3, max_iterations=2000)
 
 
 # ------------------------------------------------------------------ initial states
@@ -142,7 +127,6 @@ class Walk(System):
     goal = (1.0,)
     error_dims = (0,)
     success_tolerance = 0.1
-    has_terminal_states = True
 
     def state_bounds(self):
         return as_tensor([-2.0]), as_tensor([2.0])

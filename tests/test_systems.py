@@ -53,7 +53,7 @@ def test_pendulum_conserves_energy_when_undamped():
 
 def test_double_pendulum_conserves_energy_when_undamped():
     # Large max_speed so saturation never clips (speeds reach ~25 rad/s).
-    # Default 5 substeps (DESIGN §2): drift ~3.6e-5 of (g1 + g2); 20 substeps: ~6e-8.
+    # Default 5 substeps: drift ~3.6e-5 of (g1 + g2); 20 substeps: ~6e-8.
     dp = systems.make("double_pendulum", b1=0.0, b2=0.0, max_speed=1e3)
     assert _max_energy_drift(dp, DOUBLE_STARTS) < 1e-4
     fine = systems.make("double_pendulum", b1=0.0, b2=0.0, max_speed=1e3, substeps=20)
@@ -191,8 +191,9 @@ def test_wrap_angle_range_including_float_edge_cases():
 
 
 # -------------------------------------------------------------- mountain car
-# Hand-computed from DESIGN §2: v <- clip(v + 0.001 a - 0.0025 cos(3 p), +-0.07),
-# p <- p + v, clip p to [-1.2, 0.6] and zero v where a bound is hit moving outward.
+# Hand-computed from the dynamics in MountainCar3D's docstring:
+# v <- clip(v + 0.001 a - 0.0025 cos(3 p), +-0.07), p <- p + v, clip p to [-1.2, 0.6]
+# and zero v where a bound is hit moving outward.
 # The cosines are written out: cos(-1.5) = 0.0707372016677029, cos(0.9) = 0.6216099682706644,
 # cos(-3) = -0.9899924966004454, cos(-3.54) = -0.9216800341052034,
 # cos(1.74) = -0.16839744794907702, cos(1.8) = -0.2272020946930871,
@@ -275,3 +276,70 @@ def test_unknown_override_lists_valid_parameters():
     msg = str(err.value)
     for field in ("J", "m", "b", "K", "R", "max_voltage", "substeps"):
         assert f" {field}" in msg or f"{field}," in msg
+
+
+# -------------------------------------------------------------- each fact stored once
+@pytest.mark.parametrize("name", ["mountain_car_3d", "gym_mountain_car"])
+def test_goal_position_moves_reward_grid_centre_and_success_test_together(name):
+    from pdtorch import config as cfg
+
+    default, moved = systems.make(name), systems.make(name, goal_position=0.2)
+    assert moved.goal[0] == 0.2 and default.goal[0] == default.goal_position != 0.2
+    grid = [{"count": 9, "exponent": 2.0}] * default.state_dim
+    for system, goal in ((default, default.goal_position), (moved, 0.2)):
+        config = {"systems": {name: {"params": system.params(), "grid": grid}}}
+        cores = cfg.build_partition(config, name).cores[0]
+        assert bool((cores == goal).any()), (goal, cores)  # the grid is centred on the goal
+        at_goal = torch.tensor([system.goal], dtype=F64)
+        assert float(system.state_error(at_goal)) == 0.0  # the success test measures to it
+    at_new_goal = torch.tensor([moved.goal], dtype=F64)
+    assert float(default.state_error(at_new_goal)) > 0.0
+    if name == "mountain_car_3d":  # reward: 0 on the goal, negative elsewhere
+        u = torch.zeros(1, 2, dtype=F64)
+        assert float(moved.reward(at_new_goal, u)) == 0.0
+        assert float(default.reward(at_new_goal, u)) < 0.0
+    else:  # reward: the bonus of the step that reaches the goal line
+        x = torch.tensor([[0.19, 0.02]], dtype=F64)
+        u = torch.zeros(1, 1, dtype=F64)
+        assert bool(moved.terminal(moved.step(x, u)))
+        assert not bool(default.terminal(default.step(x, u)))
+        assert float(moved.reward(x, u)) == moved.goal_reward
+        assert float(default.reward(x, u)) == 0.0
+
+
+def test_terminal_states_exactly_where_terminal_is_overridden():
+    for name in systems.names():
+        system = systems.make(name)
+        overrides = type(system).terminal is not systems.System.terminal
+        assert system.has_terminal_states == overrides, name
+    assert systems.make("gym_mountain_car").has_terminal_states
+    assert not systems.make("pendulum").has_terminal_states
+
+
+def test_a_system_must_implement_the_model():
+    import dataclasses
+
+    @dataclasses.dataclass(frozen=True)
+    class NoReward(systems.System):
+        state_names = ("x",)
+        action_names = ("u",)
+
+        def state_bounds(self):
+            return t([0.0]), t([1.0])
+
+        def action_bounds(self):
+            return t([0.0]), t([1.0])
+
+        def discrete_actions(self):
+            return [[0.0, 1.0]]
+
+        def canonical_start(self):
+            return t([0.0])
+
+        def step(self, x, u):
+            return x
+
+    with pytest.raises(TypeError, match="abstract method '?reward"):
+        NoReward()
+    with pytest.raises(TypeError, match="abstract"):
+        systems.System()

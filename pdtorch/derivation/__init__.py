@@ -7,7 +7,7 @@ module with a :class:`Method` subclass plus one line in ``REGISTRY``.
 from __future__ import annotations
 
 from ..registry import build
-from .base import Derivation, Method, Objective
+from .base import ActionObjective, Derivation, Method, Objective
 from .binary_search import BinarySearch
 from .cem import CEM
 from .chebyshev import Chebyshev
@@ -39,4 +39,4 @@ def make(name: str, **params) -> Method:
     return build(REGISTRY, "derivation method", name, params)
 
 
-__all__ = ["REGISTRY", "Derivation", "Method", "Objective", "make", "names"]
+__all__ = ["REGISTRY", "ActionObjective", "Derivation", "Method", "Objective", "make", "names"]

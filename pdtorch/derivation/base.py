@@ -1,26 +1,55 @@
-"""What every derivation method shares: the objective G and the method interface."""
+"""What every derivation method shares: the objective G and the method interface.
+
+:class:`ActionObjective` is what a method may use of G; :class:`Objective` is G built
+from a V-function and its system's model, the one the pipeline uses.
+"""
 
 from __future__ import annotations
 
+import abc
 import dataclasses
-from typing import ClassVar
+from typing import ClassVar, Protocol, runtime_checkable
 
 import torch
 
-from ..vfunction import VFunction
+from ..vfunction import ValueFunction
+
+
+@runtime_checkable
+class ActionObjective(Protocol):
+    """What a derivation method needs of the objective G, and all it may use.
+
+    - ``__call__(x, u)``: G for states ``x`` ``(B, n)`` and candidates ``u`` ``(B, K, m)``,
+      ``(B, K)``; each (state, candidate) pair is one model evaluation;
+    - ``low``, ``high``: the action box ``(m,)``;
+    - ``action_dim``: ``m``;
+    - ``actions``: the discrete set U ``(M, m)`` of the V-function behind G.
+    """
+
+    low: torch.Tensor
+    high: torch.Tensor
+    actions: torch.Tensor
+
+    @property
+    def action_dim(self) -> int: ...
+
+    def __call__(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor: ...
 
 
 class Objective:
     """``G(x, u) = r(x, u) + gamma * V_hat(f(x, u))`` (eq. 7), batched over states and candidates.
 
-    A transition into a terminal state earns its reward and no future value. Each
-    (state, candidate) pair of a call is one model evaluation of G.
+    An :class:`ActionObjective`; it also keeps the ``vfunction``, its ``system`` and
+    ``gamma``, which the closed-loop evaluation uses. A transition into a terminal state
+    earns its reward and no future value. Each (state, candidate) pair of a call is one
+    model evaluation of G.
     """
 
-    def __init__(self, vfunction: VFunction, *, chunk_size: int = 1 << 18):
+    def __init__(self, vfunction: ValueFunction, *, chunk_size: int = 1 << 18):
         self.vfunction = vfunction
         self.system = vfunction.system
         self.gamma = float(vfunction.gamma)
+        self.actions = vfunction.actions
         low, high = self.system.action_bounds()
         self.low, self.high = low, high
         self.chunk_size = chunk_size
@@ -55,14 +84,14 @@ class Derivation:
 
 
 @dataclasses.dataclass(frozen=True)
-class Method:
+class Method(abc.ABC):
     """A policy derivation method; its dataclass fields are its parameters."""
 
     name: ClassVar[str] = "method"
 
-    def derive(self, objective: Objective, x: torch.Tensor) -> Derivation:
+    @abc.abstractmethod
+    def derive(self, objective: ActionObjective, x: torch.Tensor) -> Derivation:
         """Choose in-bounds actions for states ``x`` ``(B, n)``."""
-        raise NotImplementedError
 
     def params(self) -> dict:
         return dataclasses.asdict(self)
@@ -90,7 +119,7 @@ def box_grid(low: torch.Tensor, high: torch.Tensor, points: int | list[int]) -> 
 
 
 def best_of(
-    objective: Objective, x: torch.Tensor, candidates: torch.Tensor
+    objective: ActionObjective, x: torch.Tensor, candidates: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Best of shared ``(K, m)`` or per-state ``(B, K, m)`` candidates: (actions (B, m), G (B,))."""
     b = x.shape[0]

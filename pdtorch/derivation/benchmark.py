@@ -1,11 +1,11 @@
 """Cost and accuracy of the derivation methods (``pdtorch bench derive``, benchmarks/derivation.py).
 
-For synthetic landscapes (m = 1, 2, 3; interior, boundary and mixed maximisers) and for
-real V-functions (artifact paths), per method: model evaluations of G per decision
-(counted by a wrapper, and checked against the method's own count), wall time per
-1,000 decisions (median of repeats, decisions batched as in a rollout), and the mean
-and max gap to the true maximum of G (fine grid plus zooming grids,
-:func:`~pdtorch.derivation.landscapes.true_maximum`).
+For synthetic landscapes (m = 1, 2, 3; interior, boundary and mixed maximisers, from
+:mod:`pdtorch.testing`) and for real V-functions (artifact paths), per method: model
+evaluations of G per decision (counted by :class:`pdtorch.testing.CountingObjective`,
+and checked against the method's own count), wall time per 1,000 decisions (median of
+repeats, decisions batched as in a rollout), and the mean and max gap to the true
+maximum of G (fine grid plus zooming grids, :func:`pdtorch.testing.true_maximum`).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from pathlib import Path
 import pandas as pd
 import torch
 
+from ..testing import CountingObjective, Landscape, true_maximum
 from . import make
-from .landscapes import Landscape, true_maximum
 
 COLUMNS = [
     "problem",
@@ -32,23 +32,6 @@ COLUMNS = [
     "max_gap",
     "states",
 ]
-
-
-class _Counting:
-    """Counts (state, candidate) evaluations of an objective (a differentiable one as 2)."""
-
-    def __init__(self, objective):
-        self.objective, self.low, self.high = objective, objective.low, objective.high
-        self.vfunction = objective.vfunction
-        self.total = 0
-
-    @property
-    def action_dim(self) -> int:
-        return self.objective.action_dim
-
-    def __call__(self, x, u):
-        self.total += u.shape[0] * u.shape[1] * (2 if u.requires_grad else 1)
-        return self.objective(x, u)
 
 
 def problems(states: int, seed: int, vfunctions: list[str]):
@@ -81,7 +64,7 @@ def benchmark(
     for name, objective, x in problems(states, seed, list(vfunctions)):
         _, g_true = true_maximum(objective, x)
         for method_name, params in methods.items():
-            counting = _Counting(objective)
+            counting = CountingObjective(objective)
             res = make(method_name, **params).derive(counting, x)
             if counting.total != res.evaluations * x.shape[0]:
                 raise RuntimeError(

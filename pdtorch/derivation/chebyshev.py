@@ -3,9 +3,9 @@
 Per state: sample G on the ``(d_1 + 1) x ... x (d_m + 1)`` Chebyshev-Lobatto points of
 the action box (bounds included), get the coefficients by the discrete Chebyshev
 transform (exact interpolation at the nodes), maximise the polynomial without model
-calls (dense evaluation for starts, projected Newton refinement by autograd), then
-evaluate G once at the refined action and keep it only if it beats the best sampled
-node. Evaluations per decision: ``prod(d_i + 1) + 1``.
+calls (dense evaluation for starts, projected Newton refinement), then evaluate G once
+at the refined action and keep it only if it beats the best sampled node. Evaluations
+per decision: ``prod(d_i + 1) + 1``.
 """
 
 from __future__ import annotations
@@ -52,8 +52,8 @@ class Chebyshev(Method):
     """Chebyshev interpolation of G on Lobatto points, polynomial maximisation, safeguard.
 
     Parameters: ``degree`` (int or one per action dimension), ``grid`` (points per
-    dimension of the dense polynomial evaluation that picks starts; 0 = 201/51/21 for
-    m = 1/2/3), ``starts`` (local maxima of that grid refined), ``newton_steps``
+    dimension of the dense polynomial evaluation that picks starts; 0 = 201/41/15 for
+    m = 1/2/3, :func:`~pdtorch.derivation.chebyshev_poly.default_grid`), ``starts`` (local maxima of that grid refined), ``newton_steps``
     (projected Newton iterations per start), ``autograd`` (derivatives of the polynomial by
     torch.autograd instead of the recurrence: same result, slower). Only the
     ``prod(d_i + 1)`` node samples and the one safeguard evaluation call the model.

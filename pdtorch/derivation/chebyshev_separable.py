@@ -51,8 +51,8 @@ class ChebyshevSeparable(Method):
         evaluations = self.sweeps * m * nodes.numel()
         if self.start == "discrete":
             # measured: from the box centre, two sweeps left the double pendulum off upright
-            u, best_g = best_of(objective, x, objective.vfunction.actions.to(dtype))
-            evaluations += objective.vfunction.actions.shape[0]
+            u, best_g = best_of(objective, x, objective.actions.to(dtype))
+            evaluations += objective.actions.shape[0]
         else:
             u = (0.5 * (low + high)).expand(b, m).clone()
             best_g = torch.full((b,), -torch.inf, dtype=dtype)

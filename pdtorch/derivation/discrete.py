@@ -14,6 +14,6 @@ class Discrete(Method):
     name = "discrete"
 
     def derive(self, objective, x):
-        actions = objective.vfunction.actions.to(x.dtype)
+        actions = objective.actions.to(x.dtype)
         u, _ = best_of(objective, x, actions)
         return Derivation(u, actions.shape[0])

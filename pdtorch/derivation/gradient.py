@@ -45,7 +45,7 @@ class Gradient(Method):
         b = x.shape[0]
         low, high = objective.low.to(dtype), objective.high.to(dtype)
         half = 0.5 * (high - low)
-        actions = objective.vfunction.actions.to(dtype)
+        actions = objective.actions.to(dtype)
         best_u, best_g = best_of(objective, x, actions)
         best_u, best_g = best_u.detach(), best_g.detach()
         radius = torch.full((b, 1), float(self.radius), dtype=dtype)

@@ -32,6 +32,7 @@ from .. import config as cfg
 from .. import derivation
 from ..derivation.base import Objective
 from ..io import ArtifactError, atomic_write_text
+from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from . import claims as claims_mod
 from . import figures
@@ -252,9 +253,9 @@ def fig2(inputs: Inputs, colors, figures_dir: Path | None) -> Figure | None:
     vf = inputs.vfunctions[system]
     if system in FIG2_STATES:
         description, values = FIG2_STATES[system]
-        state = torch.tensor(values, dtype=torch.float64)
+        state = torch.tensor(values, dtype=DTYPE)
     else:
-        description, state = "the canonical start", vf.system.canonical_start().double()
+        description, state = "the canonical start", vf.system.canonical_start().to(DTYPE)
     objective = Objective(vf)
     chosen = {}
     for method in inputs.methods:

@@ -21,6 +21,7 @@ import seaborn as sns  # noqa: E402
 import torch  # noqa: E402
 
 from ..derivation.base import Objective  # noqa: E402
+from ..systems.base import DTYPE  # noqa: E402
 from ..vfunction import VFunction  # noqa: E402
 
 DPI = 110
@@ -73,8 +74,8 @@ def objective_landscape(
 ) -> plt.Figure:
     """The paper's Fig. 2: G(x, u) over the 2-D action box for one state, chosen actions marked."""
     low, high = (t.double() for t in (objective.low, objective.high))
-    a0 = torch.linspace(float(low[0]), float(high[0]), points, dtype=torch.float64)
-    a1 = torch.linspace(float(low[1]), float(high[1]), points, dtype=torch.float64)
+    a0 = torch.linspace(float(low[0]), float(high[0]), points, dtype=DTYPE)
+    a1 = torch.linspace(float(low[1]), float(high[1]), points, dtype=DTYPE)
     g0, g1 = torch.meshgrid(a0, a1, indexing="ij")
     u = torch.stack([g0.reshape(-1), g1.reshape(-1)], dim=1).unsqueeze(0)
     with torch.no_grad():
@@ -188,10 +189,10 @@ def vfunction_slice(vfunction: VFunction, *, points: int = 151) -> plt.Figure:
     system = vfunction.system
     d0, d1 = slice_dims(vfunction)
     low, high = system.state_bounds()
-    a = torch.linspace(float(low[d0]), float(high[d0]), points, dtype=torch.float64)
-    b = torch.linspace(float(low[d1]), float(high[d1]), points, dtype=torch.float64)
+    a = torch.linspace(float(low[d0]), float(high[d0]), points, dtype=DTYPE)
+    b = torch.linspace(float(low[d1]), float(high[d1]), points, dtype=DTYPE)
     ga, gb = torch.meshgrid(a, b, indexing="ij")
-    x = torch.tensor(system.goal, dtype=torch.float64).repeat(points * points, 1)
+    x = torch.tensor(system.goal, dtype=DTYPE).repeat(points * points, 1)
     x[:, d0], x[:, d1] = ga.reshape(-1), gb.reshape(-1)
     with torch.no_grad():
         v = vfunction(x).view(points, points).numpy()

@@ -7,6 +7,7 @@ Everything is batched torch: states are ``(B, n)``, actions ``(B, m)``.
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import math
 from collections.abc import Callable
@@ -14,6 +15,8 @@ from typing import ClassVar
 
 import torch
 
+# The one dtype of states, actions, rewards and values throughout pdtorch (float32 would
+# limit the epsilon that V-iteration can reach).
 DTYPE = torch.float64
 
 
@@ -43,17 +46,24 @@ def rk4(
 
 
 @dataclasses.dataclass(frozen=True)
-class System:
-    """Base class. Subclasses set the class attributes below and implement ``step``/``reward``.
+class System(abc.ABC):
+    """Base class. Subclasses set the class attributes below and implement the abstract
+    methods (bounds, discrete actions, start, ``step``, ``reward``).
 
     Class attributes (not overridable, they define the task):
 
     - ``name``: registry name.
     - ``state_names`` / ``action_names``: one label per dimension.
     - ``periodic``: which state dimensions are angles wrapped to [-pi, pi).
-    - ``goal``: the state the task drives to (on a core of the default grids).
+    - ``goal``: the state the task drives to (on a core of the default grids: the grids
+      are centred on it). A system whose goal is a parameter (a dataclass field) defines
+      ``goal`` as a property of that field instead, so that overriding the field moves
+      the reward, the grid centre and the success test together.
     - ``error_dims``: the state dimensions whose distance to the goal is the
       steady-state error; ``success_tolerance`` bounds it for success.
+
+    A system has absorbing states exactly when it overrides :meth:`terminal`
+    (:attr:`has_terminal_states`).
     """
 
     name: ClassVar[str] = "system"
@@ -75,41 +85,47 @@ class System:
     dt: float = 0.05  # s, sampling period Ts
     gamma: float = 0.98  # discount factor
 
+    @abc.abstractmethod
     def state_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(low, high), each ``(n,)``: the box the state lives in (angles: [-pi, pi])."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def action_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(low, high), each ``(m,)``."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def discrete_actions(self) -> list[list[float]]:
         """Per action dimension, the coarse values whose tensor grid is the set U."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def canonical_start(self) -> torch.Tensor:
         """The paper's start state, ``(n,)``."""
-        raise NotImplementedError
 
     def initial_state_box(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(low, high) of the box that evaluation initial states are drawn from."""
         return self.state_bounds()
 
+    @abc.abstractmethod
     def step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """Next state ``(B, n)`` after one sampling period from ``x`` under ``u`` (clipped)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def reward(
         self, x: torch.Tensor, u: torch.Tensor, x_next: torch.Tensor | None = None
     ) -> torch.Tensor:
         """Reward ``(B,)`` of the transition from ``x`` under ``u`` (to ``x_next``)."""
-        raise NotImplementedError
 
     def terminal(self, x: torch.Tensor) -> torch.Tensor:
-        """Which states ``(B,)`` are absorbing: reaching one ends the episode, no future value."""
+        """Which states ``(B,)`` are absorbing: reaching one ends the episode, no future value.
+
+        None by default; a system with absorbing states overrides this.
+        """
         return torch.zeros(x.shape[0], dtype=torch.bool, device=x.device)
 
-    has_terminal_states: ClassVar[bool] = False
+    @property
+    def has_terminal_states(self) -> bool:
+        """Whether any state can be absorbing: whether the system overrides :meth:`terminal`."""
+        return type(self).terminal is not System.terminal
 
     # ------------------------------------------------------------------ helpers
     def transition(

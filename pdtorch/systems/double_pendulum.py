@@ -18,8 +18,12 @@ class DoublePendulum(System):
       upright, theta2 link 2's angle relative to link 1 (rad, wrapped to [-pi, pi));
       velocities in rad/s saturated to ``[-max_speed, max_speed]``.
     - Action ``[tau1, tau2]`` in N m, clipped to ``[-max_tau1, max_tau1] x [-max_tau2, max_tau2]``.
-    - Dynamics ``M(theta) theta_dd + C(theta, theta_dot) theta_dot + G(theta) = u`` (DESIGN.md §2),
-      RK4 with ``substeps`` steps over ``dt``.
+    - Dynamics ``M(theta) theta_dd + C(theta, theta_dot) theta_dot + G(theta) = u`` of two
+      uniform links (centre of mass at ``l_i / 2``, inertia ``m_i l_i^2 / 3`` about its
+      joint) with viscous joint damping ``b_i`` (in ``C``):
+      ``M = [[p1 + p2 + 2 p3 cos theta2, p2 + p3 cos theta2], [p2 + p3 cos theta2, p2]]``,
+      ``G = -[g1 sin theta1 + g2 sin(theta1 + theta2), g2 sin(theta1 + theta2)]``, the
+      constants ``p1 .. g2`` from :attr:`coefficients`; RK4 with ``substeps`` steps over ``dt``.
     - Reward ``-(theta1^2 + 0.05 theta1_dot^2 + theta2^2 + 0.05 theta2_dot^2)``.
     - Start: hanging down at rest, ``theta1 = pi`` (stored as ``-pi``), ``theta2 = 0``.
     """

@@ -34,10 +34,8 @@ class GymMountainCar(System):
     state_names = ("position", "velocity")
     action_names = ("force",)
     periodic = (False, False)
-    goal = (0.45, 0.0)
     error_dims = (0,)
     success_tolerance = 0.05
-    has_terminal_states = True
 
     dt: float = 1.0  # one map step
     # The return is undiscounted over up to 999 steps and the cheapest way up is slow, so
@@ -52,6 +50,11 @@ class GymMountainCar(System):
     goal_velocity: float = 0.0
     goal_reward: float = 100.0
     action_cost: float = 0.1  # per unit force squared
+
+    @property
+    def goal(self) -> tuple[float, ...]:
+        """The slowest state that ends the episode: the grid centre and the success test."""
+        return (self.goal_position, self.goal_velocity)
 
     def state_bounds(self):
         return (

@@ -19,7 +19,7 @@ class MountainCar3D(System):
     - Action ``[a_x, a_y]``: thrust in ``[-1, 1]^2``.
     - Dynamics, one map step: ``v <- clip(v + power a - 0.0025 cos(3 p))``, ``p <- clip(p + v)``,
       and a coordinate that hits a position bound while moving outward stops.
-    - Reward ``-(|x - 0.5| + |y - 0.5|)`` of the current state.
+    - Reward ``-(|x - g| + |y - g|)`` of the current state, ``g = goal_position = 0.5``.
     - Start: at rest at the bottom ``x = y = -pi/6``. Holding the goal on its slope
       takes a steady thrust of ``0.0025 cos(1.5) / 0.001 = 0.177``, which no action of
       the coarse set {-1, 0, 1}^2 gives.
@@ -29,7 +29,6 @@ class MountainCar3D(System):
     state_names = ("x", "y", "x_dot", "y_dot")
     action_names = ("a_x", "a_y")
     periodic = (False, False, False, False)
-    goal = (0.5, 0.5, 0.0, 0.0)
     error_dims = (0, 1)
     success_tolerance = 0.05
 
@@ -40,7 +39,12 @@ class MountainCar3D(System):
     min_position: float = -1.2
     max_position: float = 0.6
     max_speed: float = 0.07
-    goal_position: float = 0.5
+    goal_position: float = 0.5  # x and y of the goal corner
+
+    @property
+    def goal(self) -> tuple[float, ...]:
+        """At rest on the goal corner: the reward, grid centre and success test all use it."""
+        return (self.goal_position, self.goal_position, 0.0, 0.0)
 
     def state_bounds(self):
         lo, hi, s = self.min_position, self.max_position, self.max_speed

@@ -2,8 +2,9 @@
 run: paper
 seed: 2016
 systems:
-  # Grids chosen by measurement (see the foundation issue's note): the discrete greedy
-  # policy swings up both pendulums and reaches and holds the mountain car's goal.
+  # Grids chosen by measurement: on them the discrete greedy policy (eq. 4) swings up
+  # both pendulums from hanging and reaches and holds the mountain car's goal (0.5, 0.5)
+  # from rest at the bottom (the report's `discrete` rows show it).
   pendulum:
     params: {}
     grid:
@@ -25,8 +26,8 @@ systems:
   mountain_car_3d:
     params: {}
     grid:
-      - {count: 25, center: 0.5, exponent: 1.5}
-      - {count: 25, center: 0.5, exponent: 1.5}
+      - {count: 25, exponent: 1.5}  # x, denser near the goal (the grid's default centre)
+      - {count: 25, exponent: 1.5}  # y, likewise
       - {count: 21, exponent: 2}
       - {count: 21, exponent: 2}
     actions: null                   # {-1, 0, 1}^2

@@ -1,19 +1,21 @@
-"""Synthetic objectives with the :class:`~pdtorch.derivation.base.Objective` interface.
+"""Synthetic objectives for tests and benchmarks of the derivation methods.
 
-For benchmarks and tests of derivation methods without a V-function: a
-:class:`Landscape` is ``G(x, u)`` over an action box, where each state ``x`` ``(B, 2m)``
-encodes its own landscape (a centre and phases), so a batch of states is a batch of
-different problems. :func:`true_maximum` finds the maximum of any objective by a fine
-grid followed by zooming grids around the best point.
+Each is an :class:`~pdtorch.derivation.base.ActionObjective` with no model and no
+V-function behind it. A :class:`BoxObjective` is any ``G(x, u) = f(x, u)`` over an
+action box. A :class:`Landscape` is a smooth, non-separable ``G`` where each state ``x``
+``(B, 2m)`` encodes its own landscape (a centre and phases), so a batch of states is a
+batch of different problems. :func:`true_maximum` finds the maximum of any objective by
+a fine grid followed by zooming grids around the best point.
 """
 
 from __future__ import annotations
 
 import math
-import types
+from collections.abc import Callable, Sequence
 
 import torch
 
+from ..derivation.base import ActionObjective
 from ..sampling import action_grid
 from ..systems.base import DTYPE
 
@@ -22,7 +24,37 @@ _LOW = (-3.0, -1.0, -2.0)
 _HIGH = (3.0, 1.0, 2.0)
 
 
-class Landscape:
+class BoxObjective:
+    """``G(x, u) = f(x, u)`` over the action box ``[low, high]``, no model behind it.
+
+    ``f`` maps states ``(B, n)`` and candidates ``(B, K, m)`` to ``(B, K)``. Its discrete
+    set U (``actions``) is the tensor grid of {low, centre, high} per dimension.
+    """
+
+    def __init__(
+        self,
+        f: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+        low: Sequence[float],
+        high: Sequence[float],
+    ):
+        self.f = f
+        self.low = torch.tensor(list(low), dtype=DTYPE)
+        self.high = torch.tensor(list(high), dtype=DTYPE)
+        if self.low.shape != self.high.shape or not (self.low < self.high).all():
+            raise ValueError(f"need low < high of equal length, got {list(low)}, {list(high)}")
+        self.actions = action_grid(
+            [[lo, 0.5 * (lo + hi), hi] for lo, hi in zip(low, high, strict=True)]
+        )
+
+    @property
+    def action_dim(self) -> int:
+        return self.low.numel()
+
+    def __call__(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        return self.f(x, u)
+
+
+class Landscape(BoxObjective):
     """``G(x, u) = -(v - c)^T A (v - c) + beta * sum_i sin(omega v_i + phi_i)``, v = normalised u.
 
     ``x[:, :m]`` is the centre ``c`` (normalised units; outside [-1, 1] puts the maximiser
@@ -34,23 +66,14 @@ class Landscape:
     def __init__(self, m: int, *, beta: float = 0.3, omega: float = 3.0, coupling: float = 0.3):
         if not 1 <= m <= 3:
             raise ValueError(f"synthetic landscapes exist for 1 to 3 action dimensions, got {m}")
+        super().__init__(self._value, _LOW[:m], _HIGH[:m])
         self.m = m
-        self.low = torch.tensor(_LOW[:m], dtype=DTYPE)
-        self.high = torch.tensor(_HIGH[:m], dtype=DTYPE)
         self.beta, self.omega = beta, omega
         a = torch.full((m, m), coupling, dtype=DTYPE)
         a.fill_diagonal_(1.0)
         self.a = a
-        self.gamma = 1.0
-        self.vfunction = types.SimpleNamespace(
-            actions=action_grid([[lo, 0.0, hi] for lo, hi in zip(_LOW[:m], _HIGH[:m], strict=True)])
-        )
 
-    @property
-    def action_dim(self) -> int:
-        return self.m
-
-    def __call__(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    def _value(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         m = self.m
         v = 2.0 * (u - self.low) / (self.high - self.low) - 1.0  # (B, K, m)
         d = v - x[:, None, :m]
@@ -90,7 +113,12 @@ def _grid(low: torch.Tensor, high: torch.Tensor, points: int) -> torch.Tensor:
 
 
 def true_maximum(
-    objective, x: torch.Tensor, *, points: int | None = None, zooms: int = 4, chunk: int = 1 << 20
+    objective: ActionObjective,
+    x: torch.Tensor,
+    *,
+    points: int | None = None,
+    zooms: int = 4,
+    chunk: int = 1 << 20,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Maximiser ``(B, m)`` and maximum ``(B,)`` of G by a fine grid plus zooming grids.
 

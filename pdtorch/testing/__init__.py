@@ -1,0 +1,14 @@
+"""Instruments for testing and benchmarking the derivation methods; the pipeline never uses them.
+
+- :mod:`pdtorch.testing.landscapes`: synthetic objectives with a known shape
+  (:class:`~pdtorch.testing.landscapes.BoxObjective`,
+  :class:`~pdtorch.testing.landscapes.Landscape`) and the reference maximum of any
+  objective (:func:`~pdtorch.testing.landscapes.true_maximum`);
+- :mod:`pdtorch.testing.counting`: :class:`~pdtorch.testing.counting.CountingObjective`,
+  which counts the model evaluations a method really makes.
+"""
+
+from .counting import CountingObjective
+from .landscapes import BoxObjective, Landscape, true_maximum
+
+__all__ = ["BoxObjective", "CountingObjective", "Landscape", "true_maximum"]
