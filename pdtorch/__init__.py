@@ -2,9 +2,11 @@
 
 The stages, each a module: :mod:`pdtorch.systems` (models), :mod:`pdtorch.fuzzy`
 (partition), :mod:`pdtorch.sampling` (transitions), :mod:`pdtorch.viteration`
-(fuzzy V-iteration), :mod:`pdtorch.vfunction` (the V-function artifact),
-:mod:`pdtorch.derivation` (policy derivation methods), :mod:`pdtorch.evaluation`
+(fuzzy V-iteration), :mod:`pdtorch.vfunction` (the V-function interface and the
+fuzzy V-function artifact), :mod:`pdtorch.solve` (sampling then V-iteration in one
+call), :mod:`pdtorch.derivation` (policy derivation methods), :mod:`pdtorch.evaluation`
 (closed-loop rollouts and metrics), :mod:`pdtorch.stats`, :mod:`pdtorch.report`.
+:mod:`pdtorch.testing` holds synthetic objectives for tests and benchmarks.
 """
 
 __version__ = "0.1.0"
