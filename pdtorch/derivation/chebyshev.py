@@ -53,10 +53,11 @@ class Chebyshev(Method):
 
     Parameters: ``degree`` (int or one per action dimension), ``grid`` (points per
     dimension of the dense polynomial evaluation that picks starts; 0 = 201/41/15 for
-    m = 1/2/3, :func:`~pdtorch.derivation.chebyshev_poly.default_grid`), ``starts`` (local maxima of that grid refined), ``newton_steps``
-    (projected Newton iterations per start), ``autograd`` (derivatives of the polynomial by
-    torch.autograd instead of the recurrence: same result, slower). Only the
-    ``prod(d_i + 1)`` node samples and the one safeguard evaluation call the model.
+    m = 1/2/3, :func:`~pdtorch.derivation.chebyshev_poly.default_grid`), ``starts``
+    (local maxima of that grid refined), ``newton_steps`` (projected Newton iterations
+    per start), ``autograd`` (derivatives of the polynomial by torch.autograd instead of
+    the recurrence: same result, slower). Only the ``prod(d_i + 1)`` node samples and the
+    one safeguard evaluation call the model.
     """
 
     name = "chebyshev"
