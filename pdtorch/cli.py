@@ -16,6 +16,7 @@ import time
 import torch
 
 from . import config as cfg
+from .errors import UserError
 
 log = logging.getLogger("pdtorch")
 
@@ -58,16 +59,16 @@ def cmd_viterate(args: argparse.Namespace) -> None:
     config = cfg.load(args.config)
     system = cfg.build_system(config, args.system)
     partition = cfg.build_partition(config, args.system, system)
-    vconf = cfg.system_config(config, args.system).get("viteration", {})
+    vconf = cfg.system_config(config, args.system)["viteration"]
     transitions = Transitions.load(
         args.transitions, config_hash=cfg.sampling_hash(config, args.system)
     )
-    epsilon = float(vconf.get("epsilon", 1e-6))
+    epsilon = float(vconf["epsilon"])
     result = fuzzy_v_iteration(
         transitions,
         system.gamma,
         epsilon,
-        max_iterations=int(vconf.get("max_iterations", 10_000)),
+        max_iterations=int(vconf["max_iterations"]),
         progress=args.progress,
     )
     log.info(
@@ -112,10 +113,23 @@ def cmd_viterate(args: argparse.Namespace) -> None:
         )
 
 
+def cmd_check(args: argparse.Namespace) -> None:
+    config = cfg.load(args.config)
+    log.info(
+        "%s: a valid config (run %s: %d systems, %d methods)",
+        args.config,
+        config["run"],
+        len(config["systems"]),
+        len(config["methods"]),
+    )
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser; with ``command``, only that subcommand's module is imported (fast start)."""
     parser = argparse.ArgumentParser(prog="pdtorch", description=__doc__.splitlines()[0])
-    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument(
+        "-v", "--verbose", action="store_true", help="debug logging; tracebacks for every error"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     def stage(name: str, func, help: str) -> argparse.ArgumentParser:
@@ -125,6 +139,16 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         p.add_argument("--progress", action="store_true", help="show progress bars")
         p.set_defaults(func=func)
         return p
+
+    p = sub.add_parser(
+        "check",
+        help="validate a config (schema, defaults, systems, methods) as every command does",
+        description="validate a config (schema, defaults, systems, methods) as every command "
+        "does; a bad one gives the same one line as snakemake, naming the file and line of a "
+        "YAML syntax error",
+    )
+    p.add_argument("--config", required=True, help="run config (YAML)")
+    p.set_defaults(func=cmd_check)
 
     p = stage("sample", cmd_sample, "sample transitions on the fuzzy grid for the discrete actions")
     p.add_argument("--system", required=True)
@@ -153,7 +177,7 @@ COMMAND_MODULES = {
 
 
 def _extra_commands(command: str | None = None):
-    if command in ("sample", "viterate"):
+    if command in ("check", "sample", "viterate"):
         return []
     modules = [COMMAND_MODULES[command]] if command in COMMAND_MODULES else COMMAND_MODULES.values()
     return [importlib.import_module(module).register_cli for module in dict.fromkeys(modules)]
@@ -172,10 +196,23 @@ def main(argv: list[str] | None = None) -> int:
         _set_threads(args.threads)
     try:
         args.func(args)
-    except (cfg.ConfigError, ValueError, FloatingPointError, RuntimeError) as exc:
-        log.error("%s", exc)
+    except (UserError, OSError) as exc:
+        # what the user can fix: one line, exit 2 (with -v, the traceback too); anything
+        # else is a bug and keeps its traceback
+        if isinstance(exc, OSError) and exc.filename is None:
+            raise  # not about a file the user named
+        log.error("%s", one_line(exc), exc_info=args.verbose)
         return 2
     return 0
+
+
+def one_line(exc: BaseException) -> str:
+    """The one-line message of a user error (a file that cannot be read or written included)."""
+    if isinstance(exc, UserError):
+        return exc.one_line()
+    if isinstance(exc, OSError):
+        return f"{exc.filename}: {exc.strerror or exc}"
+    return str(exc)
 
 
 if __name__ == "__main__":

@@ -17,15 +17,24 @@ A config (YAML) names a run, the systems with their grids, and the derivation me
       discrete: {}
       fine_grid: {points: 21}
 
-The JSON schema in ``workflow/schemas/config.schema.yaml`` checks structure and types;
-:func:`check` here checks what only the library knows (system names and parameters,
-method names and parameters) and names the offending key.
+One owner: :func:`validate` checks a config against the JSON schema shipped with the package
+(``pdtorch/schemas/config.schema.yaml``: structure, types, ranges), fills the schema's
+defaults, then checks what only the library knows (system names and parameters, method names
+and parameters, from their dataclasses) and names the offending key. :func:`load` reads a
+file and calls it; every ``pdtorch`` command and the Snakefile go through it, so a bad
+config gives the same one line (``invalid config: ...``) everywhere.
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+import functools
 import hashlib
 import json
+import types
+import typing
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -33,24 +42,103 @@ import torch
 import yaml
 
 from . import systems
+from .errors import ConfigError
 from .fuzzy import FuzzyPartition, make_cores
 from .sampling import action_grid
 from .systems.base import System
 
-
-class ConfigError(ValueError):
-    """A config key has a bad value; the message names the key."""
+__all__ = ["ConfigError", "load", "validate"]
 
 
 def load(path: str | Path) -> dict[str, Any]:
+    """Read the YAML config at ``path`` and :func:`validate` it (defaults filled in)."""
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"config file {path} does not exist")
-    with path.open() as f:
-        config = yaml.safe_load(f)
+    if not path.is_file():
+        raise ConfigError(f"config file {path} is not a file")
+    try:
+        config = yaml.safe_load(path.read_text())
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
+        raise ConfigError(f"{where}: YAML syntax error: {exc.problem or exc.context}") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not a YAML file: {exc}") from None
     if not isinstance(config, dict):
         raise ConfigError(f"{path}: a config must be a mapping, got {type(config).__name__}")
+    return validate(config)
+
+
+def validate(config: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``config``, checked, with every default filled in; else :class:`ConfigError`.
+
+    The schema first (its first error, explained in one line naming the key), then
+    :func:`check`. Validating an already validated config returns an equal one.
+    """
+    config = copy.deepcopy(config)
+    error = next(iter(_validator().iter_errors(config)), None)
+    if error is not None:
+        raise ConfigError(_explain(error))
+    gym = config.get("gym_eval")
+    if gym is not None:
+        gym.setdefault("seed", config["seed"])  # a default the schema cannot state
+    check(config)
     return config
+
+
+@functools.cache
+def schema() -> dict[str, Any]:
+    """The JSON schema of a run config (package data)."""
+    text = resources.files("pdtorch").joinpath("schemas/config.schema.yaml").read_text()
+    return yaml.safe_load(text)
+
+
+@functools.cache
+def _validator_class():
+    from jsonschema import Draft202012Validator, validators  # late: only where configs load
+
+    properties = Draft202012Validator.VALIDATORS["properties"]
+
+    def set_defaults(validator, props, instance, sub):
+        # fill a missing key with (a copy of) its default, then descend: nested defaults too
+        if isinstance(instance, dict):
+            for name, prop in props.items():
+                if "default" in prop and name not in instance:
+                    instance[name] = copy.deepcopy(prop["default"])
+        yield from properties(validator, props, instance, sub)
+
+    return validators.extend(Draft202012Validator, {"properties": set_defaults})
+
+
+def _validator():
+    return _validator_class()(schema())
+
+
+def _config_key(error) -> str:
+    """The dotted key of a jsonschema error, e.g. ``systems.pendulum.grid[0].count``."""
+    parts = [f"[{p}]" if isinstance(p, int) else f".{p}" for p in error.absolute_path]
+    return "".join(parts).lstrip(".") or "(top level)"
+
+
+def _explain(error) -> str:
+    """One line naming the bad key for a (possibly nested oneOf) schema error."""
+    from jsonschema.exceptions import best_match
+
+    while error.context:  # oneOf/anyOf: the schema's own explanation, else the closest branch
+        if "x-message" in error.schema:
+            return f"config key {_config_key(error)}: {error.schema['x-message']}"
+        error = best_match(error.context)
+    key = _config_key(error)
+    if error.validator == "additionalProperties":
+        allowed = sorted(error.schema.get("properties", {}))
+        unknown = sorted(set(error.instance) - set(allowed))
+        where = f"{key}." if key != "(top level)" else ""
+        return (
+            f"unknown config key {', '.join(where + u for u in unknown)}; "
+            f"allowed keys{' in ' + key if where else ''}: {', '.join(allowed) or '(none)'}"
+        )
+    return f"config key {key}: {error.message}"
 
 
 def system_config(config: dict[str, Any], name: str) -> dict[str, Any]:
@@ -62,9 +150,10 @@ def system_config(config: dict[str, Any], name: str) -> dict[str, Any]:
 
 
 def build_system(config: dict[str, Any], name: str) -> System:
+    params = system_config(config, name).get("params") or {}  # outside the try: its own key
     try:
-        return systems.make(name, **system_config(config, name).get("params", {}))
-    except ValueError as exc:
+        return systems.make(name, **params)
+    except (ValueError, TypeError) as exc:
         raise ConfigError(f"systems.{name}.params: {exc}") from exc
 
 
@@ -163,10 +252,33 @@ def viteration_hash(config: dict[str, Any], name: str) -> str:
     return stable_hash(viteration_key(config, name))
 
 
+def gym_eval_key(config: dict[str, Any]) -> dict[str, Any]:
+    """The resolved ``gym_eval`` block of a validated config: what the gym-eval stage reads.
+
+    ``{"envs": {id: {"system", "episodes"}}, "methods": {name: params}, "seed", "batch"}``;
+    a method given as a name or as null takes its parameters from the ``methods`` block.
+    """
+    block = config["gym_eval"]
+    methods = block["methods"]
+    if not isinstance(methods, dict):
+        methods = dict.fromkeys(methods)
+    top = config.get("methods") or {}
+    return {
+        "envs": {
+            eid: {"system": env["system"], "episodes": env["episodes"]}
+            for eid, env in block["envs"].items()
+        },
+        "methods": {
+            name: dict((top.get(name) or {}) if params is None else params)
+            for name, params in methods.items()
+        },
+        "seed": block["seed"],
+        "batch": block["batch"],
+    }
+
+
 def check(config: dict[str, Any]) -> None:
     """Semantic checks of a (schema-valid) config; raises :class:`ConfigError` naming the key."""
-    from . import derivation  # late: derivation imports the heavy parts
-
     if not config.get("systems"):
         raise ConfigError("systems: at least one system is needed")
     for name in config["systems"]:
@@ -178,7 +290,79 @@ def check(config: dict[str, Any]) -> None:
         build_partition(config, name, system)
         build_actions(config, name, system)
     for method, params in (config.get("methods") or {}).items():
-        try:
-            derivation.make(method, **(params or {}))
-        except (ValueError, TypeError) as exc:
-            raise ConfigError(f"methods.{method}: {exc}") from exc
+        check_method(f"methods.{method}", method, params)
+    gym = config.get("gym_eval") or {}
+    for eid, env in (gym.get("envs") or {}).items():
+        if env["system"] not in config["systems"]:
+            raise ConfigError(
+                f"gym_eval.envs.{eid}.system: {env['system']!r} is not under systems: (it has "
+                f"{', '.join(config['systems'])}); its V-function is needed"
+            )
+    gym_methods = gym.get("methods") or {}
+    if isinstance(gym_methods, dict):
+        for method, params in gym_methods.items():
+            if params is not None:  # null: the methods block's parameters
+                check_method(f"gym_eval.methods.{method}", method, params)
+
+
+def check_method(key: str, name: str, params: dict[str, Any] | None) -> None:
+    """Check the parameters of method ``name`` against its dataclass; the error names ``key``.
+
+    The dataclass is the one source of truth: its fields are the parameter names, their type
+    hints the types, and its own ``__post_init__`` checks the values.
+    """
+    from . import derivation  # late: derivation imports the heavy parts
+
+    params = params or {}
+    cls = derivation.REGISTRY.get(name)
+    if cls is not None:
+        hints = typing.get_type_hints(cls)
+        for field in dataclasses.fields(cls):
+            if field.name in params and not _fits(params[field.name], hints[field.name]):
+                raise ConfigError(
+                    f"{key}.{field.name}: expected {_describe(hints[field.name])}, "
+                    f"got {params[field.name]!r}"
+                )
+    try:
+        derivation.make(name, **params)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{key}: {exc}") from exc
+
+
+def _fits(value: Any, hint: Any) -> bool:
+    """Whether a YAML value fits a dataclass field's type hint (a YAML list fits a tuple)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return any(_fits(value, a) for a in args)
+    if origin is typing.Literal:
+        return value in args
+    if origin in (tuple, list):
+        if not isinstance(value, list | tuple) or not value:
+            return False
+        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
+            return len(value) == len(args) and all(map(_fits, value, args))
+        return all(_fits(v, args[0]) for v in value) if args else True
+    if hint is type(None):
+        return value is None
+    if hint is bool:
+        return isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if hint is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if hint is str:
+        return isinstance(value, str)
+    return True  # any other hint: the class's own checks decide
+
+
+def _describe(hint: Any) -> str:
+    """A type hint in config words: ``int | tuple[int, ...]`` -> "an integer or a list of ..."."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in args)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(map(repr, args))
+    if origin in (tuple, list):
+        return f"a non-empty list of {_describe(args[0]).removeprefix('a ').removeprefix('an ')}s"
+    names = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}
+    return names.get(hint, getattr(hint, "__name__", str(hint)))

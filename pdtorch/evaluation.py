@@ -269,7 +269,7 @@ def evaluate(
 
 # ---------------------------------------------------------------------------- CLI
 def evaluation_settings(config: dict, system: str) -> dict[str, int]:
-    """``systems.<system>.evaluation`` with defaults: horizon, initial_states, trajectories."""
+    """``systems.<system>.evaluation`` of a validated config (horizon, initial_states, ...)."""
     from . import config as cfg
 
     ev = cfg.system_config(config, system).get("evaluation")
@@ -278,17 +278,7 @@ def evaluation_settings(config: dict, system: str) -> dict[str, int]:
             f"systems.{system}.evaluation: needed to evaluate {system!r} "
             f"(a mapping with horizon, initial_states, trajectories), got {ev!r}"
         )
-    settings = {
-        "horizon": ev.get("horizon", 200),
-        "initial_states": ev.get("initial_states", 100),
-        "trajectories": ev.get("trajectories", 3),
-    }
-    for key, value in settings.items():
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise cfg.ConfigError(
-                f"systems.{system}.evaluation.{key}: must be an integer >= 1, got {value!r}"
-            )
-    return settings
+    return {key: ev[key] for key in ("horizon", "initial_states", "trajectories")}
 
 
 def build_method(config: dict, name: str) -> Method:
@@ -318,7 +308,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     vfunction = VFunction.load(
         args.vfunction, config_hash=cfg.viteration_hash(config, args.system), system=args.system
     )
-    x0 = initial_states(system, settings["initial_states"], int(config.get("seed", 0)))
+    x0 = initial_states(system, settings["initial_states"], int(config["seed"]))
     rows = range(min(settings["trajectories"], settings["initial_states"]))
     table, trajectories = evaluate(
         vfunction, method, x0, settings["horizon"], rows, progress=args.progress

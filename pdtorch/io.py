@@ -14,10 +14,12 @@ from typing import Any
 
 import torch
 
+from .errors import UserError
+
 FORMAT_VERSION = 1
 
 
-class ArtifactError(RuntimeError):
+class ArtifactError(UserError, RuntimeError):
     """An artifact is missing, of the wrong kind or version, or does not match its config."""
 
 

@@ -174,13 +174,15 @@ def load_tables(
     method_order: Sequence[str] | None = None,
 ) -> pd.DataFrame:
     """The episode tables concatenated and sorted by system, method, initial state."""
+    from .errors import InputError
+
     if not paths:
-        raise ValueError("no episode tables given")
+        raise InputError("no episode tables given")
     frames = []
     for path in paths:
         frame = pd.read_csv(path)
         if list(frame.columns) != TABLE_COLUMNS:
-            raise ValueError(
+            raise InputError(
                 f"{path}: columns {list(frame.columns)} are not the episode table's {TABLE_COLUMNS}"
             )
         frames.append(frame)
@@ -308,12 +310,12 @@ def cmd_stats(args: argparse.Namespace) -> None:
         system_order=list(config.get("systems") or {}),
         method_order=list(config.get("methods") or {}),
     )
-    settings = config.get("stats") or {}  # the command line overrides the config's stats block
+    settings = config["stats"]  # the command line overrides the config's stats block
     summary = summarize(
         episodes,
-        int(config.get("seed", 0)),
-        confidence=float(args.confidence or settings.get("confidence", 0.95)),
-        n_resamples=int(args.resamples or settings.get("resamples", 9999)),
+        int(config["seed"]),
+        confidence=float(args.confidence or settings["confidence"]),
+        n_resamples=int(args.resamples or settings["resamples"]),
     )
     tests = compare(episodes)
     for path, table in [
@@ -342,8 +344,6 @@ def register_cli(sub, stage) -> None:
     p.add_argument("--out-summary", required=True, help="one row per system x method (CSV)")
     p.add_argument("--out-tests", required=True, help="paired tests against the baselines (CSV)")
     p.add_argument(
-        "--resamples", type=int, help="bootstrap resamples (default: config stats.resamples, 9999)"
+        "--resamples", type=int, help="bootstrap resamples (default: config stats.resamples)"
     )
-    p.add_argument(
-        "--confidence", type=float, help="CI level (default: config stats.confidence, 0.95)"
-    )
+    p.add_argument("--confidence", type=float, help="CI level (default: config stats.confidence)")

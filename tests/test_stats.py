@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -194,15 +196,13 @@ def test_duplicate_episodes_are_refused():
 
 # ------------------------------------------------------------------ CLI
 def test_cli_stats_deterministic_bytes(tmp_path):
+    # a valid config (every command validates it): two systems, three methods
+    quick = yaml.safe_load((Path(__file__).parents[1] / "workflow/config/quick.yaml").read_text())
+    conf = {"run": "t", "seed": 3, "methods": {"discrete": {}, "fine_grid": {}, "cem": {}}}
+    conf["systems"] = {s: quick["systems"][s] for s in ("pendulum", "mountain_car_3d")}
     config = tmp_path / "c.yaml"
-    config.write_text(
-        yaml.safe_dump(
-            {"run": "t", "seed": 3, "systems": {"pendulum": {}, "mountain_car_3d": {}},
-             "methods": {"discrete": {}, "fine_grid": {}, "other": {}}},
-            sort_keys=False,
-        )
-    )  # fmt: skip
-    episodes = _episodes()
+    config.write_text(yaml.safe_dump(conf, sort_keys=False))
+    episodes = _episodes().replace({"method": {"other": "cem"}})
     tables = []
     for (system, method), group in episodes.groupby(["system", "method"]):
         path = tmp_path / f"{system}_{method}.csv"

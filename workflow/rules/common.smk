@@ -1,12 +1,15 @@
-# Helpers of the Snakefile (no rules here).
+# Helpers of the Snakefile (no rules here), and the config check that runs before any rule.
 
 import json
 import os
 import re
+import shutil
+import subprocess
 import sys
 from pathlib import Path
 
 import yaml
+from snakemake.exceptions import WorkflowError
 
 
 def use_this_environment() -> None:
@@ -15,30 +18,61 @@ def use_this_environment() -> None:
     os.environ.update(PATH=os.pathsep.join([str(Path(sys.executable).parent), path]))
 
 
-def _config_key(error) -> str:
-    """The dotted key of a jsonschema error, e.g. ``systems.pendulum.grid[0].count``."""
-    parts = [f"[{p}]" if isinstance(p, int) else f".{p}" for p in error.absolute_path]
-    return "".join(parts).lstrip(".") or "(top level)"
+def reject_noop_overrides() -> None:
+    """Refuse ``--config key={}``: Snakemake merges nested mappings, so it would change nothing."""
+    for key, value in (workflow.config_settings.config or {}).items():
+        if isinstance(value, dict) and not value:
+            raise WorkflowError(
+                f"invalid config: --config {key}={{}} changes nothing (--config merges "
+                f"mappings into the config's {key} block, it does not replace it); to run with "
+                f"another {key} block, write a config file and pass it with --configfile"
+            )
 
 
-def _explain(error) -> str:
-    """One line naming the bad key for a (possibly nested oneOf) schema error."""
-    from jsonschema.exceptions import best_match
+def check_jobs_run_this_checkout() -> None:
+    """Stop if the `pdtorch` the jobs run is not this checkout's: validation would disagree.
 
-    while error.context:  # oneOf/anyOf: the schema's own explanation, else the closest branch
-        if "x-message" in error.schema:
-            return f"config key {_config_key(error)}: {error.schema['x-message']}"
-        error = best_match(error.context)
-    key = _config_key(error)
-    if error.validator == "additionalProperties":
-        allowed = sorted(error.schema.get("properties", {}))
-        unknown = sorted(set(error.instance) - set(allowed))
-        where = f"{key}." if key != "(top level)" else ""
-        return (
-            f"unknown config key {', '.join(where + u for u in unknown)}; "
-            f"allowed keys{' in ' + key if where else ''}: {', '.join(allowed) or '(none)'}"
+    The Snakefile validates the config with this checkout's pdtorch; the jobs run the
+    `pdtorch` command on PATH. A non-editable install of another clone would accept a
+    config here (say, with a newly added method) and then fail in every job.
+    """
+    if workflow.deployment_settings and "conda" in str(
+        workflow.deployment_settings.deployment_method
+    ).lower():
+        return  # --sdm conda: the jobs' pdtorch is workflow/envs/pdtorch.yaml's editable install
+    here = (Path(workflow.basedir) / "pdtorch").resolve()
+    exe = shutil.which("pdtorch")
+    if exe is None:
+        raise WorkflowError(
+            f"no `pdtorch` command on PATH for the jobs to run: install this checkout "
+            f"(pip install -e {workflow.basedir}) in the environment Snakemake runs in"
         )
-    return f"config key {key}: {error.message}"
+    first = Path(exe).read_bytes()[:512].split(b"\n", 1)[0].decode(errors="replace")
+    interpreter = first[2:].strip() if first.startswith("#!") else sys.executable
+    if Path(interpreter.split()[0]).resolve() == Path(sys.executable).resolve():
+        interpreter = sys.executable
+    # find_spec does not import pdtorch: one interpreter start (~20 ms), run outside the
+    # checkout so that its directory does not shadow what is installed
+    probe = "import importlib.util as u; s = u.find_spec('pdtorch'); print(s.origin if s else '')"
+    proc = subprocess.run(
+        [*interpreter.split(), "-c", probe], capture_output=True, text=True, cwd="/"
+    )
+    origin = proc.stdout.strip()
+    there = Path(origin).resolve().parent if origin else None
+    if there != here:
+        raise WorkflowError(
+            f"the jobs' `pdtorch` ({exe}) runs pdtorch from {there or 'nowhere (not importable)'}, "
+            f"but this workflow validates the config with {here}: install this checkout "
+            f"(pip install -e {workflow.basedir}) or run the installed copy's Snakefile"
+        )
+
+
+def validated(config: dict) -> dict:
+    """The config checked and with its defaults filled in by pdtorch.config (one line if bad)."""
+    try:
+        return pdtorch.config.validate(config)
+    except pdtorch.config.ConfigError as exc:
+        raise WorkflowError(exc.one_line()) from None
 
 
 def write_effective_config(path: Path) -> None:
@@ -56,6 +90,22 @@ def write_effective_config(path: Path) -> None:
         tmp.replace(path)
 
 
+def on_start(path: Path, gym: bool) -> None:
+    """Before the first job: write the effective config; check the Gymnasium env ids.
+
+    The env ids need gymnasium itself (a second of imports): checked here, only when jobs
+    are about to run, not on every parse (`snakemake -n`, --lint, --report).
+    """
+    if gym:
+        import pdtorch.gym
+
+        try:
+            pdtorch.gym.gym_eval_settings(config)
+        except pdtorch.config.ConfigError as exc:
+            raise WorkflowError(exc.one_line()) from None
+    write_effective_config(path)
+
+
 def as_key(obj) -> str:
     """A canonical JSON string of what a rule depends on, for Snakemake's params trigger."""
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
@@ -63,3 +113,30 @@ def as_key(obj) -> str:
 
 def alternation(names) -> str:
     return "|".join(re.escape(n) for n in names) or "(?!)"
+
+
+# Where each report item's caption lives and which category it is shown under.
+REPORT_ITEMS = {
+    "report": ("../report/report.rst", "Report"),
+    "figures": ("../report/figures.rst", "Figures"),
+    "summary": ("../report/summary.rst", "Tables"),
+    "tests": ("../report/tests.rst", "Tables"),
+}
+
+
+def in_report(path, item: str, **kwargs):
+    """``path`` flagged for `snakemake --report` with the caption and category of ``item``."""
+    caption, category = REPORT_ITEMS[item]
+    return report(path, caption=caption, category=category, **kwargs)
+
+
+# The config: checked before any rule is defined, by the same function as every command.
+reject_noop_overrides()
+use_this_environment()  # the rules run the `pdtorch` of the environment Snakemake runs in
+sys.path.insert(0, workflow.basedir)  # validate with this checkout's pdtorch ...
+import pdtorch.config  # noqa: E402
+
+check_jobs_run_this_checkout()  # ... which must be the one the jobs run
+_config = validated(config)
+config.clear()
+config.update(_config)

@@ -3,7 +3,7 @@
 
 rule evaluate:
     input:
-        RESULTS / "{system}/vfunction.pt",
+        vfunction=rules.viterate.output.vfunction,
     output:
         table=RESULTS / "{system}/eval/{method}.csv",
         trajectories=RESULTS / "{system}/eval/{method}.npz",
@@ -26,6 +26,6 @@ rule evaluate:
         runtime=120,
     shell:
         "pdtorch evaluate --config {params.config} --system {wildcards.system}"
-        " --method {wildcards.method} --vfunction {input}"
+        " --method {wildcards.method} --vfunction {input.vfunction}"
         " --out-table {output.table} --out-trajectories {output.trajectories}"
         " --threads {threads} --progress > {log} 2>&1"

@@ -1,26 +1,23 @@
 # Gymnasium: the derived policies in Gymnasium's own environments (Pendulum-v1,
 # MountainCarContinuous-v0), an external referee; included by the Snakefile only when the
-# config has a gym_eval block.
+# config has a gym_eval block. Nothing here imports gymnasium or pdtorch.gym (a second of
+# imports on every parse): the config is validated, its gym_eval block defaulted, and the
+# env ids are checked when a run starts (on_start in common.smk).
 
-import pdtorch.gym
-
-try:  # checked here, before any job: env ids, systems, methods with their params
-    GYM_SETTINGS = pdtorch.gym.gym_eval_settings(config)
-except pdtorch.config.ConfigError as exc:
-    raise WorkflowError(f"invalid config: {exc}") from None
-GYM_SYSTEMS = sorted({env["system"] for env in GYM_SETTINGS["envs"].values()})
+GYM_KEY = pdtorch.config.gym_eval_key(config)
+GYM_SYSTEMS = sorted({env["system"] for env in GYM_KEY["envs"].values()})
 
 
 rule gym_eval:
     input:
-        expand(RESULTS / "{system}/vfunction.pt", system=GYM_SYSTEMS),
+        vfunctions=expand(rules.viterate.output.vfunction, system=GYM_SYSTEMS),
     output:
         table=RESULTS / "gym_eval.csv",
         episodes=RESULTS / "gym_eval_episodes.csv",
     params:
         # the resolved gym_eval block (envs, episodes, methods with parameters, seed): a
         # change there re-runs this rule only; the V-functions are inputs
-        key=as_key(GYM_SETTINGS),
+        key=as_key(GYM_KEY),
         config=CONFIG,
     conda:
         "../envs/pdtorch.yaml"
@@ -33,6 +30,6 @@ rule gym_eval:
         mem_mb=4000,
         runtime=60,
     shell:
-        "pdtorch gym-eval --config {params.config} --vfunctions {input}"
+        "pdtorch gym-eval --config {params.config} --vfunctions {input.vfunctions}"
         " --out {output.table} --out-episodes {output.episodes}"
         " --threads {threads} > {log} 2>&1"

@@ -3,27 +3,18 @@
 
 rule report:
     input:
-        summary=RESULTS / "summary.csv",
-        tests=RESULTS / "tests.csv",
-        episodes=RESULTS / "episodes.csv",
-        vfunctions=expand(RESULTS / "{system}/vfunction.pt", system=SYSTEMS),
-        viteration=expand(RESULTS / "{system}/viteration.json", system=SYSTEMS),
+        summary=rules.stats.output.summary,
+        tests=rules.stats.output.tests,
+        episodes=rules.stats.output.episodes,
+        vfunctions=expand(rules.viterate.output.vfunction, system=SYSTEMS),
+        viteration=expand(rules.viterate.output.summary, system=SYSTEMS),
         trajectories=expand(
-            RESULTS / "{system}/eval/{method}.npz", system=EVAL_SYSTEMS, method=METHODS
+            rules.evaluate.output.trajectories, system=EVAL_SYSTEMS, method=METHODS
         ),
-        gym=[RESULTS / "gym_eval.csv"] if GYM else [],
+        gym=rules.gym_eval.output.table if GYM else [],
     output:
-        html=report(
-            REPORTS / "report.html",
-            caption="../report/report.rst",
-            category="Report",
-        ),
-        figures=report(
-            directory(REPORTS / "figures"),
-            patterns=["{name}.png"],
-            caption="../report/figures.rst",
-            category="Figures",
-        ),
+        html=in_report(REPORTS / "report.html", "report"),
+        figures=in_report(directory(REPORTS / "figures"), "figures", patterns=["{name}.png"]),
     params:
         # the report shows the whole config (provenance), so any config change re-renders it
         config_key=as_key(config),

@@ -3,7 +3,7 @@
 
 rule sample:
     output:
-        RESULTS / "{system}/transitions.pt",
+        transitions=RESULTS / "{system}/transitions.pt",
     params:
         # what the transition artifact depends on (params, grid, actions): nothing else re-runs it
         key=lambda wc: as_key(pdtorch.config.sampling_key(config, wc.system)),
@@ -19,5 +19,5 @@ rule sample:
         mem_mb=4000,
         runtime=30,
     shell:
-        "pdtorch sample --config {params.config} --system {wildcards.system} --out {output}"
+        "pdtorch sample --config {params.config} --system {wildcards.system} --out {output.transitions}"
         " --threads {threads} --progress > {log} 2>&1"

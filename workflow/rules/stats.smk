@@ -3,19 +3,11 @@
 
 rule stats:
     input:
-        tables=expand(RESULTS / "{system}/eval/{method}.csv", system=EVAL_SYSTEMS, method=METHODS),
+        tables=expand(rules.evaluate.output.table, system=EVAL_SYSTEMS, method=METHODS),
     output:
         episodes=RESULTS / "episodes.csv",
-        summary=report(
-            RESULTS / "summary.csv",
-            caption="../report/summary.rst",
-            category="Tables",
-        ),
-        tests=report(
-            RESULTS / "tests.csv",
-            caption="../report/tests.rst",
-            category="Tables",
-        ),
+        summary=in_report(RESULTS / "summary.csv", "summary"),
+        tests=in_report(RESULTS / "tests.csv", "tests"),
     params:
         seed=config["seed"],
         resamples=config["stats"]["resamples"],

@@ -3,7 +3,7 @@
 
 rule viterate:
     input:
-        RESULTS / "{system}/transitions.pt",
+        transitions=rules.sample.output.transitions,
     output:
         vfunction=RESULTS / "{system}/vfunction.pt",
         summary=RESULTS / "{system}/viteration.json",
@@ -23,5 +23,5 @@ rule viterate:
         runtime=120,
     shell:
         "pdtorch viterate --config {params.config} --system {wildcards.system}"
-        " --transitions {input} --out {output.vfunction} --summary {output.summary}"
+        " --transitions {input.transitions} --out {output.vfunction} --summary {output.summary}"
         " --threads {threads} --progress > {log} 2>&1"

@@ -1,10 +1,12 @@
-# JSON Schema of a pdtorch run config, validated by the Snakefile before any job starts.
+# JSON Schema of a pdtorch run config. pdtorch.config.validate() checks a config against it
+# and fills its defaults, for every `pdtorch` command and for the Snakefile alike.
 #
-# Structure and types are checked here. System names, method names and their parameter
-# *names* are open at this level on purpose: the registries in pdtorch.systems and
+# Structure and types are checked here. System names, method names and method parameters
+# are open at this level on purpose: the registries in pdtorch.systems and
 # pdtorch.derivation are the source of truth for them (adding a system or a method must
-# not need an edit here), and pdtorch.config.check() rejects unknown ones right after this
-# schema, naming the key and listing the valid choices.
+# not need an edit here). pdtorch.config.validate() checks them right after this schema
+# against the dataclass of each system and method (field names and types, then the class's
+# own checks), naming the key and listing the valid choices.
 $schema: "https://json-schema.org/draft/2020-12/schema"
 title: pdtorch run config
 type: object
@@ -54,7 +56,6 @@ properties:
   gym_eval:
     # Hook for the Gymnasium stage (workflow/rules/gym.smk, pdtorch gym-eval): when present,
     # results/<run>/gym_eval.csv is made and the report gets a Gymnasium section.
-    # Its keys are owned by pdtorch.gym; tighten this sub-schema together with that module.
     description: Gymnasium evaluation of derived policies (pdtorch gym-eval).
     type: object
     additionalProperties: false
@@ -78,6 +79,7 @@ properties:
         description: >-
           Methods to run: a list of names (parameters from the methods block) or a mapping
           name -> parameters (null: from the methods block).
+        default: [discrete, fine_grid]
         oneOf:
           - type: array
             minItems: 1
@@ -87,7 +89,9 @@ properties:
             propertyNames: {$ref: "#/$defs/identifier"}
             additionalProperties: {$ref: "#/$defs/method"}
       seed:
-        description: Seed of the first episode (episode i uses seed + i); default the run's seed.
+        description: >-
+          Seed of the first episode (episode i uses seed + i); default (filled in by
+          pdtorch.config.validate) the run's seed.
         type: integer
         minimum: 0
       batch:
@@ -211,24 +215,9 @@ $defs:
 
   method:
     description: >-
-      A derivation method's parameters (names checked against the method's dataclass
-      fields by pdtorch.config.check; values by the method).
+      A derivation method's parameters (null or {} for the method's defaults). Names, types
+      and values are checked against the method's dataclass by pdtorch.config.validate, so
+      every field the class accepts can be set (e.g. chebyshev degree: 4 or [4, 6], one
+      degree per action dimension).
     type: [object, "null"]
     propertyNames: {$ref: "#/$defs/identifier"}
-    additionalProperties:
-      type: [number, integer, boolean, string, "null"]
-    properties:
-      points: {type: integer, minimum: 2}
-      degree: {type: integer, minimum: 1}
-      samples: {type: integer, minimum: 1}
-      seed: {type: integer, minimum: 0}
-      steps: {type: integer, minimum: 0}
-      newton_steps: {type: integer, minimum: 0}
-      starts: {type: integer, minimum: 1}
-      levels: {type: integer, minimum: 1}
-      sweeps: {type: integer, minimum: 1}
-      population: {type: integer, minimum: 2}
-      elites: {type: integer, minimum: 1}
-      iterations: {type: integer, minimum: 1}
-      radius: {type: number, exclusiveMinimum: 0}
-      safeguard: {type: boolean}
