@@ -289,8 +289,10 @@ def check(config: dict[str, Any]) -> None:
         system = build_system(config, name)
         build_partition(config, name, system)
         build_actions(config, name, system)
+    evaluated = [s for s, c in config["systems"].items() if c.get("evaluation")]
     for method, params in (config.get("methods") or {}).items():
-        check_method(f"methods.{method}", method, params)
+        built = check_method(f"methods.{method}", method, params)
+        _check_fits_systems(f"methods.{method}", built, config, evaluated)
     gym = config.get("gym_eval") or {}
     for eid, env in (gym.get("envs") or {}).items():
         if env["system"] not in config["systems"]:
@@ -302,14 +304,26 @@ def check(config: dict[str, Any]) -> None:
     if isinstance(gym_methods, dict):
         for method, params in gym_methods.items():
             if params is not None:  # null: the methods block's parameters
-                check_method(f"gym_eval.methods.{method}", method, params)
+                built = check_method(f"gym_eval.methods.{method}", method, params)
+                gym_systems = [env["system"] for env in gym["envs"].values()]
+                _check_fits_systems(f"gym_eval.methods.{method}", built, config, gym_systems)
 
 
-def check_method(key: str, name: str, params: dict[str, Any] | None) -> None:
+def _check_fits_systems(key: str, method, config: dict[str, Any], names: list[str]) -> None:
+    """A method with per-action-dimension parameters must fit every system it runs on."""
+    check = getattr(method, "check_action_dim", None)
+    for name in names if check else []:
+        try:
+            check(build_system(config, name).action_dim)
+        except ValueError as exc:
+            raise ConfigError(f"{key}: {exc} (system {name})") from exc
+
+
+def check_method(key: str, name: str, params: dict[str, Any] | None):
     """Check the parameters of method ``name`` against its dataclass; the error names ``key``.
 
     The dataclass is the one source of truth: its fields are the parameter names, their type
-    hints the types, and its own ``__post_init__`` checks the values.
+    hints the types, and its own ``__post_init__`` checks the values. Returns the method.
     """
     from . import derivation  # late: derivation imports the heavy parts
 
@@ -324,7 +338,7 @@ def check_method(key: str, name: str, params: dict[str, Any] | None) -> None:
                     f"got {params[field.name]!r}"
                 )
     try:
-        derivation.make(name, **params)
+        return derivation.make(name, **params)
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{key}: {exc}") from exc
 

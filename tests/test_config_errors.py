@@ -196,6 +196,15 @@ def test_a_config_can_set_everything_a_method_class_accepts():
 
     config = yaml.safe_load(QUICK.read_text())
     config["methods"]["chebyshev"] = {"degree": [4, 6], "autograd": True, "grid": 0}
+    with pytest.raises(
+        cfg.ConfigError,
+        match=r"methods.chebyshev: degree \[4, 6\] has 2 .*"
+        r"the action space has 1 dimensions \(system pendulum\)",
+    ):
+        cfg.validate(config)  # the pendulum has one action dimension
+    for name in ("pendulum", "gym_pendulum", "gym_mountain_car"):  # keep the 2-D systems
+        del config["systems"][name]
+    del config["gym_eval"]
     config = cfg.validate(config)
     method = build_method(config, "chebyshev")
     assert method == derivation.make("chebyshev", degree=(4, 6), autograd=True, grid=0)

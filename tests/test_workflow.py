@@ -120,6 +120,19 @@ def test_lint_is_clean(quick_run):
     assert proc.returncode == 0 and "Lints for" not in text, text[-3000:]
 
 
+def test_planning_does_not_import_gymnasium(tmp_path):
+    """Parsing the Snakefile (every `snakemake` call) does not pay for gymnasium's imports."""
+    cmd = snakemake_command(tmp_path, "-n", "--cores", "1")
+    cmd[1:1] = ["-X", "importtime"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=snakemake_env())
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "gym_eval" in proc.stdout  # the config has a gym_eval block: the rule is planned
+    imported = {line.split("|")[-1].strip() for line in proc.stderr.splitlines() if "|" in line}
+    assert "pdtorch.config" in imported
+    heavy = {m for m in imported if m.split(".")[0] == "gymnasium" or m.startswith("pdtorch.gym")}
+    assert not heavy, sorted(heavy)[:10]
+
+
 def _read_tables(results: Path) -> dict[str, pd.DataFrame]:
     return {
         "episodes": pd.read_csv(results / "episodes.csv").drop(columns=TIMING),

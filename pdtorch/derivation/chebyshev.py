@@ -75,6 +75,10 @@ class Chebyshev(Method):
         if self.newton_steps < 0:
             raise ValueError(f"newton_steps must be >= 0, got {self.newton_steps}")
 
+    def check_action_dim(self, m: int) -> None:
+        """Raise ``ValueError`` if ``degree`` does not fit an ``m``-dimensional action space."""
+        degrees_for(self.degree, m)
+
     def derive(self, objective, x):
         dtype = x.dtype
         b, m = x.shape[0], objective.action_dim
