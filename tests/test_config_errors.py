@@ -223,15 +223,15 @@ def test_a_config_can_set_everything_a_method_class_accepts():
 def test_yaml_syntax_error_names_file_and_line(tmp_path, caplog):
     path = tmp_path / "broken.yaml"
     path.write_text("run: quick\nsystems:\n  pendulum: {grid: [\n  bad\n")
-    code, text = _cli(["check", "--config", str(path)], caplog)
-    assert code == 2 and "Traceback" not in text
+    code, text = _cli(every_command(path, tmp_path)["sample"], caplog)
+    assert code == 2 and "Traceback" not in text and len(text.strip().splitlines()) == 1
     assert f"invalid config: {path}:5:1: YAML syntax error" in text
 
 
 def test_config_that_is_a_directory_or_missing(tmp_path, caplog):
-    code, text = _cli(["check", "--config", str(tmp_path)], caplog)
+    code, text = _cli(every_command(tmp_path, tmp_path)["sample"], caplog)
     assert code == 2 and f"invalid config: config file {tmp_path} is not a file" in text
-    code, text = _cli(["check", "--config", str(tmp_path / "nope.yaml")], caplog)
+    code, text = _cli(every_command(tmp_path / "nope.yaml", tmp_path)["sample"], caplog)
     assert code == 2 and "does not exist" in text and "Traceback" not in text
 
 
@@ -264,15 +264,15 @@ def test_out_in_a_missing_directory_is_created(tmp_path, caplog):
 
 
 def test_a_bug_keeps_its_traceback_and_v_shows_one_for_user_errors(tmp_path, caplog, monkeypatch):
-    def broken(args):
+    def broken(path):
         raise ValueError("a bug, not the user's fault")
 
-    monkeypatch.setattr(cli, "cmd_check", broken)
+    monkeypatch.setattr(cfg, "load", broken)
     with pytest.raises(ValueError, match="a bug"):
-        cli.main(["check", "--config", str(QUICK)])
+        cli.main(every_command(QUICK, tmp_path)["sample"])
     monkeypatch.undo()
     path, _ = _write_case("out of range count", tmp_path)
-    code, text = _cli(["-v", "check", "--config", str(path)], caplog)
+    code, text = _cli(["-v", *every_command(path, tmp_path)["sample"]], caplog)
     assert code == 2 and "Traceback" in text and "ConfigError" in text
 
 
@@ -290,6 +290,8 @@ def test_config_override_of_a_block_by_an_empty_mapping_is_refused(tmp_path):
 @pytest.mark.slow
 def test_a_configfile_replaces_default_and_snakemake_says_nothing_else(tmp_path):
     """With --configfile, default.yaml is not read, and no message claims it is extended."""
+    (tmp_path / "workflow/config").mkdir(parents=True)  # where the Snakefile looks for it
+    shutil.copy(ROOT / "workflow/config/default.yaml", tmp_path / "workflow/config")
     proc = snakemake(tmp_path, "-n", "--config", "seed=7")
     text = proc.stdout + proc.stderr
     assert "default.yaml" not in text and "extended" not in text
