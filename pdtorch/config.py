@@ -182,3 +182,10 @@ def check(config: dict[str, Any]) -> None:
             derivation.make(method, **(params or {}))
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"methods.{method}: {exc}") from exc
+    from .gym import lookup_env  # the gym catalog (light: no gymnasium)
+
+    for env_id in ((config.get("gym_eval") or {}).get("envs")) or {}:
+        try:
+            lookup_env(env_id)
+        except ValueError as exc:
+            raise ConfigError(f"gym_eval.envs.{env_id}: {exc}") from None

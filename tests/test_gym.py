@@ -1,10 +1,14 @@
-"""Gymnasium bridge: the mirrors equal Gymnasium's env.step, terminal states, environments,
-the agent, and a tiny gym-eval run."""
+"""Gymnasium bridge: the mirrors equal Gymnasium's env.step, terminal states, the catalog,
+environments, the agent, the README's example, and a tiny gym-eval run."""
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
+import re
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -17,7 +21,9 @@ import yaml
 from gymnasium.utils.env_checker import check_env
 
 from pdtorch import cli, derivation, systems
+from pdtorch import config as cfg
 from pdtorch import gym as pg
+from pdtorch import stats as st
 from pdtorch.derivation.base import Objective
 from pdtorch.fuzzy import FuzzyPartition, make_cores
 from pdtorch.sampling import action_grid, sample_transitions
@@ -182,11 +188,39 @@ def test_v_iteration_on_chain_with_absorbing_goal():
     assert G[:, 0].tolist() == pytest.approx([10.0, -1.0 + g * 10.0], abs=1e-9)
 
 
+# ------------------------------------------------------------------ catalog
+def test_one_record_per_system_with_its_own_class():
+    from pdtorch.gym import envs
+
+    recs = pg.records()
+    assert [r.system for r in recs] == systems.names()
+    assert len({r.env_id for r in recs}) == len(recs)
+    for rec in pg.RECORDS:  # every record has a real class of its own in pdtorch.gym.envs
+        cls = getattr(envs, rec.class_name)
+        assert issubclass(cls, envs.SystemEnv) and cls.system_name == rec.system
+        assert cls.__module__ == "pdtorch.gym.envs" and cls.__qualname__ == rec.class_name
+        assert pg.lookup_env(rec.env_id) is rec
+        if rec.mirrors:
+            assert pg.lookup_env(rec.mirrors) is rec
+    assert pg.lookup_env("Pendulum-v1").system == "gym_pendulum"
+    assert pg.lookup_env("MountainCarContinuous-v0").system == "gym_mountain_car"
+    with pytest.raises(ValueError, match="CartPole-v1.*Pendulum-v1"):
+        pg.lookup_env("CartPole-v1")
+    with pytest.raises(ValueError, match="unknown system"):
+        pg.record("no_such_system")
+
+
+def test_import_pdtorch_gym_is_light():
+    code = "import sys, pdtorch.gym; print('gymnasium' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
 # ------------------------------------------------------------------ environments
 def test_every_system_is_a_registered_env_that_passes_check_env():
     ids = pg.register_envs()
     assert pg.register_envs() == ids  # idempotent
-    assert set(ids) == {pg.env_id(s) for s in systems.names()}
+    assert set(ids) == {pg.record(s).env_id for s in systems.names()}
     for eid in [
         "pdtorch/PendulumSwingUp-v0",
         "pdtorch/DoublePendulumSwingUp-v0",
@@ -234,16 +268,24 @@ def test_env_seeding_time_limit_and_step_match_the_system():
     assert steps == 200 and trunc and not term
 
 
-def test_time_limits_are_the_default_config_horizons():
+def test_time_limits_are_the_system_horizons():
+    pg.register_envs()
+    for rec in pg.records():
+        horizon = systems.REGISTRY[rec.system].horizon
+        assert gymnasium.spec(rec.env_id).max_episode_steps == horizon, rec.system
+        if rec.mirrors:  # a mirror's horizon is the mirrored environment's own time limit
+            assert gymnasium.spec(rec.mirrors).max_episode_steps == horizon, rec.system
+    # the paper run evaluates each task over its horizon
     config = yaml.safe_load((ROOT / "workflow/config/default.yaml").read_text())
     for name, sc in config["systems"].items():
         if sc.get("evaluation"):
-            assert pg.MAX_EPISODE_STEPS[name] == sc["evaluation"]["horizon"], name
-    assert pg.MAX_EPISODE_STEPS["gym_pendulum"] == gymnasium.spec("Pendulum-v1").max_episode_steps
-    assert (
-        pg.MAX_EPISODE_STEPS["gym_mountain_car"]
-        == gymnasium.spec("MountainCarContinuous-v0").max_episode_steps
-    )
+            assert sc["evaluation"]["horizon"] == systems.REGISTRY[name].horizon, name
+
+
+def test_env_reset_rejects_a_non_finite_state():
+    env = gymnasium.make("pdtorch/PendulumSwingUp-v0")
+    with pytest.raises(ValueError, match="finite"):
+        env.reset(options={"state": [float("nan"), 0.0]})
 
 
 # ------------------------------------------------------------------ the agent
@@ -299,6 +341,51 @@ def test_agent_maps_the_pendulum_observation_to_the_state(pendulum_vf):
         pg.Agent.for_env("MountainCarContinuous-v0", pendulum_vf, method)
 
 
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_agent_rejects_non_finite_observations(pendulum_vf, bad):
+    agent = pg.Agent.for_env("Pendulum-v1", pendulum_vf, derivation.make("fine_grid", points=9))
+    with pytest.raises(ValueError, match="non-finite observation"):
+        agent(np.array([1.0, 0.0, bad]))
+    batch = np.array([[1.0, 0.0, 0.5], [bad, 0.0, 0.0]])
+    with pytest.raises(ValueError, match=r"non-finite observation in row\(s\) \[1\]"):
+        agent(batch)
+    state_agent = pg.Agent(pendulum_vf, derivation.make("discrete"))  # observation = state
+    with pytest.raises(ValueError, match="non-finite"):
+        state_agent(np.array([bad, 0.0]))
+    nan_map = lambda obs: np.full_like(obs, np.nan)  # noqa: E731 - a map that yields NaN
+    with pytest.raises(ValueError, match="non-finite state"):
+        pg.Agent(pendulum_vf, derivation.make("discrete"), observation_to_state=nan_map)(
+            np.array([-1.0, 0.0])
+        )
+
+
+def test_readme_gym_examples_run(tmp_path, pendulum_vf, monkeypatch):
+    readme = (ROOT / "README.md").read_text()
+    section = readme.split("\n## Gymnasium\n", 1)[1].split("\n## ", 1)[0]
+    # every pdtorch.gym name the README mentions exists
+    for dotted in set(re.findall(r"pdtorch\.gym(?:\.\w+)+", section)):
+        parts = dotted.split(".")
+        obj = importlib.import_module("pdtorch.gym")
+        for i, attr in enumerate(parts[2:], start=2):
+            try:
+                obj = getattr(obj, attr)
+            except AttributeError:
+                obj = importlib.import_module(".".join(parts[: i + 1]))
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert len(blocks) == 2
+    vf_path = "results/paper/gym_pendulum/vfunction.pt"
+    assert vf_path in blocks[1]
+    monkeypatch.chdir(tmp_path)
+    pendulum_vf.save(vf_path)
+    envs_ns: dict = {}
+    exec(compile(blocks[0], "README-envs", "exec"), envs_ns)
+    assert envs_ns["env"].unwrapped.system.name == "pendulum" and np.isfinite(envs_ns["reward"])
+    agent_ns: dict = {}
+    exec(compile(blocks[1], "README-agent", "exec"), agent_ns)
+    assert agent_ns["agent"].evaluations == 200 * 41  # one full Pendulum-v1 episode
+    assert agent_ns["done"] and -200 * 16.3 <= agent_ns["total"] <= 0
+
+
 def test_run_episodes_sums_the_real_environment_rewards(pendulum_vf):
     agent = pg.Agent.for_env("Pendulum-v1", pendulum_vf, derivation.make("discrete"))
     res = pg.run_episodes("Pendulum-v1", agent, 3, seed=11, batch=2)  # two vector batches
@@ -313,13 +400,18 @@ def test_run_episodes_sums_the_real_environment_rewards(pendulum_vf):
     assert res.seeds.tolist() == [11, 12, 13] and res.evaluations_per_decision == 5
 
 
-def test_summarize_and_reference_returns():
+def test_summarize_returns_uses_the_run_statistics_and_reference_returns():
     x = np.random.default_rng(0).normal(-150, 50, 300)
-    s1, s2 = pg.summarize(x, 3), pg.summarize(x, 3)
+    s1, s2 = pg.summarize_returns(x, 3), pg.summarize_returns(x, 3)
     assert s1 == s2 and s1["ci_low"] < x.mean() < s1["ci_high"]
+    assert (s1["ci_low"], s1["ci_high"]) == st.bootstrap_ci(x, np.mean, 3)  # the same CI
     assert s1["std_return"] == pytest.approx(x.std(ddof=1))
     assert s1["ci_high"] - s1["ci_low"] == pytest.approx(2 * 1.96 * 50 / math.sqrt(300), rel=0.25)
-    flat = pg.summarize(np.full(5, 99.0), 0)
+    s90 = pg.summarize_returns(x, 3, confidence=0.9, n_resamples=999)
+    assert (s90["ci_low"], s90["ci_high"]) == st.bootstrap_ci(
+        x, np.mean, 3, confidence=0.9, n_resamples=999
+    )
+    flat = pg.summarize_returns(np.full(5, 99.0), 0)
     assert flat["ci_low"] == flat["ci_high"] == 99.0
     ref = pg.reference_returns()
     assert set(ref["env_id"]) == {"Pendulum-v1", "MountainCarContinuous-v0"}
@@ -388,15 +480,32 @@ def test_gym_eval_cli_writes_the_table(tmp_path):
          "gym_eval.methods.fine_grid"),
         (lambda c: c["gym_eval"].update(methods=["no_such_method"]),
          "gym_eval.methods.no_such_method"),
+        (lambda c: c["gym_eval"]["envs"].update({"CartPole-v1": {"system": "gym_pendulum"}}),
+         "gym_eval.envs.CartPole-v1: 'CartPole-v1' has no pdtorch system"),
     ],
 )  # fmt: skip
 def test_gym_eval_settings_name_the_bad_key(change, match):
-    from pdtorch.config import ConfigError
-
     config = yaml.safe_load((ROOT / "workflow/config/quick.yaml").read_text())
     settings = pg.gym_eval_settings(config)
     assert settings["methods"]["fine_grid"] == {"points": 21}
     assert settings["methods"]["chebyshev"] == config["methods"]["chebyshev"]  # null: methods block
     change(config)
-    with pytest.raises(ConfigError, match=match):
+    with pytest.raises(cfg.ConfigError, match=match):
         pg.gym_eval_settings(config)
+
+
+def test_gym_eval_settings_default_methods_are_the_baselines():
+    config = yaml.safe_load((ROOT / "workflow/config/quick.yaml").read_text())
+    del config["gym_eval"]["methods"]
+    assert tuple(pg.gym_eval_settings(config)["methods"]) == st.BASELINES
+    assert pg.gym_eval_settings(config)["ci"] == {}  # no stats block: pdtorch.stats' defaults
+    config["stats"] = {"resamples": 999, "confidence": 0.9}
+    assert pg.gym_eval_settings(config)["ci"] == {"confidence": 0.9, "n_resamples": 999}
+
+
+def test_config_check_rejects_an_env_without_a_mirror_system():
+    config = yaml.safe_load((ROOT / "workflow/config/quick.yaml").read_text())
+    cfg.check(config)
+    config["gym_eval"]["envs"]["CartPole-v1"] = {"system": "gym_pendulum", "episodes": 2}
+    with pytest.raises(cfg.ConfigError, match=r"gym_eval\.envs\.CartPole-v1: .*no pdtorch system"):
+        cfg.check(config)

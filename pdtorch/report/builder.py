@@ -15,7 +15,6 @@ import datetime as dt
 import importlib.metadata
 import logging
 import math
-import os
 import platform
 import subprocess
 import time
@@ -32,6 +31,7 @@ from .. import config as cfg
 from .. import derivation
 from ..derivation.base import Objective
 from ..io import ArtifactError, atomic_write_text
+from ..stats import BASELINES
 from ..vfunction import VFunction
 from . import claims as claims_mod
 from . import figures
@@ -215,7 +215,7 @@ def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
                 "evals": number(r["evals_per_decision"], "evals_per_decision", digits=6),
                 "ms": number(r["ms_per_decision"], "ms_per_decision", digits=3),
             }
-            for baseline in ("discrete", "fine_grid"):
+            for baseline in BASELINES:
                 t = tests[
                     (tests["system"] == system)
                     & (tests["method"] == r["method"])
@@ -415,19 +415,14 @@ def runtime_tables(bench: pd.DataFrame) -> tuple[list[dict], list[dict]]:
 def _gym_section(inputs: Inputs) -> dict | None:
     if inputs.gym is None:
         return None
-    references = None
-    try:
-        from .. import gym as gym_mod
+    from ..gym import reference_returns  # the gym catalog: no gymnasium import
 
-        if hasattr(gym_mod, "reference_returns"):
-            references = gym_mod.reference_returns()
-    except ImportError:  # gymnasium missing: the table alone
-        references = None
+    references = reference_returns()
     return {
         "table": inputs.gym.to_dict("records"),
         "columns": list(inputs.gym.columns),
-        "references": None if references is None else references.to_dict("records"),
-        "ref_columns": None if references is None else list(references.columns),
+        "references": references.to_dict("records"),
+        "ref_columns": list(references.columns),
     }
 
 
@@ -508,10 +503,7 @@ def build(
     """Load a run's outputs and write its report to ``out`` (and the PNGs to ``figures_dir``)."""
     inputs = load_inputs(config_path, results)
     html = render(inputs, Path(figures_dir) if figures_dir else None)
-    atomic_write_text(out, html)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(out, 0o666 & ~umask)  # the atomic write's temp file is private; a report is not
+    atomic_write_text(out, html)  # with ordinary (umask) permissions, as every artifact
     return Path(out)
 
 

@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from ..stats import holm, wilcoxon_paired
+from ..stats import BASELINES, holm, wilcoxon_paired
 
 ALPHA = 0.05
 PAPER_METHODS = ("fine_grid", "chebyshev")
@@ -203,13 +203,13 @@ def check_claims(
         (s, "chebyshev", b)
         for s in systems
         if "chebyshev" in present[s]
-        for b in ("discrete", "fine_grid")
+        for b in BASELINES
         if b in present[s]
     ]
     res = _lower_is_better(
         c3, episodes, summary, pairs, "chattering", "mean_chattering", set(pairs)
     )
-    c3.verdict = _verdict([all(v) and len(v) == 2 for v in res.values()])
+    c3.verdict = _verdict([all(v) and len(v) == len(BASELINES) for v in res.values()])
     claims.append(c3)
 
     # (4) Chebyshev reaches fine_grid's average reward with far fewer evaluations

@@ -54,6 +54,8 @@ class System:
     - ``goal``: the state the task drives to (on a core of the default grids).
     - ``error_dims``: the state dimensions whose distance to the goal is the
       steady-state error; ``success_tolerance`` bounds it for success.
+    - ``horizon``: steps of one episode of the task (the time limit of its Gymnasium
+      environment; a mirror of a Gymnasium environment uses that environment's limit).
     """
 
     name: ClassVar[str] = "system"
@@ -63,6 +65,7 @@ class System:
     goal: ClassVar[tuple[float, ...]] = ()
     error_dims: ClassVar[tuple[int, ...]] = ()
     success_tolerance: ClassVar[float] = 0.1
+    horizon: ClassVar[int] = 200
 
     @property
     def state_dim(self) -> int:

@@ -37,6 +37,7 @@ class GymMountainCar(System):
     goal = (0.45, 0.0)
     error_dims = (0,)
     success_tolerance = 0.05
+    horizon = 999  # MountainCarContinuous-v0's time limit
     has_terminal_states = True
 
     dt: float = 1.0  # one map step

@@ -38,6 +38,7 @@ class GymPendulum(System):
     goal = (0.0, 0.0)
     error_dims = (0,)
     success_tolerance = 0.1  # rad
+    horizon = 200  # Pendulum-v1's time limit
 
     dt: float = 0.05  # s
     # Undiscounted 200-step return: the swing-up takes ~60-80 steps, so the planning

@@ -32,6 +32,7 @@ class MountainCar3D(System):
     goal = (0.5, 0.5, 0.0, 0.0)
     error_dims = (0, 1)
     success_tolerance = 0.05
+    horizon = 400
 
     dt: float = 1.0  # one map step
     gamma: float = 0.99

@@ -1,0 +1,245 @@
+"""The gym-eval stage: derived policies in Gymnasium's *own* environments, an external referee.
+
+The returns are the sums of the rewards of the real ``env.step`` (``Pendulum-v1``,
+``MountainCarContinuous-v0``), not of our model, and can be put beside published RL results
+(:func:`pdtorch.gym.reference_returns`). Their confidence intervals are those of
+:func:`pdtorch.stats.bootstrap_ci`, as in the run's other tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium
+import numpy as np
+import pandas as pd
+
+from pdtorch import derivation
+from pdtorch import stats as st
+from pdtorch.config import ConfigError
+from pdtorch.vfunction import VFunction
+
+from . import envs  # noqa: F401 - registers the pdtorch environments (make_vec resolves them)
+from .agent import Agent
+from .catalog import lookup_env
+
+log = logging.getLogger("pdtorch.gym")
+
+GYM_EVAL_COLUMNS = [
+    "env_id",
+    "method",
+    "episodes",
+    "mean_return",
+    "std_return",
+    "ci_low",
+    "ci_high",
+]
+EPISODE_COLUMNS = ["env_id", "method", "episode", "seed", "return", "length"]
+
+
+@dataclasses.dataclass
+class EpisodeReturns:
+    """Per-episode returns of one agent on one environment."""
+
+    returns: np.ndarray  # (E,) undiscounted sums of the environment's rewards
+    lengths: np.ndarray  # (E,) steps taken
+    seeds: np.ndarray  # (E,) reset seeds
+    seconds: float  # wall time of the run
+    evaluations_per_decision: float
+
+
+def run_episodes(
+    env_id: str, agent: Agent, episodes: int, seed: int, *, batch: int = 1000
+) -> EpisodeReturns:
+    """Run ``episodes`` episodes of ``env_id`` seeded ``seed, seed+1, ...``, ``batch`` at a time.
+
+    The episodes of a batch run in a ``gymnasium`` sync vector environment and the agent
+    decides for all of them in one call per step; each episode counts until its first
+    termination or truncation (later auto-resets are ignored).
+    """
+    if episodes < 1 or batch < 1:
+        raise ValueError(f"episodes and batch must be positive, got {episodes} and {batch}")
+    returns = np.zeros(episodes)
+    lengths = np.zeros(episodes, dtype=np.int64)
+    decisions = 0
+    agent.evaluations = 0
+    start = time.perf_counter()
+    for s in range(0, episodes, batch):
+        b = min(batch, episodes - s)
+        vec = gymnasium.make_vec(env_id, num_envs=b, vectorization_mode="sync")
+        try:
+            obs, _ = vec.reset(seed=seed + s)  # sub-env i is seeded seed + s + i
+            done = np.zeros(b, dtype=bool)
+            ret, length = np.zeros(b), np.zeros(b, dtype=np.int64)
+            actions = np.zeros((b, *vec.single_action_space.shape), dtype=np.float32)
+            while not done.all():
+                alive = ~done
+                actions[alive] = agent(obs[alive])  # finished episodes take no decisions
+                decisions += int(alive.sum())
+                obs, reward, terminated, truncated, _ = vec.step(actions)
+                ret += np.where(alive, reward, 0.0)
+                length += alive
+                done |= np.asarray(terminated) | np.asarray(truncated)
+        finally:
+            vec.close()
+        returns[s : s + b], lengths[s : s + b] = ret, length
+    seconds = time.perf_counter() - start
+    return EpisodeReturns(
+        returns, lengths, seed + np.arange(episodes), seconds, agent.evaluations / max(decisions, 1)
+    )
+
+
+def summarize_returns(returns: np.ndarray, seed: int, **ci: Any) -> dict[str, float]:
+    """Mean, standard deviation and bootstrap CI of the mean of ``returns``.
+
+    The CI is :func:`pdtorch.stats.bootstrap_ci` (``ci``: its ``confidence`` and
+    ``n_resamples``), seeded with ``seed``.
+    """
+    returns = np.asarray(returns, dtype=np.float64)
+    low, high = st.bootstrap_ci(returns, np.mean, seed, **ci)
+    return {
+        "mean_return": float(returns.mean()),
+        "std_return": float(returns.std(ddof=1)) if returns.size > 1 else 0.0,
+        "ci_low": low,
+        "ci_high": high,
+    }
+
+
+# --------------------------------------------------------------------------- config
+def gym_eval_settings(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The checked ``gym_eval`` block: envs (id -> system, episodes), methods (name -> params).
+
+    ``methods`` is a list of names (parameters from the top-level ``methods`` block) or a
+    mapping name -> parameters (``null``: from the top-level block); the default is
+    :data:`pdtorch.stats.BASELINES`. ``ci`` holds the config's ``stats`` settings for the CIs.
+    """
+    block = config.get("gym_eval")
+    if not block:
+        raise ConfigError("gym_eval: the config has no gym_eval block")
+    envs_block = block.get("envs") or {}
+    if not envs_block:
+        raise ConfigError("gym_eval.envs: name at least one Gymnasium environment")
+    config_systems = config.get("systems") or {}
+    out_envs = {}
+    for eid, spec in envs_block.items():
+        key = f"gym_eval.envs.{eid}"
+        try:
+            rec = lookup_env(eid)
+        except ValueError as exc:
+            raise ConfigError(f"{key}: {exc}") from None
+        system = (spec or {}).get("system", rec.system)
+        if system != rec.system:
+            raise ConfigError(f"{key}.system: {eid} is driven by {rec.system!r}, not {system!r}")
+        if system not in config_systems:
+            raise ConfigError(
+                f"{key}.system: {system!r} is not under systems: (it has "
+                f"{', '.join(config_systems) or 'none'}); its V-function is needed"
+            )
+        episodes = int((spec or {}).get("episodes", 100))
+        if episodes < 2:
+            raise ConfigError(f"{key}.episodes: a confidence interval needs >= 2, got {episodes}")
+        out_envs[eid] = {"system": system, "episodes": episodes}
+    methods = block.get("methods") or list(st.BASELINES)
+    if not isinstance(methods, Mapping):
+        methods = {m: None for m in methods}
+    top = config.get("methods") or {}
+    out_methods = {}
+    for name, params in methods.items():
+        params = (top.get(name) or {}) if params is None else params
+        try:
+            derivation.make(name, **params)
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(f"gym_eval.methods.{name}: {exc}") from exc
+        out_methods[name] = dict(params)
+    seed = int(block.get("seed", config.get("seed", 0)))
+    batch = int(block.get("batch", 1000))
+    if batch < 1:
+        raise ConfigError(f"gym_eval.batch: must be positive, got {batch}")
+    stats_block = config.get("stats") or {}
+    ci = {"confidence": stats_block.get("confidence"), "n_resamples": stats_block.get("resamples")}
+    ci = {k: v for k, v in ci.items() if v is not None}  # unset: pdtorch.stats' own defaults
+    return {"envs": out_envs, "methods": out_methods, "seed": seed, "batch": batch, "ci": ci}
+
+
+def gym_eval(
+    settings: Mapping[str, Any], vfunctions: Mapping[str, VFunction]
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Every (env, method) of ``settings``: (summary table, per-episode table)."""
+    rows, episodes = [], []
+    for eid, env in settings["envs"].items():
+        vf = vfunctions[env["system"]]
+        for name, params in settings["methods"].items():
+            agent = Agent.for_env(eid, vf, derivation.make(name, **params))
+            res = run_episodes(
+                eid, agent, env["episodes"], settings["seed"], batch=settings["batch"]
+            )
+            summary = summarize_returns(res.returns, settings["seed"], **settings.get("ci", {}))
+            log.info(
+                "%s %s: mean return %.2f [%.2f, %.2f] over %d episodes, %.1f evals/decision, "
+                "%.1f s",
+                eid, name, summary["mean_return"], summary["ci_low"], summary["ci_high"],
+                env["episodes"], res.evaluations_per_decision, res.seconds,
+            )  # fmt: skip
+            rows.append({"env_id": eid, "method": name, "episodes": env["episodes"], **summary})
+            episodes.append(
+                pd.DataFrame(
+                    {
+                        "env_id": eid,
+                        "method": name,
+                        "episode": np.arange(env["episodes"]),
+                        "seed": res.seeds,
+                        "return": res.returns,
+                        "length": res.lengths,
+                    }
+                )
+            )
+    return pd.DataFrame(rows, columns=GYM_EVAL_COLUMNS), pd.concat(episodes, ignore_index=True)
+
+
+# --------------------------------------------------------------------------- CLI
+def cmd_gym_eval(args: argparse.Namespace) -> None:
+    from pdtorch import config as cfg
+    from pdtorch.io import atomic_write_text
+
+    config = cfg.load(args.config)
+    settings = gym_eval_settings(config)
+    if args.episodes is not None:
+        for env in settings["envs"].values():
+            env["episodes"] = args.episodes
+    needed = {env["system"] for env in settings["envs"].values()}
+    vfunctions: dict[str, VFunction] = {}
+    for path in args.vfunctions:
+        name = VFunction.load(path).system.name  # which system; then load it checked
+        if name in needed:
+            vfunctions[name] = VFunction.load(
+                path, config_hash=cfg.viteration_hash(config, name), system=name
+            )
+    missing = sorted(needed - set(vfunctions))
+    if missing:
+        raise ConfigError(
+            f"gym-eval: no V-function of {', '.join(missing)} among --vfunctions {args.vfunctions}"
+        )
+    table, episodes = gym_eval(settings, vfunctions)
+    atomic_write_text(args.out, table.to_csv(index=False))
+    if args.out_episodes:
+        atomic_write_text(args.out_episodes, episodes.to_csv(index=False))
+
+
+def register_cli(sub, stage) -> None:
+    """``pdtorch gym-eval``."""
+    p = stage(
+        "gym-eval",
+        cmd_gym_eval,
+        "run derived policies in Gymnasium's own environments (the gym_eval config block)",
+    )
+    p.add_argument(
+        "--vfunctions", nargs="+", required=True, help="V-function artifacts of the gym systems"
+    )
+    p.add_argument("--out", required=True, help="summary CSV to write (gym_eval.csv)")
+    p.add_argument("--out-episodes", help="optional per-episode CSV (returns, lengths, seeds)")
+    p.add_argument("--episodes", type=int, help="override the episodes of every environment")
