@@ -294,7 +294,13 @@ def check(config: dict[str, Any]) -> None:
         built = check_method(f"methods.{method}", method, params)
         _check_fits_systems(f"methods.{method}", built, config, evaluated)
     gym = config.get("gym_eval") or {}
+    from .gym import lookup_env  # the gym catalog (light: no gymnasium)
+
     for eid, env in (gym.get("envs") or {}).items():
+        try:
+            lookup_env(eid)
+        except ValueError as exc:
+            raise ConfigError(f"gym_eval.envs.{eid}: {exc}") from None
         if env["system"] not in config["systems"]:
             raise ConfigError(
                 f"gym_eval.envs.{eid}.system: {env['system']!r} is not under systems: (it has "

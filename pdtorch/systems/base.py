@@ -61,9 +61,8 @@ class System(abc.ABC):
       the reward, the grid centre and the success test together.
     - ``error_dims``: the state dimensions whose distance to the goal is the
       steady-state error; ``success_tolerance`` bounds it for success.
-
-    A system has absorbing states exactly when it overrides :meth:`terminal`
-    (:attr:`has_terminal_states`).
+    - ``horizon``: steps of one episode of the task (the time limit of its Gymnasium
+      environment; a mirror of a Gymnasium environment uses that environment's limit).
     """
 
     name: ClassVar[str] = "system"
@@ -73,6 +72,7 @@ class System(abc.ABC):
     goal: ClassVar[tuple[float, ...]] = ()
     error_dims: ClassVar[tuple[int, ...]] = ()
     success_tolerance: ClassVar[float] = 0.1
+    horizon: ClassVar[int] = 200
 
     @property
     def state_dim(self) -> int:

@@ -36,6 +36,7 @@ class GymMountainCar(System):
     periodic = (False, False)
     error_dims = (0,)
     success_tolerance = 0.05
+    horizon = 999  # MountainCarContinuous-v0's time limit
 
     dt: float = 1.0  # one map step
     # The return is undiscounted over up to 999 steps and the cheapest way up is slow, so

@@ -31,6 +31,7 @@ class MountainCar3D(System):
     periodic = (False, False, False, False)
     error_dims = (0, 1)
     success_tolerance = 0.05
+    horizon = 400
 
     dt: float = 1.0  # one map step
     gamma: float = 0.99
