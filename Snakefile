@@ -37,7 +37,7 @@ GYM = bool(config.get("gym_eval"))
 
 onstart:
     # only when jobs are about to run: a dry run, --lint or --report writes nothing
-    on_start(CONFIG, GYM)
+    on_start(CONFIG)
 
 
 wildcard_constraints:

@@ -255,8 +255,10 @@ def viteration_hash(config: dict[str, Any], name: str) -> str:
 def gym_eval_key(config: dict[str, Any]) -> dict[str, Any]:
     """The resolved ``gym_eval`` block of a validated config: what the gym-eval stage reads.
 
-    ``{"envs": {id: {"system", "episodes"}}, "methods": {name: params}, "seed", "batch"}``;
-    a method given as a name or as null takes its parameters from the ``methods`` block.
+    ``{"envs": {id: {"system", "episodes"}}, "methods": {name: params}, "seed", "batch",
+    "ci"}``; a method given as a name or as null takes its parameters from the ``methods``
+    block; ``ci`` holds the ``stats`` block's ``confidence`` and ``n_resamples`` (the
+    returns' bootstrap CIs are :func:`pdtorch.stats.bootstrap_ci`, as every other CI).
     """
     block = config["gym_eval"]
     methods = block["methods"]
@@ -274,6 +276,10 @@ def gym_eval_key(config: dict[str, Any]) -> dict[str, Any]:
         },
         "seed": block["seed"],
         "batch": block["batch"],
+        "ci": {
+            "confidence": config["stats"]["confidence"],
+            "n_resamples": config["stats"]["resamples"],
+        },
     }
 
 
@@ -298,21 +304,28 @@ def check(config: dict[str, Any]) -> None:
 
     for eid, env in (gym.get("envs") or {}).items():
         try:
-            lookup_env(eid)
+            record = lookup_env(eid)
         except ValueError as exc:
             raise ConfigError(f"gym_eval.envs.{eid}: {exc}") from None
+        if env["system"] != record.system:
+            raise ConfigError(
+                f"gym_eval.envs.{eid}.system: {eid} is driven by {record.system!r}, "
+                f"not {env['system']!r}"
+            )
         if env["system"] not in config["systems"]:
             raise ConfigError(
                 f"gym_eval.envs.{eid}.system: {env['system']!r} is not under systems: (it has "
                 f"{', '.join(config['systems'])}); its V-function is needed"
             )
     gym_methods = gym.get("methods") or {}
-    if isinstance(gym_methods, dict):
-        for method, params in gym_methods.items():
-            if params is not None:  # null: the methods block's parameters
-                built = check_method(f"gym_eval.methods.{method}", method, params)
-                gym_systems = [env["system"] for env in gym["envs"].values()]
-                _check_fits_systems(f"gym_eval.methods.{method}", built, config, gym_systems)
+    if not isinstance(gym_methods, dict):
+        gym_methods = dict.fromkeys(gym_methods)  # names: the methods block's parameters
+    top = config.get("methods") or {}
+    for method, params in gym_methods.items():
+        params = top.get(method) if params is None else params
+        built = check_method(f"gym_eval.methods.{method}", method, params)
+        gym_systems = [env["system"] for env in gym["envs"].values()]
+        _check_fits_systems(f"gym_eval.methods.{method}", built, config, gym_systems)
 
 
 def _check_fits_systems(key: str, method, config: dict[str, Any], names: list[str]) -> None:

@@ -166,9 +166,12 @@ def test_load_fills_every_default_the_commands_read(tmp_path):
     quick = yaml.safe_load(QUICK.read_text())
     minimal = {
         "run": "m",
-        "systems": {"pendulum": {"grid": quick["systems"]["pendulum"]["grid"], "evaluation": {}}},
+        "systems": {
+            "pendulum": {"grid": quick["systems"]["pendulum"]["grid"], "evaluation": {}},
+            "gym_pendulum": {"grid": quick["systems"]["gym_pendulum"]["grid"]},
+        },
         "methods": {"discrete": None},
-        "gym_eval": {"envs": {"Pendulum-v1": {"system": "pendulum"}}},
+        "gym_eval": {"envs": {"Pendulum-v1": {"system": "gym_pendulum"}}},
     }
     path = tmp_path / "m.yaml"
     path.write_text(yaml.safe_dump(minimal))
@@ -180,7 +183,7 @@ def test_load_fills_every_default_the_commands_read(tmp_path):
     assert sc["viteration"] == {"epsilon": 1e-6, "max_iterations": 10000}
     assert sc["evaluation"] == {"horizon": 200, "initial_states": 100, "trajectories": 3}
     assert config["gym_eval"] == {
-        "envs": {"Pendulum-v1": {"system": "pendulum", "episodes": 100}},
+        "envs": {"Pendulum-v1": {"system": "gym_pendulum", "episodes": 100}},
         "methods": ["discrete", "fine_grid"],
         "batch": 1000,
         "seed": 0,

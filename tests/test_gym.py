@@ -486,21 +486,22 @@ def test_gym_eval_cli_writes_the_table(tmp_path):
 )  # fmt: skip
 def test_gym_eval_settings_name_the_bad_key(change, match):
     config = yaml.safe_load((ROOT / "workflow/config/quick.yaml").read_text())
-    settings = pg.gym_eval_settings(config)
+    settings = cfg.gym_eval_key(cfg.validate(config))
     assert settings["methods"]["fine_grid"] == {"points": 21}
     assert settings["methods"]["chebyshev"] == config["methods"]["chebyshev"]  # null: methods block
     change(config)
     with pytest.raises(cfg.ConfigError, match=match):
-        pg.gym_eval_settings(config)
+        cfg.validate(config)
 
 
 def test_gym_eval_settings_default_methods_are_the_baselines():
     config = yaml.safe_load((ROOT / "workflow/config/quick.yaml").read_text())
     del config["gym_eval"]["methods"]
-    assert tuple(pg.gym_eval_settings(config)["methods"]) == st.BASELINES
-    assert pg.gym_eval_settings(config)["ci"] == {}  # no stats block: pdtorch.stats' defaults
+    assert tuple(cfg.gym_eval_key(cfg.validate(config))["methods"]) == st.BASELINES
+    # the CI settings are the stats block's (filled with the schema's defaults when absent)
+    assert cfg.gym_eval_key(cfg.validate(config))["ci"] == {"confidence": 0.95, "n_resamples": 9999}
     config["stats"] = {"resamples": 999, "confidence": 0.9}
-    assert pg.gym_eval_settings(config)["ci"] == {"confidence": 0.9, "n_resamples": 999}
+    assert cfg.gym_eval_key(cfg.validate(config))["ci"] == {"confidence": 0.9, "n_resamples": 999}
 
 
 def test_config_check_rejects_an_env_without_a_mirror_system():

@@ -98,9 +98,9 @@ def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_p
     counts = job_counts(out)
     expected = {"evaluate": len(eval_systems(cfg)), "stats": 1, "report": 1, "all": 1}
     if cfg.get("gym_eval"):  # the Gymnasium stage re-runs iff the method's gym settings changed
-        from pdtorch.gym import gym_eval_settings
+        from pdtorch.config import gym_eval_key, validate
 
-        if gym_eval_settings(cfg) != gym_eval_settings(original):
+        if gym_eval_key(validate(cfg)) != gym_eval_key(validate(original)):
             expected["gym_eval"] = 1
     assert counts == expected, out[-4000:]
     evaluated = set(re.findall(r"wildcards: system=\w+, method=(\w+)", out))

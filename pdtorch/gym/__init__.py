@@ -36,7 +36,6 @@ _LAZY = {
     "EpisodeReturns": "evaluate",
     "run_episodes": "evaluate",
     "summarize_returns": "evaluate",
-    "gym_eval_settings": "evaluate",
     "gym_eval": "evaluate",
     "register_cli": "evaluate",
 }

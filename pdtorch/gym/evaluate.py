@@ -26,7 +26,6 @@ from pdtorch.vfunction import VFunction
 
 from . import envs  # noqa: F401 - registers the pdtorch environments (make_vec resolves them)
 from .agent import Agent
-from .catalog import lookup_env
 
 log = logging.getLogger("pdtorch.gym")
 
@@ -111,65 +110,11 @@ def summarize_returns(returns: np.ndarray, seed: int, **ci: Any) -> dict[str, fl
 
 
 # --------------------------------------------------------------------------- config
-def gym_eval_settings(config: Mapping[str, Any]) -> dict[str, Any]:
-    """The checked ``gym_eval`` block: envs (id -> system, episodes), methods (name -> params).
-
-    ``methods`` is a list of names (parameters from the top-level ``methods`` block) or a
-    mapping name -> parameters (``null``: from the top-level block); the default is
-    :data:`pdtorch.stats.BASELINES`. ``ci`` holds the config's ``stats`` settings for the CIs.
-    """
-    block = config.get("gym_eval")
-    if not block:
-        raise ConfigError("gym_eval: the config has no gym_eval block")
-    envs_block = block.get("envs") or {}
-    if not envs_block:
-        raise ConfigError("gym_eval.envs: name at least one Gymnasium environment")
-    config_systems = config.get("systems") or {}
-    out_envs = {}
-    for eid, spec in envs_block.items():
-        key = f"gym_eval.envs.{eid}"
-        try:
-            rec = lookup_env(eid)
-        except ValueError as exc:
-            raise ConfigError(f"{key}: {exc}") from None
-        system = (spec or {}).get("system", rec.system)
-        if system != rec.system:
-            raise ConfigError(f"{key}.system: {eid} is driven by {rec.system!r}, not {system!r}")
-        if system not in config_systems:
-            raise ConfigError(
-                f"{key}.system: {system!r} is not under systems: (it has "
-                f"{', '.join(config_systems) or 'none'}); its V-function is needed"
-            )
-        episodes = int((spec or {}).get("episodes", 100))
-        if episodes < 2:
-            raise ConfigError(f"{key}.episodes: a confidence interval needs >= 2, got {episodes}")
-        out_envs[eid] = {"system": system, "episodes": episodes}
-    methods = block.get("methods") or list(st.BASELINES)
-    if not isinstance(methods, Mapping):
-        methods = {m: None for m in methods}
-    top = config.get("methods") or {}
-    out_methods = {}
-    for name, params in methods.items():
-        params = (top.get(name) or {}) if params is None else params
-        try:
-            derivation.make(name, **params)
-        except (ValueError, TypeError) as exc:
-            raise ConfigError(f"gym_eval.methods.{name}: {exc}") from exc
-        out_methods[name] = dict(params)
-    seed = int(block.get("seed", config.get("seed", 0)))
-    batch = int(block.get("batch", 1000))
-    if batch < 1:
-        raise ConfigError(f"gym_eval.batch: must be positive, got {batch}")
-    stats_block = config.get("stats") or {}
-    ci = {"confidence": stats_block.get("confidence"), "n_resamples": stats_block.get("resamples")}
-    ci = {k: v for k, v in ci.items() if v is not None}  # unset: pdtorch.stats' own defaults
-    return {"envs": out_envs, "methods": out_methods, "seed": seed, "batch": batch, "ci": ci}
-
-
 def gym_eval(
     settings: Mapping[str, Any], vfunctions: Mapping[str, VFunction]
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Every (env, method) of ``settings``: (summary table, per-episode table)."""
+    """Every (env, method) of ``settings`` (:func:`pdtorch.config.gym_eval_key`): (summary
+    table, per-episode table)."""
     rows, episodes = [], []
     for eid, env in settings["envs"].items():
         vf = vfunctions[env["system"]]
@@ -207,7 +152,7 @@ def cmd_gym_eval(args: argparse.Namespace) -> None:
     from pdtorch.io import atomic_write_text
 
     config = cfg.load(args.config)
-    settings = gym_eval_settings(config)
+    settings = cfg.gym_eval_key(config)
     if args.episodes is not None:
         for env in settings["envs"].values():
             env["episodes"] = args.episodes

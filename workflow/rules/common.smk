@@ -90,19 +90,8 @@ def write_effective_config(path: Path) -> None:
         tmp.replace(path)
 
 
-def on_start(path: Path, gym: bool) -> None:
-    """Before the first job: write the effective config; check the Gymnasium env ids.
-
-    The env ids need gymnasium itself (a second of imports): checked here, only when jobs
-    are about to run, not on every parse (`snakemake -n`, --lint, --report).
-    """
-    if gym:
-        import pdtorch.gym
-
-        try:
-            pdtorch.gym.gym_eval_settings(config)
-        except pdtorch.config.ConfigError as exc:
-            raise WorkflowError(exc.one_line()) from None
+def on_start(path: Path) -> None:
+    """Before the first job: write the effective config."""
     write_effective_config(path)
 
 

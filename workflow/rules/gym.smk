@@ -1,8 +1,8 @@
 # Gymnasium: the derived policies in Gymnasium's own environments (Pendulum-v1,
 # MountainCarContinuous-v0), an external referee; included by the Snakefile only when the
 # config has a gym_eval block. Nothing here imports gymnasium or pdtorch.gym (a second of
-# imports on every parse): the config is validated, its gym_eval block defaulted, and the
-# env ids are checked when a run starts (on_start in common.smk).
+# imports on every parse): the config is validated (env ids included, from the light catalog
+# pdtorch.gym.catalog) and its gym_eval block defaulted by pdtorch.config.validate.
 
 GYM_KEY = pdtorch.config.gym_eval_key(config)
 GYM_SYSTEMS = sorted({env["system"] for env in GYM_KEY["envs"].values()})
