@@ -11,11 +11,24 @@ Per system and method (over its episodes, one per initial state):
   ``ms_per_decision``.
 
 Paired comparisons of every method against each baseline (``discrete`` and ``fine_grid``; a
-method is never compared with itself), paired by ``initial_state``: the two-sided Wilcoxon
-signed-rank test of ``avg_reward`` (``scipy.stats.wilcoxon`` with its defaults; ``p = 1`` when
-every difference is zero), Holm-corrected over all comparisons within a system, and the
-probability of improvement ``P(X_method > X_baseline)`` over the paired episodes, ties
-counting 1/2.
+method is never compared with itself, and a pair of methods is compared once: ``fine_grid`` vs
+``discrete`` is one row), paired by ``initial_state``, for each outcome of :data:`OUTCOMES`:
+
+- the two-sided Wilcoxon signed-rank test of the differences ``method - baseline``, its p-value
+  *exact* for every n: the sign-flip distribution of the signed-rank sum conditional on the
+  observed ranks (midranks for ties, zero differences dropped as in ``scipy.stats.wilcoxon``'s
+  default), enumerated by dynamic programming - no normal approximation, so no floor below
+  which p stops being a measurement (its smallest value is ``2 / 2**n``); ``p = 1`` when
+  every difference is zero;
+- Holm's correction over one family per (system, outcome): the distinct comparisons of that
+  outcome on that system (with 8 methods: 7 against ``discrete`` + 6 against ``fine_grid``);
+- effect sizes: the paired mean difference with a bootstrap CI of the mean of the differences
+  (resampling initial states, i.e. pairs; seeded like the summaries), and the Hodges-Lehmann
+  shift (the median of the Walsh averages of the differences) - the estimate that goes with the
+  signed-rank test, and the one statistic that decides the *direction* of a comparison
+  everywhere (report markers and claims): ``hl_shift > 0`` means the method's values are higher;
+- the probability of improvement ``P(X_method > X_baseline)`` over the paired episodes, ties
+  counting 1/2.
 """
 
 from __future__ import annotations
@@ -34,6 +47,7 @@ from .evaluation import TABLE_COLUMNS
 log = logging.getLogger("pdtorch.stats")
 
 BASELINES = ("discrete", "fine_grid")
+OUTCOMES = ("avg_reward", "ss_error", "chattering")  # the episode columns compared in tests.csv
 SUMMARY_COLUMNS = [
     "system",
     "method",
@@ -53,13 +67,18 @@ SUMMARY_COLUMNS = [
 ]
 TEST_COLUMNS = [
     "system",
+    "outcome",
     "method",
     "baseline",
+    "n",
     "statistic",
     "p_value",
     "p_holm",
+    "mean_diff",
+    "mean_diff_ci_low",
+    "mean_diff_ci_high",
+    "hl_shift",
     "prob_improvement",
-    "n",
 ]
 
 
@@ -131,22 +150,95 @@ def holm(p_values: Sequence[float]) -> np.ndarray:
     return out
 
 
-def wilcoxon_paired(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
-    """(statistic, p) of the two-sided Wilcoxon signed-rank test of paired ``x`` and ``y``.
+def _signed_rank_sum(d: np.ndarray) -> tuple[np.ndarray, int]:
+    """(doubled midranks of ``|d|`` for the non-zero ``d``, doubled positive-rank sum ``2 W+``).
 
-    Every difference zero: (0, 1) - no evidence of a difference (scipy would fail).
+    Midranks are multiples of 1/2, so doubled they are exact integers.
+    """
+    d = d[d != 0]
+    ranks2 = np.rint(2 * sps.rankdata(np.abs(d))).astype(np.int64)
+    return ranks2, int(ranks2[d > 0].sum())
+
+
+def _rank_sum_null(ranks2: np.ndarray) -> np.ndarray:
+    """Null distribution of ``2 W+``: probability of each sum 0 .. sum(ranks2) when every sign
+    is an independent fair coin (the sign-flip distribution given the ranks; exact with ties).
+    """
+    pmf = np.zeros(int(ranks2.sum()) + 1)
+    pmf[0] = 1.0
+    top = 0
+    for r in ranks2:  # one vectorised convolution with {0, r} per pair: O(n * sum of ranks)
+        top += int(r)
+        shifted = pmf[: top + 1 - r].copy()
+        pmf[: top + 1] *= 0.5
+        pmf[r : top + 1] += 0.5 * shifted
+    return pmf
+
+
+def signed_rank_p(d: Sequence[float], alternative: str = "two-sided") -> tuple[float, float]:
+    """(statistic, exact p) of the Wilcoxon signed-rank test that the differences ``d`` centre on 0.
+
+    ``alternative``: ``"two-sided"``, ``"greater"`` (``d`` tends to be positive) or ``"less"``.
+    The statistic is scipy's: ``min(W+, W-)`` two-sided, ``W+`` one-sided. Zero differences are
+    dropped; every difference zero gives p = 1 (no evidence of any shift).
+    """
+    d = np.asarray(d, dtype=float)
+    if d.ndim != 1 or not np.isfinite(d).all():
+        raise ValueError(f"differences must be a finite 1-D sample, got shape {d.shape}")
+    if alternative not in ("two-sided", "greater", "less"):
+        raise ValueError(f"alternative must be two-sided, greater or less, got {alternative!r}")
+    ranks2, w2 = _signed_rank_sum(d)
+    total2 = int(ranks2.sum())
+    if total2 == 0:
+        return 0.0, 1.0
+    pmf = _rank_sum_null(ranks2)
+    cdf = float(pmf[: w2 + 1].sum())  # P(2W+ <= observed)
+    sf = float(pmf[w2:].sum())  # P(2W+ >= observed)
+    w_plus = w2 / 2
+    if alternative == "greater":
+        return w_plus, min(1.0, sf)
+    if alternative == "less":
+        return w_plus, min(1.0, cdf)
+    return min(w_plus, total2 / 2 - w_plus), min(1.0, 2 * min(cdf, sf))
+
+
+def wilcoxon_paired(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
+    """(statistic, exact p) of the two-sided Wilcoxon signed-rank test of paired ``x`` and ``y``.
+
+    See :func:`signed_rank_p`; every difference zero gives (0, 1).
     """
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     if x.shape != y.shape or x.ndim != 1:
         raise ValueError(f"paired samples must be 1-D of equal length, got {x.shape} and {y.shape}")
     if x.size == 0:
         return float("nan"), float("nan")
-    if np.all(x == y):
-        return 0.0, 1.0
-    with warnings.catch_warnings():  # small-sample / ties notes from scipy
-        warnings.simplefilter("ignore")
-        res = sps.wilcoxon(x, y)
-    return float(res.statistic), float(res.pvalue)
+    return signed_rank_p(x - y)
+
+
+def hodges_lehmann(d: Sequence[float]) -> float:
+    """Hodges-Lehmann shift of paired differences: the median of the Walsh averages
+    ``(d_i + d_j) / 2`` over ``i <= j`` (the estimate belonging to the signed-rank test)."""
+    d = np.asarray(d, dtype=float)
+    if d.ndim != 1 or d.size == 0:
+        raise ValueError(f"Hodges-Lehmann needs a non-empty 1-D sample, got shape {d.shape}")
+    i, j = np.triu_indices(d.size)
+    return float(np.median((d[i] + d[j]) / 2))
+
+
+def tost_paired(d: Sequence[float], margin: float) -> tuple[float, float, float]:
+    """Equivalence of paired differences ``d`` within ``(-margin, margin)`` by two one-sided
+    exact signed-rank tests: (p of H0 shift <= -margin, p of H0 shift >= +margin, TOST p = max).
+
+    Equivalence at level alpha when the TOST p < alpha (each one-sided test at alpha).
+    """
+    d = np.asarray(d, dtype=float)
+    if not (np.isfinite(margin) and margin > 0):
+        raise ValueError(f"equivalence margin must be positive and finite, got {margin}")
+    if d.ndim != 1 or d.size == 0:
+        raise ValueError(f"TOST needs a non-empty 1-D sample, got shape {d.shape}")
+    p_low = signed_rank_p(d + margin, "greater")[1]
+    p_high = signed_rank_p(d - margin, "less")[1]
+    return p_low, p_high, max(p_low, p_high)
 
 
 def prob_improvement(x: Sequence[float], y: Sequence[float]) -> float:
@@ -248,53 +340,135 @@ def summarize(
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
 
 
-def compare(episodes: pd.DataFrame, baselines: Sequence[str] = BASELINES) -> pd.DataFrame:
-    """Paired tests of every method against every present baseline, Holm within each system.
+def comparisons(
+    methods: Sequence[str], baselines: Sequence[str] = BASELINES
+) -> list[tuple[str, str]]:
+    """The distinct (method, baseline) pairs of one system: every present baseline against every
+    other method, a pair of methods once (``discrete`` vs ``fine_grid`` appears only as
+    ``(fine_grid, discrete)``, under the first baseline)."""
+    pairs: list[tuple[str, str]] = []
+    seen: set[frozenset[str]] = set()
+    for baseline in baselines:
+        if baseline not in methods:
+            continue
+        for method in methods:
+            key = frozenset((method, baseline))
+            if method != baseline and key not in seen:
+                seen.add(key)
+                pairs.append((method, baseline))
+    return pairs
 
-    One row per (system, method, baseline) with method != baseline, columns :data:`TEST_COLUMNS`.
+
+def paired_test(
+    x: np.ndarray,
+    y: np.ndarray,
+    seed: int,
+    *,
+    confidence: float = 0.95,
+    n_resamples: int = 9999,
+) -> dict[str, float]:
+    """Wilcoxon test and effect sizes of paired ``x - y`` (the columns of :data:`TEST_COLUMNS`)."""
+    d = x - y
+    statistic, p = wilcoxon_paired(x, y)
+    low, high = bootstrap_ci(d, np.mean, seed, confidence=confidence, n_resamples=n_resamples)
+    return {
+        "n": len(d),
+        "statistic": statistic,
+        "p_value": p,
+        "mean_diff": float(np.mean(d)),
+        "mean_diff_ci_low": low,
+        "mean_diff_ci_high": high,
+        "hl_shift": hodges_lehmann(d),
+        "prob_improvement": prob_improvement(x, y),
+    }
+
+
+def compare(
+    episodes: pd.DataFrame,
+    baselines: Sequence[str] = BASELINES,
+    *,
+    outcomes: Sequence[str] = OUTCOMES,
+    seed: int = 0,
+    confidence: float = 0.95,
+    n_resamples: int = 9999,
+) -> pd.DataFrame:
+    """Paired tests of every method against every present baseline, for every outcome.
+
+    One row per (system, outcome, method, baseline) of :func:`comparisons`, columns
+    :data:`TEST_COLUMNS`; Holm within each (system, outcome).
     """
     rows = []
     for system, sys_eps in episodes.groupby("system", sort=False):
-        by_method = {
-            m: g.set_index("initial_state")["avg_reward"]
-            for m, g in sys_eps.groupby("method", sort=False)
-        }
-        first = len(rows)
-        for baseline in baselines:
-            if baseline not in by_method:
-                continue
-            for method, values in by_method.items():
-                if method == baseline:
-                    continue
+        methods = list(dict.fromkeys(sys_eps["method"]))
+        pairs = comparisons(methods, baselines)
+        for outcome in outcomes:
+            by_method = {
+                m: g.set_index("initial_state")[outcome] for m, g in sys_eps.groupby("method")
+            }
+            first = len(rows)
+            for method, baseline in pairs:
                 paired = pd.concat(
-                    [values.rename("x"), by_method[baseline].rename("y")], axis=1, join="inner"
+                    [by_method[method].rename("x"), by_method[baseline].rename("y")],
+                    axis=1,
+                    join="inner",
                 ).sort_index()
-                x, y = paired["x"].to_numpy(float), paired["y"].to_numpy(float)
-                if len(paired) < min(len(values), len(by_method[baseline])):
+                if len(paired) < max(len(by_method[method]), len(by_method[baseline])):
                     log.warning(
                         "%s: %s and %s share only %d initial states",
                         system,
                         method,
                         baseline,
-                        len(x),
+                        len(paired),
                     )
-                statistic, p = wilcoxon_paired(x, y)
+                if paired.empty:
+                    raise ValueError(f"{system}: {method} and {baseline} share no initial state")
+                result = paired_test(
+                    paired["x"].to_numpy(float),
+                    paired["y"].to_numpy(float),
+                    seed,
+                    confidence=confidence,
+                    n_resamples=n_resamples,
+                )
                 rows.append(
                     {
                         "system": system,
+                        "outcome": outcome,
                         "method": method,
                         "baseline": baseline,
-                        "statistic": statistic,
-                        "p_value": p,
                         "p_holm": np.nan,
-                        "prob_improvement": prob_improvement(x, y) if len(x) else np.nan,
-                        "n": len(x),
+                        **result,
                     }
                 )
-        adjusted = holm([r["p_value"] for r in rows[first:]])
-        for r, p in zip(rows[first:], adjusted, strict=True):
-            r["p_holm"] = float(p)
+            adjusted = holm([r["p_value"] for r in rows[first:]])
+            for r, p in zip(rows[first:], adjusted, strict=True):
+                r["p_holm"] = float(p)
     return pd.DataFrame(rows, columns=TEST_COLUMNS)
+
+
+def find_test(
+    tests: pd.DataFrame, system: str, method: str, baseline: str, outcome: str = "avg_reward"
+) -> dict | None:
+    """The test of ``method`` against ``baseline``, read in that direction: a row stored as
+    (baseline, method) comes back mirrored (differences negated, P(improvement) = 1 - P)."""
+    sel = tests[(tests["system"] == system) & (tests["outcome"] == outcome)]
+    row = sel[(sel["method"] == method) & (sel["baseline"] == baseline)]
+    if not row.empty:
+        return {**row.iloc[0].to_dict(), "mirrored": False}
+    row = sel[(sel["method"] == baseline) & (sel["baseline"] == method)]
+    if row.empty:
+        return None
+    r = row.iloc[0].to_dict()
+    r.update(
+        method=method,
+        baseline=baseline,
+        mean_diff=-r["mean_diff"],
+        mean_diff_ci_low=-r["mean_diff_ci_high"],
+        mean_diff_ci_high=-r["mean_diff_ci_low"],
+        hl_shift=-r["hl_shift"],
+        prob_improvement=1.0 - r["prob_improvement"],
+        mirrored=True,
+    )
+    return r
 
 
 # ---------------------------------------------------------------------------- CLI
@@ -309,13 +483,12 @@ def cmd_stats(args: argparse.Namespace) -> None:
         method_order=list(config.get("methods") or {}),
     )
     settings = config.get("stats") or {}  # the command line overrides the config's stats block
-    summary = summarize(
-        episodes,
-        int(config.get("seed", 0)),
-        confidence=float(args.confidence or settings.get("confidence", 0.95)),
-        n_resamples=int(args.resamples or settings.get("resamples", 9999)),
-    )
-    tests = compare(episodes)
+    ci = {
+        "confidence": float(args.confidence or settings.get("confidence", 0.95)),
+        "n_resamples": int(args.resamples or settings.get("resamples", 9999)),
+    }
+    summary = summarize(episodes, int(config.get("seed", 0)), **ci)
+    tests = compare(episodes, seed=int(config.get("seed", 0)), **ci)
     for path, table in [
         (args.out_episodes, episodes),
         (args.out_summary, summary),

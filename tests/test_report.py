@@ -181,60 +181,151 @@ def test_report_renders_in_headless_chromium(quick_run, tmp_path):
 
 
 # ---------------------------------------------------------------------------- claims, fast
-def _synthetic(cheb_shift: float, cheb_evals: float = 10.0):
-    """Tables of one system where chebyshev's avg reward is discrete's + cheb_shift."""
-    rng = np.random.default_rng(0)
-    base = rng.normal(-2.0, 0.3, 30)
-    rows = []
-    for method, shift, ss, chat, evals in [
-        ("discrete", 0.0, 0.5, 0.4, 9.0),
-        ("fine_grid", 0.5, 0.2, 0.3, 121.0),
-        ("chebyshev", cheb_shift, 0.1, 0.05, cheb_evals),
-    ]:
-        for i, b in enumerate(base):
-            rows.append(
-                {
-                    "system": "sys",
-                    "method": method,
-                    "initial_state": i,
-                    "avg_reward": b + shift + 0.01 * rng.normal(),
-                    "ss_error": ss + 0.01 * rng.random(),
-                    "chattering": chat + 0.01 * rng.random(),
-                    "evals_per_decision": evals,
-                    "success": True,
-                    "ms_per_decision": 1.0,
-                }
-            )
-    episodes = pd.DataFrame(rows)
+_DEFAULT = {  # per method: avg-reward shift from discrete, ss error, chattering, evals/decision
+    "discrete": (0.0, 0.5, 0.4, 9.0),
+    "fine_grid": (0.5, 0.2, 0.3, 121.0),
+    "chebyshev": (0.5, 0.1, 0.05, 10.0),
+    "other": (0.2, 0.3, 0.3, 50.0),
+}
+
+
+def _tables(spec: dict[str, dict], n: int = 30, seed: int = 0):
+    """(summary, tests, episodes) of synthetic systems with a known answer to every claim.
+
+    ``spec[system]`` overrides :data:`_DEFAULT` per method (a tuple, or ``None`` to leave the
+    method out); chebyshev's average reward is fine_grid's + (its shift - fine_grid's) + tiny
+    paired noise, so that "equal to fine_grid" is exactly that.
+    """
     from pdtorch.stats import compare, summarize
 
-    return summarize(episodes, seed=0, n_resamples=999), compare(episodes), episodes
+    rng = np.random.default_rng(seed)
+    rows = []
+    for system, overrides in spec.items():
+        params = {**_DEFAULT, **overrides}
+        base = rng.normal(-2.0, 0.3, n)
+        fg = (
+            base + params["fine_grid"][0] + 0.01 * rng.normal(size=n)
+            if params["fine_grid"]
+            else None
+        )
+        for method, p in params.items():
+            if p is None:
+                continue
+            shift, ss, chat, evals = p
+            if method == "chebyshev" and fg is not None:
+                reward = fg + (shift - params["fine_grid"][0]) + 0.0005 * rng.normal(size=n)
+            elif method == "fine_grid":
+                reward = fg
+            else:
+                reward = base + shift + 0.01 * rng.normal(size=n)
+            for i in range(n):
+                rows.append(
+                    {
+                        "system": system,
+                        "method": method,
+                        "initial_state": i,
+                        "avg_reward": reward[i],
+                        "ss_error": ss + 0.01 * rng.random(),
+                        "chattering": chat + 0.01 * rng.random(),
+                        "evals_per_decision": evals,
+                        "success": True,
+                        "ms_per_decision": 1.0,
+                    }
+                )
+    episodes = pd.DataFrame(rows)
+    return (
+        summarize(episodes, seed=0, n_resamples=999),
+        compare(episodes, seed=0, n_resamples=999),
+        episodes,
+    )
 
 
-def test_claims_reproduced_when_chebyshev_is_better():
-    verdicts = [c.verdict for c in claims.check_claims(*_synthetic(0.5), ["sys"])]
-    assert verdicts == ["reproduced"] * 4
+def _verdicts(spec, **kw):
+    summary, tests, episodes = _tables(spec)
+    return [c.verdict for c in claims.check_claims(summary, tests, episodes, list(spec), **kw)]
 
 
-def test_claims_not_reproduced_when_chebyshev_is_worse():
-    result = claims.check_claims(*_synthetic(-0.5), ["sys"])
-    assert result[0].verdict == "not reproduced"  # chebyshev worse than discrete
-    assert result[3].verdict == "not reproduced"  # and significantly worse than fine_grid
+def test_every_claim_reproduced_on_every_system():
+    assert _verdicts({"a": {}, "b": {}}) == ["reproduced"] * 4
+
+
+def test_every_claim_partly_reproduced():
+    worse = {
+        "fine_grid": (-0.3, 0.7, 0.3, 121.0),  # below discrete in reward, above in ss error
+        "chebyshev": (-0.1, 0.6, 0.5, 10.0),  # chatters more than both; 0.2 above fine_grid
+    }
+    assert _verdicts({"a": {}, "b": worse}) == ["partly reproduced (1 of 2 systems)"] * 4
+
+
+def test_every_claim_not_reproduced():
+    bad = {
+        "fine_grid": (-0.3, 0.7, 0.3, 121.0),
+        "chebyshev": (-0.6, 0.6, 0.5, 10.0),
+    }
+    assert _verdicts({"a": bad, "b": bad}) == ["not reproduced"] * 4
+
+
+def test_every_claim_not_testable_without_chebyshev():
+    """'Every paper method holds' cannot hold - nor fail - when a paper method was not run."""
+    assert _verdicts({"a": {"chebyshev": None}}) == ["not testable"] * 4
+    # without discrete, claims 1-3 are untestable, claim 4 still decided
+    assert _verdicts({"a": {"discrete": None}}) == ["not testable"] * 3 + ["reproduced"]
+
+
+def test_untestable_system_counts_as_not_holding():
+    summary, tests, episodes = _tables({"a": {}, "b": {"chebyshev": None}})
+    result = claims.check_claims(summary, tests, episodes, ["a", "b"])
+    assert [c.verdict for c in result] == ["partly reproduced (1 of 2 systems)"] * 4
+    assert all(c.untestable == ["b"] and "Not testable on b" in c.note for c in result)
 
 
 def test_claim_4_needs_far_fewer_evaluations():
-    result = claims.check_claims(*_synthetic(0.5, cheb_evals=100.0), ["sys"])
+    summary, tests, episodes = _tables({"a": {"chebyshev": (0.5, 0.1, 0.05, 13.0)}})
+    result = claims.check_claims(summary, tests, episodes, ["a"])
     assert result[3].verdict == "not reproduced"
-    assert result[3].rows[0]["evals"] == 100.0
+    row = result[3].rows[0]
+    assert row["equivalent"] == "yes" and row["evals_ratio"] == pytest.approx(13 / 121)
 
 
-def test_claims_not_testable_without_chebyshev():
-    summary, tests, episodes = _synthetic(0.5)
-    keep = summary["method"] != "chebyshev"
-    result = claims.check_claims(
-        summary[keep],
-        tests[tests["method"] != "chebyshev"],
-        episodes[episodes["method"] != "chebyshev"],
-        ["sys"],
+def test_claim_4_discrete_is_not_equivalent_to_fine_grid():
+    """The old criterion (mean above fine_grid's unpaired CI) let a worse method pass."""
+    # chebyshev 0.02 below fine_grid on every state: within fine_grid's unpaired CI of the mean
+    # (half-width ~0.1 for 30 states of sd 0.3), but 1.3 % of |mean|, outside a 1 % margin
+    summary, tests, episodes = _tables({"a": {"chebyshev": (0.48, 0.1, 0.05, 10.0)}})
+    fg = summary.query("method == 'fine_grid'").iloc[0]
+    ch = summary.query("method == 'chebyshev'").iloc[0]
+    assert ch["mean_avg_reward"] >= fg["mean_ci_low"]  # the old criterion would pass it
+    result = claims.check_claims(summary, tests, episodes, ["a"])
+    row = result[3].rows[0]
+    assert result[3].verdict == "not reproduced" and row["equivalent"] == "no"
+    assert row["margin"] == pytest.approx(0.01 * abs(fg["mean_avg_reward"]))
+    assert row["mean_diff_ci_high"] < -row["margin"]  # the paired CI shows why
+    # a margin of 3 % makes the same tables equivalent
+    result = claims.check_claims(summary, tests, episodes, ["a"], margin=0.03)
+    assert result[3].verdict == "reproduced" and result[3].rows[0]["p_tost"] < claims.ALPHA
+
+
+def test_direction_is_the_hodges_lehmann_shift_not_the_mean():
+    """Most states better, a few much worse: the mean is lower, the HL shift higher. The claim
+    and the report's marker follow the HL shift (the statistic that goes with the test)."""
+    summary, tests, episodes = _tables({"a": {}})
+    sel = (episodes["method"] == "chebyshev") & (episodes["initial_state"] < 3)
+    episodes.loc[sel, "avg_reward"] -= 20.0  # three catastrophic episodes
+    from pdtorch.stats import compare, find_test, summarize
+
+    summary, tests = summarize(episodes, 0, n_resamples=999), compare(episodes, n_resamples=999)
+    t = find_test(tests, "a", "chebyshev", "discrete")
+    assert t["mean_diff"] < 0 < t["hl_shift"] and t["p_holm"] < claims.ALPHA
+    row = next(r for r in claims.check_claims(summary, tests, episodes, ["a"])[0].rows
+               if r["method"] == "chebyshev")  # fmt: skip
+    assert row["holds"] and row["value"] < row["baseline_value"]
+
+
+def test_claim_verdict_rule():
+    assert claims.verdict({}) == "not testable"
+    assert claims.verdict({"a": None}) == "not testable"
+    assert claims.verdict({"a": True, "b": True}) == "reproduced"
+    assert (
+        claims.verdict({"a": True, "b": False, "c": None}) == "partly reproduced (1 of 3 systems)"
     )
-    assert [c.verdict for c in result][2:] == ["not testable", "not testable"]
+    assert claims.verdict({"a": False, "b": None}) == "not reproduced"

@@ -11,15 +11,21 @@ from scipy import stats as sps
 from pdtorch import cli
 from pdtorch.evaluation import TABLE_COLUMNS
 from pdtorch.stats import (
+    OUTCOMES,
     SUMMARY_COLUMNS,
     TEST_COLUMNS,
     bootstrap_ci,
     compare,
+    comparisons,
+    find_test,
+    hodges_lehmann,
     holm,
     iqm,
     prob_improvement,
+    signed_rank_p,
     sort_episodes,
     summarize,
+    tost_paired,
     wilcoxon_paired,
 )
 
@@ -81,18 +87,94 @@ def test_holm_hand_worked():
     assert holm([]).shape == (0,)
 
 
-def test_wilcoxon_equals_scipy_and_degenerate_cases():
+def _brute_force_p(d: np.ndarray, alternative: str) -> float:
+    """Exact signed-rank p by enumerating all 2^n sign flips (zeros dropped, midranks)."""
+    d = d[d != 0]
+    r = sps.rankdata(np.abs(d))
+    w = r[d > 0].sum()
+    signs = ((np.arange(2**d.size)[:, None] >> np.arange(d.size)) & 1).astype(bool)
+    null = (signs * r).sum(axis=1)
+    le, ge = np.mean(null <= w + 1e-9), np.mean(null >= w - 1e-9)
+    return {"greater": ge, "less": le, "two-sided": min(1.0, 2 * min(le, ge))}[alternative]
+
+
+@pytest.mark.parametrize("alternative", ["two-sided", "greater", "less"])
+def test_signed_rank_p_equals_scipy_exact_without_ties(alternative):
     rng = np.random.default_rng(3)
-    for n in (8, 30, 80):
-        x = rng.normal(0, 1, n)
-        y = x + rng.normal(0.3, 1, n)
-        res = sps.wilcoxon(x, y)
-        assert wilcoxon_paired(x, y) == (float(res.statistic), float(res.pvalue))
+    for n in (1, 5, 13, 30, 50):
+        d = rng.normal(0.3, 1, n)
+        res = sps.wilcoxon(d, method="exact", alternative=alternative)
+        stat, p = signed_rank_p(d, alternative)
+        assert stat == float(res.statistic)
+        assert p == pytest.approx(float(res.pvalue), rel=1e-12, abs=1e-300)
+
+
+@pytest.mark.parametrize("alternative", ["two-sided", "greater", "less"])
+def test_signed_rank_p_with_ties_and_zeros_equals_enumeration(alternative):
+    rng = np.random.default_rng(4)
+    for n in (4, 9, 12):
+        for _ in range(5):
+            d = rng.integers(-3, 4, n).astype(float)  # many ties and zeros
+            if not d.any():
+                continue
+            assert signed_rank_p(d, alternative)[1] == pytest.approx(
+                _brute_force_p(d, alternative), rel=1e-12
+            )
+
+
+def test_signed_rank_p_below_the_normal_approximations_floor():
+    # every difference positive: exactly one of the 2^n sign patterns is as extreme per side
+    for n in (20, 100, 300):
+        d = np.linspace(0.1, 1.0, n)
+        stat, p = signed_rank_p(d)
+        assert stat == 0.0 and p == 2.0 ** (1 - n)
+        assert signed_rank_p(d, "greater")[1] == 2.0**-n and signed_rank_p(d, "less")[1] == 1.0
+    # where the normal approximation is good (large n, moderate p), it agrees
+    rng = np.random.default_rng(5)
+    d = rng.normal(0.15, 1.0, 400)
+    approx = sps.wilcoxon(d, method="approx", correction=False).pvalue
+    assert 1e-3 < approx < 0.5
+    assert signed_rank_p(d)[1] == pytest.approx(approx, rel=0.05)
+
+
+def test_wilcoxon_paired_degenerate_cases():
     x = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
     assert wilcoxon_paired(x, x.copy()) == (0.0, 1.0)
-    y = x + np.array([0, 0, 1, 2, -0.5, 3.0])  # some zero differences
-    res = sps.wilcoxon(x, y)
-    assert wilcoxon_paired(x, y) == (float(res.statistic), float(res.pvalue))
+    y = x + np.array([0, 0, 1, 2, -0.5, 3.0])  # some zero differences, dropped as scipy does
+    res = sps.wilcoxon(x, y, method="exact")
+    assert wilcoxon_paired(x, y) == (float(res.statistic), pytest.approx(float(res.pvalue)))
+    with pytest.raises(ValueError, match="equal length"):
+        wilcoxon_paired(x, x[:3])
+    with pytest.raises(ValueError, match="alternative"):
+        signed_rank_p(x, "bigger")
+
+
+def test_hodges_lehmann_by_hand_and_brute_force():
+    # Walsh averages of (1, 2, 9): 1, 1.5, 5, 2, 5.5, 9 -> median of 6 values = (2 + 5) / 2
+    assert hodges_lehmann([1.0, 2.0, 9.0]) == 3.5
+    assert hodges_lehmann([4.0]) == 4.0
+    rng = np.random.default_rng(6)
+    d = rng.standard_normal(25)
+    walsh = [(d[i] + d[j]) / 2 for i in range(25) for j in range(i, 25)]
+    assert hodges_lehmann(d) == pytest.approx(np.median(walsh))
+    assert hodges_lehmann(-d) == pytest.approx(-hodges_lehmann(d))  # antisymmetric
+    assert hodges_lehmann(d + 2.5) == pytest.approx(hodges_lehmann(d) + 2.5)  # equivariant
+    with pytest.raises(ValueError):
+        hodges_lehmann([])
+
+
+def test_tost_is_two_one_sided_shifted_tests():
+    rng = np.random.default_rng(7)
+    d = rng.normal(0.0, 0.1, 40)
+    p_low, p_high, p = tost_paired(d, 0.2)
+    assert p_low == signed_rank_p(d + 0.2, "greater")[1]
+    assert p_high == signed_rank_p(d - 0.2, "less")[1]
+    assert p == max(p_low, p_high) and p < 1e-6  # well inside the margin: equivalent
+    assert tost_paired(d, 0.001)[2] > 0.05  # margin far below the noise: not shown
+    assert tost_paired(d + 0.5, 0.2)[2] > 0.5  # shifted outside the margin: not equivalent
+    assert tost_paired(d - 0.5, 0.2)[2] > 0.5
+    with pytest.raises(ValueError, match="margin"):
+        tost_paired(d, 0.0)
 
 
 def test_probability_of_improvement_by_hand():
@@ -145,29 +227,77 @@ def test_summary_one_row_per_system_and_method():
     pd.testing.assert_frame_equal(summary, summarize(episodes, seed=1, n_resamples=999))
 
 
-def test_compare_pairs_by_initial_state_and_holm_within_system():
+@pytest.mark.parametrize("confidence", [0.5, 0.95])
+def test_summary_ci_columns_are_exactly_their_bootstrap(confidence):
+    """Each CI column is bootstrap_ci of its own statistic at the asked confidence (not swapped)."""
+    episodes = sort_episodes(_episodes(n=20), None, ["discrete", "fine_grid", "other"])
+    # a skewed sample, so that the mean's and the IQM's intervals differ
+    episodes["avg_reward"] = np.exp(episodes["avg_reward"] + 5) * (1 + episodes["initial_state"])
+    summary = summarize(episodes, seed=11, confidence=confidence, n_resamples=999)
+    for _, row in summary.iterrows():
+        x = episodes.query(f"system == '{row.system}' and method == '{row.method}'")
+        x = x["avg_reward"].to_numpy()
+        mean_ci = bootstrap_ci(x, np.mean, 11, confidence=confidence, n_resamples=999)
+        iqm_ci = bootstrap_ci(x, iqm, 11, confidence=confidence, n_resamples=999)
+        assert (row["mean_ci_low"], row["mean_ci_high"]) == mean_ci
+        assert (row["iqm_ci_low"], row["iqm_ci_high"]) == iqm_ci
+        assert mean_ci != iqm_ci
+    if confidence == 0.5:  # a lower level gives narrower intervals than the default
+        wide = summarize(episodes, seed=11, n_resamples=999)
+        narrow = summary["mean_ci_high"] - summary["mean_ci_low"]
+        assert (narrow < wide["mean_ci_high"] - wide["mean_ci_low"]).all()
+        assert (
+            summary["iqm_ci_high"] - summary["iqm_ci_low"]
+            < wide["iqm_ci_high"] - wide["iqm_ci_low"]
+        ).all()
+
+
+def test_comparisons_count_each_pair_once():
+    methods = ["discrete", "fine_grid", "a", "b", "c", "d", "e", "f"]
+    pairs = comparisons(methods)
+    assert len(pairs) == 7 + 6  # fine_grid vs discrete once, not also discrete vs fine_grid
+    assert ("fine_grid", "discrete") in pairs and ("discrete", "fine_grid") not in pairs
+    assert len({frozenset(p) for p in pairs}) == len(pairs)
+    assert comparisons(["fine_grid", "a"]) == [("a", "fine_grid")]
+    assert comparisons(["a", "b"]) == []
+
+
+def test_compare_pairs_by_initial_state_and_holm_per_system_and_outcome():
     episodes = _episodes()
     shuffled = episodes.sample(frac=1.0, random_state=4).reset_index(drop=True)
-    tests = compare(sort_episodes(shuffled, None, ["discrete", "fine_grid", "other"]))
+    tests = compare(
+        sort_episodes(shuffled, None, ["discrete", "fine_grid", "other"]), seed=2, n_resamples=999
+    )
     assert list(tests.columns) == TEST_COLUMNS
-    assert len(tests) == 2 * 4  # per system: 2 vs discrete + 2 vs fine_grid, never vs itself
+    # per system and outcome: fine_grid and other vs discrete, other vs fine_grid
+    assert len(tests) == 2 * len(OUTCOMES) * 3
+    assert set(tests["outcome"]) == set(OUTCOMES)
     assert not (tests["method"] == tests["baseline"]).any()
-    pair = tests.query("system == 'pendulum' and method == 'fine_grid' and baseline == 'discrete'")
+    avg = tests[tests["outcome"] == "avg_reward"]
+    pair = avg.query("system == 'pendulum' and method == 'fine_grid' and baseline == 'discrete'")
     assert pair["prob_improvement"].item() == 1.0  # +1 for every paired initial state
     assert pair["n"].item() == 14
-    back = tests.query("system == 'pendulum' and method == 'discrete' and baseline == 'fine_grid'")
-    assert back["prob_improvement"].item() == 0.0
+    assert pair["mean_diff"].item() == pytest.approx(1.0) and pair["hl_shift"].item() == 1.0
+    assert avg.query("method == 'discrete' and baseline == 'fine_grid'").empty
+    back = find_test(tests, "pendulum", "discrete", "fine_grid")
+    assert back["mirrored"] and back["prob_improvement"] == 0.0 and back["hl_shift"] == -1.0
+    assert back["p_holm"] == pair["p_holm"].item()
     e = episodes.query("system == 'mountain_car_3d'")
     x = e.query("method == 'other'")["avg_reward"].to_numpy()
     y = e.query("method == 'discrete'")["avg_reward"].to_numpy()
-    row = tests.query(
-        "system == 'mountain_car_3d' and method == 'other' and baseline == 'discrete'"
+    row = find_test(tests, "mountain_car_3d", "other", "discrete")
+    res = sps.wilcoxon(x, y, method="exact")  # n = 14, no ties: scipy's exact test
+    assert row["p_value"] == pytest.approx(res.pvalue, rel=1e-12)
+    assert row["statistic"] == pytest.approx(res.statistic)
+    assert row["prob_improvement"] == pytest.approx(prob_improvement(x, y))
+    assert row["mean_diff"] == pytest.approx(np.mean(x - y))
+    assert (row["mean_diff_ci_low"], row["mean_diff_ci_high"]) == bootstrap_ci(
+        x - y, np.mean, 2, n_resamples=999
     )
-    res = sps.wilcoxon(x, y)
-    assert row["p_value"].item() == pytest.approx(res.pvalue)
-    assert row["statistic"].item() == pytest.approx(res.statistic)
-    assert row["prob_improvement"].item() == pytest.approx(prob_improvement(x, y))
-    for _, group in tests.groupby("system"):
+    assert row["hl_shift"] == pytest.approx(hodges_lehmann(x - y))
+    assert row["mean_diff_ci_low"] < row["mean_diff"] < row["mean_diff_ci_high"]
+    for _, group in tests.groupby(["system", "outcome"]):
+        assert len(group) == 3
         np.testing.assert_allclose(group["p_holm"], holm(group["p_value"]))
         assert (group["p_holm"] >= group["p_value"]).all()
 
@@ -179,10 +309,13 @@ def test_compare_identical_methods_and_missing_baselines():
     episodes.loc[episodes["method"] == "other", "avg_reward"] = episodes.loc[
         fg, "avg_reward"
     ].values
-    tests = compare(sort_episodes(episodes))
+    tests = compare(sort_episodes(episodes), n_resamples=999)
+    tests = tests[tests["outcome"] == "avg_reward"]
     assert set(tests["baseline"]) == {"fine_grid"} and set(tests["method"]) == {"other"}
     assert (tests["p_value"] == 1.0).all() and (tests["p_holm"] == 1.0).all()
     assert (tests["prob_improvement"] == 0.5).all() and (tests["statistic"] == 0).all()
+    assert (tests["mean_diff"] == 0).all() and (tests["hl_shift"] == 0).all()
+    assert (tests["mean_diff_ci_low"] == 0).all() and (tests["mean_diff_ci_high"] == 0).all()
     assert compare(sort_episodes(_episodes().query("method == 'other'"))).empty
 
 
@@ -209,9 +342,11 @@ def test_cli_stats_deterministic_bytes(tmp_path):
         group.to_csv(path, index=False)
         tables.append(str(path))
     outputs = {}
-    for run, order in (("a", tables), ("b", tables[::-1])):
+    for run, order in (("a", tables), ("b", tables[::-1]), ("c", tables)):
         out = [tmp_path / f"{run}_{name}.csv" for name in ("episodes", "summary", "tests")]
         args = ["stats", "--config", str(config), "--tables", *order, "--resamples", "999"]
+        if run == "c":
+            args += ["--confidence", "0.8"]
         args += [
             "--out-episodes",
             str(out[0]),
@@ -227,7 +362,22 @@ def test_cli_stats_deterministic_bytes(tmp_path):
     assert list(summary.columns) == SUMMARY_COLUMNS and len(summary) == 6
     assert summary["system"].tolist()[:3] == ["pendulum"] * 3  # config order, not alphabetical
     tests = pd.read_csv(tmp_path / "a_tests.csv")
-    assert list(tests.columns) == TEST_COLUMNS and len(tests) == 8
+    assert list(tests.columns) == TEST_COLUMNS and len(tests) == 2 * len(OUTCOMES) * 3
+    # --confidence reaches every interval; the default is the config's (absent: 0.95)
+    x = episodes.query("system == 'pendulum' and method == 'other'")["avg_reward"].to_numpy()
+    for run, level in (("a", 0.95), ("c", 0.8)):
+        s = pd.read_csv(tmp_path / f"{run}_summary.csv").query(
+            "system == 'pendulum' and method == 'other'"
+        )
+        for stat, col in ((np.mean, "mean"), (iqm, "iqm")):
+            ci = bootstrap_ci(x, stat, 3, confidence=level, n_resamples=999)
+            np.testing.assert_allclose(
+                [s[f"{col}_ci_low"].item(), s[f"{col}_ci_high"].item()], ci, rtol=1e-15
+            )
+    narrow = pd.read_csv(tmp_path / "c_tests.csv")
+    assert (narrow["mean_diff_ci_high"] - narrow["mean_diff_ci_low"]).sum() < (
+        tests["mean_diff_ci_high"] - tests["mean_diff_ci_low"]
+    ).sum()
     eps = pd.read_csv(tmp_path / "a_episodes.csv")
     assert list(eps.columns) == TABLE_COLUMNS and len(eps) == len(episodes)
 

@@ -32,6 +32,7 @@ from .. import config as cfg
 from .. import derivation
 from ..derivation.base import Objective
 from ..io import ArtifactError, atomic_write_text
+from ..stats import find_test
 from ..vfunction import VFunction
 from . import claims as claims_mod
 from . import figures
@@ -216,23 +217,50 @@ def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
                 "ms": number(r["ms_per_decision"], "ms_per_decision", digits=3),
             }
             for baseline in ("discrete", "fine_grid"):
-                t = tests[
-                    (tests["system"] == system)
-                    & (tests["method"] == r["method"])
-                    & (tests["baseline"] == baseline)
-                ]
-                if t.empty:
+                t = find_test(tests, system, r["method"], baseline, "avg_reward")
+                if t is None:
                     cells[baseline] = None
                     continue
-                t = t.iloc[0]
                 cell = number(t["p_holm"], "p_holm", digits=2)
                 cell["significant"] = claims_mod.significant(float(t["p_holm"]))
-                cell["better"] = float(t["prob_improvement"]) > 0.5
-                cell["prob"] = float(t["prob_improvement"])
+                cell["better"] = float(t["hl_shift"]) > 0  # the one direction statistic
+                cell["hl"] = float(t["hl_shift"])
                 cells[baseline] = cell
             rows.append(cells)
         tables[system] = rows
     return tables
+
+
+TEST_TABLE_COLUMNS = [
+    ("W", "statistic", 4),
+    ("p", "p_value", 2),
+    ("p (Holm)", "p_holm", 2),
+    ("mean diff", "mean_diff", 3),
+    ("CI low", "mean_diff_ci_low", 3),
+    ("CI high", "mean_diff_ci_high", 3),
+    ("HL shift", "hl_shift", 3),
+    ("P(improvement)", "prob_improvement", 3),
+]
+
+
+def paired_test_tables(inputs: Inputs) -> dict[str, list[dict]]:
+    """Per system, every row of ``tests.csv`` (all outcomes) as report cells."""
+    out: dict[str, list[dict]] = {}
+    for system in inputs.eval_systems:
+        rows = []
+        for _, t in inputs.tests[inputs.tests["system"] == system].iterrows():
+            rows.append(
+                {
+                    "outcome": t["outcome"],
+                    "method": t["method"],
+                    "baseline": t["baseline"],
+                    "n": int(t["n"]),
+                    "cells": [number(t[col], col, digits=d) for _, col, d in TEST_TABLE_COLUMNS],
+                    "significant": claims_mod.significant(float(t["p_holm"])),
+                }
+            )
+        out[system] = rows
+    return out
 
 
 # ---------------------------------------------------------------------------- figures
@@ -452,8 +480,16 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
     env.filters["fmt"] = _fmt
     figs = all_figures(inputs, figures_dir)
     per_rule, per_job = runtime_tables(inputs.benchmarks)
+    settings = inputs.config.get("stats") or {}
+    margin = float(settings.get("equivalence_margin", claims_mod.EQUIVALENCE_MARGIN))
+    confidence = float(settings.get("confidence", 0.95))
     claim_list = claims_mod.check_claims(
-        inputs.summary, inputs.tests, inputs.episodes, inputs.eval_systems
+        inputs.summary,
+        inputs.tests,
+        inputs.episodes,
+        inputs.eval_systems,
+        margin=margin,
+        confidence=confidence,
     )
     system_info = []
     for system in inputs.systems:
@@ -484,6 +520,11 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         methods=inputs.methods,
         system_info=system_info,
         tables=results_tables(inputs),
+        test_tables=paired_test_tables(inputs),
+        test_columns=TEST_TABLE_COLUMNS,
+        margin=margin,
+        confidence=confidence,
+        fewer=claims_mod.FEWER_FACTOR,
         figs=figs,
         claims=claim_list,
         alpha=claims_mod.ALPHA,
@@ -515,4 +556,12 @@ def build(
     return Path(out)
 
 
-__all__ = ["FIG2_STATES", "Inputs", "build", "load_inputs", "render", "results_tables"]
+__all__ = [
+    "FIG2_STATES",
+    "Inputs",
+    "build",
+    "load_inputs",
+    "render",
+    "results_tables",
+    "paired_test_tables",
+]

@@ -3,17 +3,22 @@
 Every verdict is computed here from ``summary.csv``, ``tests.csv`` and ``episodes.csv``;
 nothing is hard-coded. A claim is checked per evaluated system and is
 
-- *reproduced* when it holds on every system,
-- *partly reproduced* when it holds on some,
-- *not reproduced* when it holds on none,
-- *not testable* when the methods it is about were not run.
+- *reproduced* when it holds on every evaluated system,
+- *partly reproduced (k of n systems)* when it holds on some,
+- *not reproduced* when it holds on none of the systems where it could be checked,
+- *not testable* when on no system every method it is about was run (a system missing one of
+  them is listed as not testable and counts as not holding).
 
 The paper's continuous-action methods are ``fine_grid`` (Alg. 1) and ``chebyshev`` (§3.3);
 the other continuous methods are listed for context but do not decide the verdicts.
-Significance: two-sided paired Wilcoxon signed-rank tests at ``ALPHA``, Holm-corrected -
-for the average reward those of ``tests.csv`` (Holm within a system over all comparisons);
-for steady-state error and chattering, which ``tests.csv`` does not test, computed here from
-the episodes with Holm over the claim's own family of comparisons.
+
+One rule for every claim: a comparison is *significant* when its Holm-corrected p-value in
+``tests.csv`` is below ``ALPHA`` (two-sided exact paired Wilcoxon signed-rank test; one Holm
+family per system and outcome, each pair of methods once), and its *direction* is the sign of
+the Hodges-Lehmann shift of the paired differences (the estimate that goes with that test).
+Claim 4 is an equivalence claim: the two one-sided exact signed-rank tests (TOST) of the paired
+differences chebyshev - fine_grid against a margin of ``margin`` x |fine_grid's mean|, each at
+``ALPHA``, plus the ratio of model evaluations per decision.
 """
 
 from __future__ import annotations
@@ -24,11 +29,13 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from ..stats import holm, wilcoxon_paired
+from ..stats import find_test, tost_paired
 
 ALPHA = 0.05
 PAPER_METHODS = ("fine_grid", "chebyshev")
 FEWER_FACTOR = 10.0  # "far fewer evaluations": at most a tenth of fine_grid's
+EQUIVALENCE_MARGIN = 0.01  # default margin of claim 4, a fraction of |fine_grid's mean|
+VERDICTS = ("reproduced", "partly reproduced", "not reproduced", "not testable")
 
 
 @dataclasses.dataclass
@@ -41,21 +48,30 @@ class Claim:
     verdict: str = "not testable"
     rows: list[dict] = dataclasses.field(default_factory=list)
     columns: list[tuple[str, str]] = dataclasses.field(default_factory=list)
+    untestable: list[str] = dataclasses.field(default_factory=list)
     note: str = ""
 
     @property
     def css(self) -> str:
-        return self.verdict.replace(" ", "-")
+        return self.verdict.split(" (")[0].replace(" ", "-")
 
 
-def _verdict(holds: Sequence[bool]) -> str:
-    if not holds:
+def verdict(per_system: dict[str, bool | None]) -> str:
+    """The verdict from per-system results (``None``: not testable on that system)."""
+    tested = [v for v in per_system.values() if v is not None]
+    if not tested:
         return "not testable"
-    if all(holds):
+    k, n = sum(tested), len(per_system)
+    if k == n:
         return "reproduced"
-    if any(holds):
-        return f"partly reproduced ({sum(holds)} of {len(holds)} systems)"
-    return "not reproduced"
+    if k == 0:
+        return "not reproduced"
+    return f"partly reproduced ({k} of {n} systems)"
+
+
+def _lookup(summary: pd.DataFrame, system: str, method: str) -> pd.Series | None:
+    row = summary[(summary["system"] == system) & (summary["method"] == method)]
+    return None if row.empty else row.iloc[0]
 
 
 def _paired(episodes: pd.DataFrame, system: str, a: str, b: str, column: str):
@@ -67,42 +83,25 @@ def _paired(episodes: pd.DataFrame, system: str, a: str, b: str, column: str):
     return both["x"].to_numpy(float), both["y"].to_numpy(float)
 
 
-def _lookup(summary: pd.DataFrame, system: str, method: str) -> pd.Series | None:
-    row = summary[(summary["system"] == system) & (summary["method"] == method)]
-    return None if row.empty else row.iloc[0]
-
-
-def _test_row(tests: pd.DataFrame, system: str, method: str, baseline: str) -> pd.Series | None:
-    row = tests[
-        (tests["system"] == system) & (tests["method"] == method) & (tests["baseline"] == baseline)
-    ]
-    return None if row.empty else row.iloc[0]
-
-
-def _lower_is_better(
+def _directional(
     claim: Claim,
-    episodes: pd.DataFrame,
+    tests: pd.DataFrame,
     summary: pd.DataFrame,
-    pairs: list[tuple[str, str, str]],
-    column: str,
+    pairs: list[tuple[str, str, str, bool]],
+    outcome: str,
     summary_column: str,
-    deciding: set[tuple[str, str, str]],
+    sign: float,
 ) -> dict[str, list[bool]]:
-    """Rows comparing ``column`` (lower is better) for (system, method, baseline) pairs.
-
-    p-values: paired Wilcoxon on the episodes, Holm-corrected over all ``pairs``.
-    """
-    raw = []
-    for system, method, baseline in pairs:
-        x, y = _paired(episodes, system, method, baseline, column)
-        raw.append(wilcoxon_paired(x, y)[1] if len(x) else float("nan"))
-    adjusted = holm(raw)
+    """Rows for (system, method, baseline, decides): holds when ``sign * hl_shift > 0`` and the
+    Holm-corrected p < ALPHA (``sign`` = +1: higher is better, -1: lower is better)."""
     per_system: dict[str, list[bool]] = {}
-    for (system, method, baseline), p, ph in zip(pairs, raw, adjusted, strict=True):
+    for system, method, baseline, decides in pairs:
+        t = find_test(tests, system, method, baseline, outcome)
         m, b = _lookup(summary, system, method), _lookup(summary, system, baseline)
-        vm, vb = float(m[summary_column]), float(b[summary_column])
-        holds = bool(vm < vb and ph < ALPHA)
-        decides = (system, method, baseline) in deciding
+        nan = float("nan")
+        hl = float(t["hl_shift"]) if t else nan
+        ph = float(t["p_holm"]) if t else nan
+        holds = bool(sign * hl > 0 and significant(ph))
         if decides:
             per_system.setdefault(system, []).append(holds)
         claim.rows.append(
@@ -110,10 +109,14 @@ def _lower_is_better(
                 "system": system,
                 "method": method,
                 "baseline": baseline,
-                "value": vm,
-                "baseline_value": vb,
-                "p_value": float(p),
-                "p_holm": float(ph),
+                "value": float(m[summary_column]),
+                "baseline_value": float(b[summary_column]),
+                "mean_diff": float(t["mean_diff"]) if t else nan,
+                "mean_diff_ci_low": float(t["mean_diff_ci_low"]) if t else nan,
+                "mean_diff_ci_high": float(t["mean_diff_ci_high"]) if t else nan,
+                "hl_shift": hl,
+                "p_value": float(t["p_value"]) if t else nan,
+                "p_holm": ph,
                 "holds": holds,
                 "decides": decides,
             }
@@ -121,73 +124,72 @@ def _lower_is_better(
     return per_system
 
 
+_EFFECT_COLUMNS = [
+    ("mean diff [CI]", "mean_diff"),
+    ("HL shift", "hl_shift"),
+    ("p", "p_value"),
+    ("p (Holm)", "p_holm"),
+]
+
+
 def check_claims(
-    summary: pd.DataFrame, tests: pd.DataFrame, episodes: pd.DataFrame, systems: Sequence[str]
+    summary: pd.DataFrame,
+    tests: pd.DataFrame,
+    episodes: pd.DataFrame,
+    systems: Sequence[str],
+    *,
+    margin: float = EQUIVALENCE_MARGIN,
+    confidence: float = 0.95,
 ) -> list[Claim]:
-    """The four claims of the paper, each with its verdict and the numbers behind it."""
+    """The four claims of the paper, each with its verdict and the numbers behind it.
+
+    ``margin``: claim 4's equivalence margin as a fraction of |fine_grid's mean average reward|;
+    ``confidence``: the level of the bootstrap CIs in ``tests.csv`` (for the labels).
+    """
     present = {s: set(summary.loc[summary["system"] == s, "method"]) for s in systems}
+    order = {s: list(summary.loc[summary["system"] == s, "method"]) for s in systems}
+    ci = f"{confidence * 100:g} %"
     claims = []
 
+    def vs_discrete(claim, outcome, column, sign, label):
+        needed = {"discrete", *PAPER_METHODS}
+        per_system: dict[str, bool | None] = {}
+        pairs = []
+        for s in systems:
+            if not needed <= present[s]:
+                per_system[s] = None
+                claim.untestable.append(s)
+                continue
+            pairs += [(s, m, "discrete", m in PAPER_METHODS) for m in order[s] if m != "discrete"]
+        claim.columns = [(label, "value"), ("discrete", "baseline_value"), *_EFFECT_COLUMNS]
+        res = _directional(claim, tests, summary, pairs, outcome, column, sign)
+        for s, holds in res.items():
+            per_system[s] = all(holds)
+        return verdict({s: per_system[s] for s in systems})
+
+    direction = (
+        "direction by the Hodges–Lehmann shift of the paired differences, significance by the "
+        f"Holm-corrected exact paired Wilcoxon test (p < {ALPHA})"
+    )
     # (1) continuous methods beat discrete in average reward
     c1 = Claim(
         1,
         "Continuous-action policies derived from the discrete-action V-function beat the "
         "discrete policy (eq. 4) in average reward.",
-        f"on a system: every paper method ({', '.join(PAPER_METHODS)}) has a higher mean "
-        f"average reward than discrete and a Holm-corrected p < {ALPHA}",
-        columns=[("mean avg reward", "value"), ("discrete", "baseline_value")],
+        f"on a system: every paper method ({', '.join(PAPER_METHODS)}) has a higher average "
+        f"reward than discrete; {direction}",
     )
-    per_system: dict[str, list[bool]] = {}
-    for system in systems:
-        if "discrete" not in present[system]:
-            continue
-        base = _lookup(summary, system, "discrete")
-        for method in (
-            m for m in summary.loc[summary["system"] == system, "method"] if m != "discrete"
-        ):
-            row, test = (
-                _lookup(summary, system, method),
-                _test_row(tests, system, method, "discrete"),
-            )
-            ph = float(test["p_holm"]) if test is not None else float("nan")
-            holds = bool(row["mean_avg_reward"] > base["mean_avg_reward"] and ph < ALPHA)
-            decides = method in PAPER_METHODS
-            if decides:
-                per_system.setdefault(system, []).append(holds)
-            c1.rows.append(
-                {
-                    "system": system,
-                    "method": method,
-                    "baseline": "discrete",
-                    "value": float(row["mean_avg_reward"]),
-                    "baseline_value": float(base["mean_avg_reward"]),
-                    "p_value": float(test["p_value"]) if test is not None else float("nan"),
-                    "p_holm": ph,
-                    "holds": holds,
-                    "decides": decides,
-                }
-            )
-    c1.verdict = _verdict([all(v) for v in per_system.values()])
+    c1.verdict = vs_discrete(c1, "avg_reward", "mean_avg_reward", 1.0, "mean avg reward")
     claims.append(c1)
 
     # (2) ... and in steady-state error
     c2 = Claim(
         2,
         "The continuous-action policies also reduce the steady-state error.",
-        f"on a system: every paper method has a lower mean steady-state error than discrete, "
-        f"paired Wilcoxon on the episodes' ss_error, Holm over this table, p < {ALPHA}",
-        columns=[("mean ss error", "value"), ("discrete", "baseline_value")],
+        f"on a system: every paper method has a lower steady-state error than discrete; "
+        f"{direction}",
     )
-    pairs = [
-        (s, m, "discrete")
-        for s in systems
-        if "discrete" in present[s]
-        for m in summary.loc[summary["system"] == s, "method"]
-        if m != "discrete"
-    ]
-    deciding = {p for p in pairs if p[1] in PAPER_METHODS}
-    res = _lower_is_better(c2, episodes, summary, pairs, "ss_error", "mean_ss_error", deciding)
-    c2.verdict = _verdict([all(v) for v in res.values()])
+    c2.verdict = vs_discrete(c2, "ss_error", "mean_ss_error", -1.0, "mean ss error")
     claims.append(c2)
 
     # (3) Chebyshev avoids the chattering of the grid methods
@@ -195,48 +197,64 @@ def check_claims(
         3,
         "The smooth Chebyshev approximation over the action space avoids the chattering of "
         "the grid-based methods at unstable equilibria.",
-        f"on a system: chebyshev's mean chattering (final 25 % of the horizon) is lower than "
-        f"both discrete's and fine_grid's, paired Wilcoxon, Holm over this table, p < {ALPHA}",
-        columns=[("chebyshev chattering", "value"), ("baseline", "baseline_value")],
-    )
-    pairs = [
-        (s, "chebyshev", b)
-        for s in systems
-        if "chebyshev" in present[s]
-        for b in ("discrete", "fine_grid")
-        if b in present[s]
-    ]
-    res = _lower_is_better(
-        c3, episodes, summary, pairs, "chattering", "mean_chattering", set(pairs)
-    )
-    c3.verdict = _verdict([all(v) and len(v) == 2 for v in res.values()])
+        f"on a system: chebyshev's chattering (final 25 % of the horizon) is lower than both "
+        f"discrete's and fine_grid's; {direction}",
+        columns=[("chebyshev chattering", "value"), ("baseline", "baseline_value"),
+                 *_EFFECT_COLUMNS],
+    )  # fmt: skip
+    per3: dict[str, bool | None] = {}
+    pairs = []
+    for s in systems:
+        if not {"chebyshev", "discrete", "fine_grid"} <= present[s]:
+            per3[s] = None
+            c3.untestable.append(s)
+            continue
+        pairs += [(s, "chebyshev", b, True) for b in ("discrete", "fine_grid")]
+    for s, holds in _directional(
+        c3, tests, summary, pairs, "chattering", "mean_chattering", -1.0
+    ).items():
+        per3[s] = all(holds)
+    c3.verdict = verdict({s: per3[s] for s in systems})
     claims.append(c3)
 
     # (4) Chebyshev reaches fine_grid's average reward with far fewer evaluations
     c4 = Claim(
         4,
         "Chebyshev reaches the average reward of the fine grid with far fewer model evaluations.",
-        f"on a system: chebyshev's mean average reward lies at or above the lower end of "
-        f"fine_grid's 95 % bootstrap CI of the mean, with at most 1/{FEWER_FACTOR:g} of "
-        f"fine_grid's evaluations per decision",
+        f"on a system: chebyshev's average reward is equivalent to fine_grid's - the two "
+        f"one-sided exact paired Wilcoxon signed-rank tests (TOST) of the per-initial-state "
+        f"differences chebyshev − fine_grid against the margin ±δ, δ = {margin:g} × |fine_grid's "
+        f"mean|, both reject at α = {ALPHA} - and chebyshev uses at most 1/{FEWER_FACTOR:g} of "
+        f"fine_grid's model evaluations per decision",
         columns=[
             ("chebyshev avg reward", "value"),
             ("fine_grid avg reward", "baseline_value"),
-            ("chebyshev evals", "evals"),
-            ("fine_grid evals", "baseline_evals"),
+            (f"mean diff [{ci} CI]", "mean_diff"),
+            ("HL shift", "hl_shift"),
+            ("margin δ", "margin"),
+            ("p (TOST)", "p_tost"),
+            ("equivalent", "equivalent"),
+            ("evals ratio", "evals_ratio"),
         ],
     )
-    holds_all = []
+    per4: dict[str, bool | None] = {}
     for system in systems:
         if not {"chebyshev", "fine_grid"} <= present[system]:
+            per4[system] = None
+            c4.untestable.append(system)
             continue
         ch, fg = _lookup(summary, system, "chebyshev"), _lookup(summary, system, "fine_grid")
-        test = _test_row(tests, system, "chebyshev", "fine_grid")
-        ph = float(test["p_holm"]) if test is not None else float("nan")
-        reaches = bool(ch["mean_avg_reward"] >= fg["mean_ci_low"])
-        fewer = bool(ch["evals_per_decision"] * FEWER_FACTOR <= fg["evals_per_decision"])
-        holds = reaches and fewer
-        holds_all.append(holds)
+        t = find_test(tests, system, "chebyshev", "fine_grid", "avg_reward")
+        x, y = _paired(episodes, system, "chebyshev", "fine_grid", "avg_reward")
+        delta = margin * abs(float(fg["mean_avg_reward"]))
+        if delta > 0 and len(x):
+            p_low, p_high, p_tost = tost_paired(x - y, delta)
+        else:  # a zero mean leaves no relative margin: equivalence cannot be shown
+            p_low = p_high = p_tost = float("nan")
+        equivalent = significant(p_tost)
+        ratio = float(ch["evals_per_decision"]) / float(fg["evals_per_decision"])
+        holds = bool(equivalent and ratio * FEWER_FACTOR <= 1.0)
+        per4[system] = holds
         c4.rows.append(
             {
                 "system": system,
@@ -244,19 +262,32 @@ def check_claims(
                 "baseline": "fine_grid",
                 "value": float(ch["mean_avg_reward"]),
                 "baseline_value": float(fg["mean_avg_reward"]),
+                "mean_diff": float(t["mean_diff"]) if t else float("nan"),
+                "mean_diff_ci_low": float(t["mean_diff_ci_low"]) if t else float("nan"),
+                "mean_diff_ci_high": float(t["mean_diff_ci_high"]) if t else float("nan"),
+                "hl_shift": float(t["hl_shift"]) if t else float("nan"),
+                "margin": delta,
+                "p_low": p_low,
+                "p_high": p_high,
+                "p_tost": p_tost,
+                "equivalent": "yes" if equivalent else "no",
                 "evals": float(ch["evals_per_decision"]),
                 "baseline_evals": float(fg["evals_per_decision"]),
-                "p_value": float(test["p_value"]) if test is not None else float("nan"),
-                "p_holm": ph,
+                "evals_ratio": ratio,
                 "holds": holds,
                 "decides": True,
             }
         )
-    c4.verdict = _verdict(holds_all)
+    c4.verdict = verdict({s: per4[s] for s in systems})
     claims.append(c4)
     for c in claims:
         if c.verdict == "not testable":
-            c.note = "The methods this claim is about were not evaluated in this run."
+            c.note = "The methods this claim is about were not all evaluated in this run."
+        elif c.untestable:
+            c.note = (
+                f"Not testable on {', '.join(c.untestable)} (a method it is about was not run "
+                f"there); counted as not holding."
+            )
     return claims
 
 

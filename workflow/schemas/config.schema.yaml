@@ -51,6 +51,14 @@ properties:
         exclusiveMinimum: 0
         exclusiveMaximum: 1
         default: 0.95
+      equivalence_margin:
+        description: >-
+          Claim 4's equivalence margin (TOST of chebyshev - fine_grid per initial state), as a
+          fraction of |fine_grid's mean average reward|.
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        default: 0.01
   gym_eval:
     # Hook for the Gymnasium stage (workflow/rules/gym.smk, pdtorch gym-eval): when present,
     # results/<run>/gym_eval.csv is made and the report gets a Gymnasium section.
