@@ -202,3 +202,51 @@ def test_autograd_refinement_gives_the_same_actions():
     a = make("chebyshev", degree=6).derive(land, x).actions
     b = make("chebyshev", degree=6, autograd=True).derive(land, x).actions
     torch.testing.assert_close(a, b, rtol=0, atol=1e-8)
+
+
+# ------------------------------------------------------------------ two peaks (start selection)
+def two_peaks(u: torch.Tensor) -> torch.Tensor:
+    """A broad peak near the centre and a higher narrow one at 0.79, between Lobatto nodes."""
+    return torch.exp(-(((u + 0.05) / 0.35) ** 2)) + 1.15 * torch.exp(-(((u - 0.79) / 0.1) ** 2))
+
+
+def _two_peak_interpolant(m: int, degree: int = 16):
+    """Coefficients of the degree-16 interpolant of sum_i w_i two_peaks(u_i) over [-1, 1]^m,
+    the best node, and the polynomial's brute-force maximum (value, argmax) on a fine grid."""
+    weights = [1.0, 0.8][:m]
+    nodes = cp.node_grid([degree] * m)
+    values = sum(w * two_peaks(nodes[:, i]) for i, w in enumerate(weights))
+    coeffs = cp.coefficients(values.view(1, *[degree + 1] * m))
+    fine = torch.linspace(-1.0, 1.0, 200_001 if m == 1 else 2001, dtype=DT)
+    dense = cp.evaluate_grid(coeffs, [fine] * m).reshape(-1)
+    flat = int(dense.argmax())
+    idx = [(flat // len(fine) ** (m - 1 - i)) % len(fine) for i in range(m)]
+    return coeffs, nodes[values.argmax()], float(dense[flat]), fine[idx]
+
+
+@pytest.mark.parametrize("m", [1, 2])
+def test_maximise_finds_the_global_peak_away_from_the_centre_and_the_best_node(m):
+    """Two peaks: a start at the box centre or at the best node climbs the lower one; only
+    the dense-grid starts find the global maximum (checked against brute force)."""
+    coeffs, best_node, brute_value, brute_u = _two_peak_interpolant(m)
+    assert (best_node.abs() < 0.1).all()  # the best node sits on the lower, central peak
+    assert (brute_u > 0.7).all()  # the global maximum is the narrow peak
+    u, value = cp.maximise(coeffs, extra_starts=best_node.view(1, 1, m))
+    assert value.item() >= brute_value - 1e-9
+    assert torch.allclose(u[0], brute_u, atol=2e-3)
+    # the refined value is the polynomial's at the returned point
+    assert value.item() == pytest.approx(cp.evaluate(coeffs, u.view(1, 1, m)).item(), abs=1e-12)
+    # a local ascent from the centre alone would stop at the lower peak
+    centre_value = cp.evaluate(coeffs, torch.zeros(1, 1, m, dtype=DT)).item()
+    assert centre_value < brute_value - 0.02
+
+
+def test_chebyshev_method_takes_the_higher_peak_between_nodes():
+    obj = FakeObjective(lambda x, u: two_peaks(u[..., 0]).expand(x.shape[0], -1), [-1.0], [1.0])
+    x = torch.zeros(2, 1, dtype=DT)
+    res = make("chebyshev", degree=16).derive(obj, x)
+    nodes = cp.lobatto_nodes(16)
+    best_node = two_peaks(nodes).max()
+    g = two_peaks(res.actions[:, 0])
+    assert (res.actions[:, 0] > 0.75).all() and (res.actions[:, 0] < 0.85).all()
+    assert (g > best_node + 0.1).all()
