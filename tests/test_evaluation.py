@@ -364,3 +364,42 @@ def test_cli_evaluate_bad_inputs(tiny_run, tmp_path):
     no_eval = {**TINY, "systems": {"pendulum": {**TINY["systems"]["pendulum"]}}}
     del no_eval["systems"]["pendulum"]["evaluation"]
     assert _evaluate(_write(tmp_path / "noeval.yaml", no_eval), root) == 2
+
+
+# ------------------------------------------------------------------ final window, odd horizons
+@pytest.mark.parametrize(("t", "w"), [(1, 1), (2, 1), (4, 1), (5, 2), (8, 2), (10, 3), (201, 51)])
+def test_final_window_is_ceil_of_a_quarter(t, w):
+    from pdtorch.evaluation import final_window
+
+    assert final_window(t) == w == max(1, math.ceil(t / 4))
+
+
+@pytest.mark.parametrize("t", [1, 10, 201])
+def test_metrics_window_at_horizons_not_a_multiple_of_4(t):
+    """ss_error averages the last ceil(T/4) states x_{T-w+1..T}; chattering the w action
+    changes before them (none for T = 1); success needs every window state within tolerance."""
+    pend = systems.make("pendulum")
+    w = max(1, math.ceil(t / 4))
+    theta = torch.arange(t + 1, dtype=torch.float64) * 1e-3  # error of x_k is k / 1000
+    states = torch.zeros(t + 1, 1, 2, dtype=torch.float64)
+    states[:, 0, 0] = theta
+    actions = (torch.arange(t, dtype=torch.float64) ** 2 % 7).view(t, 1, 1) - 3.0  # in [-3, 3]
+    roll = Rollout(
+        states, actions, torch.zeros(t, 1, dtype=torch.float64), 1, 0.0, torch.tensor([t]), pend, 0.9
+    )
+    row = episode_table("pendulum", "fake", roll).iloc[0]
+    assert row["ss_error"] == pytest.approx(theta[t - w + 1 :].mean().item(), rel=1e-12)
+    if t == 1:
+        assert row["chattering"] == 0.0
+    else:
+        u = actions[:, 0, 0]
+        changes = (u[t - w :] - u[t - w - 1 : t - 1]).abs() / 6.0  # pendulum range: 6 V
+        assert len(changes) == w
+        assert row["chattering"] == pytest.approx(changes.mean().item(), rel=1e-12)
+    # a state just outside the tolerance right before the window does not spoil success...
+    states[t - w, 0, 0] = 0.5 if t > 1 else 0.0
+    states[t - w + 1 :, 0, 0] = 0.05
+    assert bool(episode_table("pendulum", "fake", roll).iloc[0]["success"]) is True
+    # ...one at the window's first state does
+    states[t - w + 1, 0, 0] = 0.5
+    assert bool(episode_table("pendulum", "fake", roll).iloc[0]["success"]) is False
