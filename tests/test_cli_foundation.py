@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from pathlib import Path
 
 import torch
@@ -41,6 +42,10 @@ def test_sample_and_viterate_produce_loadable_artifacts(tmp_path):
     assert (
         vf.partition.interpolate(vf.values, vf.system.canonical_start()[None])[0] < vf.values.max()
     )
+    upright, hanging = vf.partition.interpolate(
+        vf.values, torch.tensor([[0.0, 0.0], [math.pi, 0.0]], dtype=vf.values.dtype)
+    )
+    assert upright > hanging  # V(0, 0) > V(pi, 0)
 
 
 def test_viterate_refuses_transitions_of_another_config(tmp_path, caplog):

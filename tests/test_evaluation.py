@@ -385,7 +385,14 @@ def test_metrics_window_at_horizons_not_a_multiple_of_4(t):
     states[:, 0, 0] = theta
     actions = (torch.arange(t, dtype=torch.float64) ** 2 % 7).view(t, 1, 1) - 3.0  # in [-3, 3]
     roll = Rollout(
-        states, actions, torch.zeros(t, 1, dtype=torch.float64), 1, 0.0, torch.tensor([t]), pend, 0.9
+        states,
+        actions,
+        torch.zeros(t, 1, dtype=torch.float64),
+        1,
+        0.0,
+        torch.tensor([t]),
+        pend,
+        0.9,
     )
     row = episode_table("pendulum", "fake", roll).iloc[0]
     assert row["ss_error"] == pytest.approx(theta[t - w + 1 :].mean().item(), rel=1e-12)

@@ -275,3 +275,52 @@ def test_unknown_override_lists_valid_parameters():
     msg = str(err.value)
     for field in ("J", "m", "b", "K", "R", "max_voltage", "substeps"):
         assert f" {field}" in msg or f"{field}," in msg
+
+
+# ------------------------------------------------------------------ double pendulum, by hand
+# Worked out by hand for l1 = l2 = 0.4 m, m1 = 1.25 kg, m2 = 0.8 kg, g = 9.81 m/s^2 from the
+# two-link arm's P1/P2/P3 form, c_i = l_i / 2, I_i = m_i l_i^2 / 3:
+#   I1 = 1.25 * 0.16 / 3 = 0.0666..., I2 = 0.8 * 0.16 / 3 = 0.04266...
+#   P1 = m1 c1^2 + m2 l1^2 + I1 = 0.05 + 0.128 + 0.0666... = 0.24466...
+#   P2 = m2 c2^2 + I2 = 0.032 + 0.04266... = 0.07466...
+#   P3 = m2 l1 c2 = 0.064
+#   M(th) = [[P1 + P2 + 2 P3 cos th2, P2 + P3 cos th2], [P2 + P3 cos th2, P2]]
+#   potential (theta = 0 upright) V = g1 cos th1 + g2 cos(th1 + th2), g1 = (m1 c1 + m2 l1) g =
+#   0.57 * 9.81 = 5.5917, g2 = m2 c2 g = 0.16 * 9.81 = 1.5696; G(th) = dV/dth.
+_P1, _P2, _P3 = 0.05 + 0.128 + 0.2 / 3, 0.032 + 0.128 / 3, 0.064
+_HAND = [  # (theta1, theta2) -> M (row-major), G
+    ((0.0, 0.0), (0.44733333333, 0.13866666667, 0.07466666667), (0.0, 0.0)),
+    ((math.pi / 2, 0.0), (0.44733333333, 0.13866666667, 0.07466666667), (-7.1613, -1.5696)),
+    ((math.pi / 2, -math.pi / 2), (0.31933333333, 0.07466666667, 0.07466666667), (-5.5917, 0.0)),
+    ((math.pi / 6, math.pi / 3), (0.38333333333, 0.10666666667, 0.07466666667),
+     (-5.5917 / 2 - 1.5696, -1.5696)),
+    ((-2.0, math.pi), (0.19133333333, 0.01066666667, 0.07466666667),
+     (5.5917 * math.sin(2.0) - 1.5696 * math.sin(-2.0 + math.pi),
+      -1.5696 * math.sin(-2.0 + math.pi))),
+]  # fmt: skip
+
+
+def test_double_pendulum_coefficients_by_hand():
+    dp = systems.make("double_pendulum")
+    p1, p2, p3, g1, g2 = dp.coefficients
+    assert (p1, p2, p3) == pytest.approx((_P1, _P2, _P3), rel=1e-12)
+    assert (g1, g2) == pytest.approx((5.5917, 1.5696), rel=1e-12)
+
+
+@pytest.mark.parametrize(("theta", "mass", "gravity"), _HAND)
+def test_double_pendulum_mass_matrix_and_gravity_by_hand(theta, mass, gravity):
+    """Recover M(theta) and G(theta) from the accelerations at rest without damping:
+    theta_dd = M^-1 (u - G), so u = 0 gives -M^-1 G and unit torques give M^-1's columns."""
+    dp = systems.make("double_pendulum", b1=0.0, b2=0.0)
+    x = torch.tensor([[theta[0], 0.0, theta[1], 0.0]] * 3, dtype=torch.float64)
+    u = torch.tensor([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], dtype=torch.float64)
+    acc = dp.derivative(x, u)[:, [1, 3]]
+    m_inv = torch.stack([acc[1] - acc[0], acc[2] - acc[0]], dim=1)
+    m = torch.linalg.inv(m_inv)
+    m11, m12, m22 = mass
+    expected = torch.tensor([[m11, m12], [m12, m22]], dtype=torch.float64)
+    assert torch.allclose(m, expected, atol=1e-9, rtol=0)
+    g = -(m @ acc[0])
+    assert torch.allclose(g, torch.tensor(gravity, dtype=torch.float64), atol=1e-9, rtol=0)
+    # the derivative's first and third components are the velocities
+    assert torch.equal(dp.derivative(x, u)[:, [0, 2]], x[:, [1, 3]])
