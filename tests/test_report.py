@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -12,8 +13,10 @@ from html.parser import HTMLParser
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 
 from pdtorch.report import claims
+from pdtorch.stats import find_test
 
 CHROMIUM = next(
     (shutil.which(b) for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)),
@@ -21,44 +24,66 @@ CHROMIUM = next(
 )
 
 
+CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
 class _Collector(HTMLParser):
-    """Every tag's attributes, and the numbers of the results tables with their text."""
+    """Every tag's attributes, the numbers of the results and tests tables with their text,
+    and the verdict of every claim."""
 
     def __init__(self):
         super().__init__()
         self.attrs: list[tuple[str, dict]] = []
         self.numbers: list[dict] = []
-        self._system = self._method = self._baseline = None
+        self.verdicts: dict[int, str] = {}
+        self._table = self._system = self._method = self._baseline = self._outcome = None
         self._span: dict | None = None
+        self._claim: int | None = None
+        self._verdict: str | None = None
 
     def handle_starttag(self, tag, attrs):
         a = dict(attrs)
         self.attrs.append((tag, a))
-        if tag == "table":
+        classes = (a.get("class") or "").split()
+        if tag == "div" and "claim" in classes and (a.get("id") or "").startswith("claim"):
+            self._claim = int(a["id"][5:])
+        elif tag == "span" and "verdict" in classes and self._claim is not None:
+            self._verdict = ""
+        elif tag == "table":
             self._system = a.get("data-system")
+            self._table = (a.get("class") or "").split()[0] if a.get("class") else None
         elif tag == "tr":
             self._method = a.get("data-method")
-        elif tag == "td":
+            self._outcome = a.get("data-outcome")
             self._baseline = a.get("data-baseline")
-        elif tag == "span" and "num" in (a.get("class") or "").split() and self._system:
+        elif tag == "td" and self._table == "results":
+            self._baseline = a.get("data-baseline")
+        elif tag == "span" and "num" in classes and self._system:
             self._span = {
                 **a,
+                "table": self._table,
                 "system": self._system,
                 "method": self._method,
                 "baseline": self._baseline,
+                "outcome": self._outcome,
                 "text": "",
             }
 
     def handle_data(self, data):
         if self._span is not None:
             self._span["text"] += data
+        if self._verdict is not None:
+            self._verdict += data
 
     def handle_endtag(self, tag):
         if tag == "span" and self._span is not None:
             self.numbers.append(self._span)
             self._span = None
+        elif tag == "span" and self._verdict is not None:
+            self.verdicts[self._claim] = self._verdict.strip()
+            self._verdict = self._claim = None
         elif tag == "table":
-            self._system = None
+            self._system = self._table = None
 
 
 def parse(html: str) -> _Collector:
@@ -82,24 +107,31 @@ def test_report_is_self_contained(quick_run):
     assert len(imgs) >= 6 and all(a["src"].startswith("data:image/png;base64,") for a in imgs)
 
 
-@pytest.mark.slow
-def test_results_table_numbers_equal_the_csvs(quick_run):
+def _check_numbers(html: str, quick_run) -> None:
+    """Every number of the results and tests tables equals its CSV cell, and is shown to its
+    stated digits; every system x method row and every tests.csv row is there."""
     summary = pd.read_csv(quick_run.results / "summary.csv")
     tests = pd.read_csv(quick_run.results / "tests.csv")
-    numbers = parse(quick_run.report.read_text()).numbers
+    numbers = parse(html).numbers
     systems = [s for s, c in quick_run.config["systems"].items() if c.get("evaluation")]
-    seen = set()
+    seen, test_rows = set(), set()
     for n in numbers:
-        if n["data-col"] == "p_holm":
-            row = tests[
+        if n["table"] == "tests":
+            sel = tests[
                 (tests["system"] == n["system"])
+                & (tests["outcome"] == n["outcome"])
                 & (tests["method"] == n["method"])
                 & (tests["baseline"] == n["baseline"])
             ]
+            test_rows.add((n["system"], n["outcome"], n["method"], n["baseline"], n["data-col"]))
+            expected = float(sel.iloc[0][n["data-col"]]) if len(sel) == 1 else None
+        elif n["data-col"] == "p_holm":  # results table: read in its direction (mirrored)
+            t = find_test(tests, n["system"], n["method"], n["baseline"])
+            sel, expected = [t], float(t["p_holm"]) if t else None
         else:
-            row = summary[(summary["system"] == n["system"]) & (summary["method"] == n["method"])]
-        assert len(row) == 1, n
-        expected = float(row.iloc[0][n["data-col"]])
+            sel = summary[(summary["system"] == n["system"]) & (summary["method"] == n["method"])]
+            expected = float(sel.iloc[0][n["data-col"]]) if len(sel) == 1 else None
+        assert len(sel) == 1 and expected is not None, n
         value = float(n["data-value"])
         assert value == expected or (math.isnan(value) and math.isnan(expected)), n
         shown = float(n["text"].replace("−", "-")) / float(n["data-scale"])
@@ -122,39 +154,84 @@ def test_results_table_numbers_equal_the_csvs(quick_run):
             } <= cols
             if m != "discrete":
                 assert (s, m, "p_holm", "discrete") in seen
+            if m != "fine_grid":
+                assert (s, m, "p_holm", "fine_grid") in seen
+    # every row of tests.csv, with its effect sizes
+    for _, t in tests.iterrows():
+        for col in ("p_holm", "mean_diff", "mean_diff_ci_low", "hl_shift"):
+            assert (t["system"], t["outcome"], t["method"], t["baseline"], col) in test_rows
+
+
+def _expected_verdicts(quick_run) -> dict[int, str]:
+    """The claims recomputed from the run's CSVs and config."""
+    from pdtorch import config as cfg
+
+    conf = cfg.load(quick_run.results / "config.yaml")
+    result = claims.check_claims(
+        pd.read_csv(quick_run.results / "summary.csv"),
+        pd.read_csv(quick_run.results / "tests.csv"),
+        pd.read_csv(quick_run.results / "episodes.csv"),
+        [s for s, c in conf["systems"].items() if c.get("evaluation")],
+        margin=conf["stats"]["equivalence_margin"],
+        confidence=conf["stats"]["confidence"],
+    )
+    return {c.number: c.verdict for c in result}
+
+
+@pytest.mark.slow
+def test_results_table_numbers_equal_the_csvs(quick_run):
+    _check_numbers(quick_run.report.read_text(), quick_run)
 
 
 @pytest.mark.slow
 def test_report_states_every_claim(quick_run):
     html = quick_run.report.read_text()
-    for k in range(1, 5):
-        block = html[html.index(f'id="claim{k}"') :]
-        verdict = re.search(r'class="verdict">([^<]+)<', block).group(1)
-        assert verdict.startswith(
-            ("reproduced", "partly reproduced", "not reproduced", "not testable")
-        )
+    verdicts = parse(html).verdicts
+    assert sorted(verdicts) == [1, 2, 3, 4]
+    assert verdicts == _expected_verdicts(quick_run)
+    for v in verdicts.values():
+        assert v.startswith(claims.VERDICTS)
+    conf = yaml.safe_load((quick_run.results / "config.yaml").read_text())
+    margin = conf["stats"]["equivalence_margin"]
+    assert f"δ = {margin:g} × |fine_grid's" in html  # the margin is printed
+    assert "exactly" in html and "Hodges–Lehmann" in html  # the methods text
     assert "Provenance" in html and "snakemake" in html and "torch" in html
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(
-    CHROMIUM is None, reason="Chromium is not installed (Debian package `chromium`)"
+_PROBE = (
+    "<script>window.__errors=[];"
+    "window.addEventListener('error',e=>__errors.push(String(e.message||e.target&&e.target.src||e)),true);"
+    "const _ce=console.error;console.error=(...a)=>{__errors.push(a.join(' '));_ce(...a)};"
+    "window.addEventListener('load',()=>{const imgs=[...document.images];"
+    # a figure is blank when its pixels (drawn at a 200 px width) have almost no spread
+    "const blank=imgs.filter(i=>{const c=document.createElement('canvas');"
+    "c.width=200;c.height=Math.max(1,Math.round(200*i.naturalHeight/Math.max(1,i.naturalWidth)));"
+    "const g=c.getContext('2d');g.drawImage(i,0,0,c.width,c.height);"
+    "const d=g.getImageData(0,0,c.width,c.height).data;let s=0,s2=0,n=0,dark=0;"
+    "for(let k=0;k<d.length;k+=4){const v=(d[k]+d[k+1]+d[k+2])/3;s+=v;s2+=v*v;n++;if(v<128)dark++;}"
+    "const sd=Math.sqrt(Math.max(0,s2/n-(s/n)**2));return sd<5||dark<0.002*n;}).map(i=>i.alt);"
+    "const shown=imgs.filter(i=>{const r=i.getBoundingClientRect();"
+    "return r.width>50&&r.height>50;}).length;"
+    "const r={errors:__errors,images:imgs.length,shown:shown,blank:blank,"
+    "broken:imgs.filter(i=>!(i.complete&&i.naturalWidth>0)).map(i=>i.alt)};"
+    "const p=document.createElement('pre');p.id='__probe';p.textContent=JSON.stringify(r);"
+    "document.body.appendChild(p);});</script>"
 )
+
+
+@pytest.mark.slow
 def test_report_renders_in_headless_chromium(quick_run, tmp_path):
-    """Open the report (file://) in headless Chromium: no console errors, every <img> decoded."""
-    probe = (
-        "<script>window.__errors=[];"
-        "window.addEventListener('error',e=>__errors.push(String(e.message||e.target&&e.target.src||e)),true);"
-        "const _ce=console.error;console.error=(...a)=>{__errors.push(a.join(' '));_ce(...a)};"
-        "window.addEventListener('load',()=>{const imgs=[...document.images];"
-        "const r={errors:__errors,images:imgs.length,"
-        "broken:imgs.filter(i=>!(i.complete&&i.naturalWidth>0)).map(i=>i.alt)};"
-        "const p=document.createElement('pre');p.id='__probe';p.textContent=JSON.stringify(r);"
-        "document.body.appendChild(p);});</script>"
-    )
+    """Open the report (file://) in headless Chromium: no console errors, every <img> decoded,
+    shown and not blank; the rendered DOM has the claim verdicts and the tables' cells of the
+    CSVs. Skips without Chromium - except under CI=true, where it fails."""
+    if CHROMIUM is None:
+        message = "Chromium is not installed (Debian package `chromium`)"
+        if CI:
+            pytest.fail(f"{message}; CI=true requires the browser test to run")
+        pytest.skip(message)
     html = quick_run.report.read_text()
     probed = tmp_path / "report.html"
-    probed.write_text(html.replace("<head>", "<head>" + probe, 1))
+    probed.write_text(html.replace("<head>", "<head>" + _PROBE, 1))
     proc = subprocess.run(
         [
             CHROMIUM,
@@ -163,21 +240,29 @@ def test_report_renders_in_headless_chromium(quick_run, tmp_path):
             "--disable-gpu",
             "--enable-logging=stderr",
             "--virtual-time-budget=10000",
+            "--window-size=1280,2000",
             "--dump-dom",
             probed.as_uri(),
         ],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=180,
     )
-    match = re.search(r'<pre id="__probe">(.*?)</pre>', proc.stdout)
+    dom = proc.stdout
+    match = re.search(r'<pre id="__probe">(.*?)</pre>', dom)
     assert match, f"no probe output; stderr:\n{proc.stderr[-3000:]}"
     result = json.loads(match.group(1).replace("&quot;", '"').replace("&amp;", "&"))
     assert result["errors"] == []
-    assert result["images"] == html.count("<img ")
+    assert result["images"] == html.count("<img ") >= 6
     assert result["broken"] == []
+    assert result["blank"] == []
+    assert result["shown"] == result["images"]
     console = [line for line in proc.stderr.splitlines() if "CONSOLE" in line and "rror" in line]
     assert console == []
+    # what the browser rendered: the verdicts recomputed from the CSVs, and every table cell
+    rendered = parse(dom)
+    assert rendered.verdicts == _expected_verdicts(quick_run)
+    _check_numbers(dom, quick_run)
 
 
 # ---------------------------------------------------------------------------- claims, fast

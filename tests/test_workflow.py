@@ -72,6 +72,33 @@ def test_outputs_exist_with_a_row_per_system_method_state(quick_run):
                 assert 0 in npz["initial_state"]
 
 
+def test_results_content(quick_run):
+    """What is in the files: V-iteration converged, every table finite, and the pendulum's
+    discrete policy succeeds somewhere (a broken pipeline would give zeros or NaN)."""
+    import json
+
+    cfg, res = quick_run.config, quick_run.results
+    for system in cfg["systems"]:
+        info = json.loads((res / system / "viteration.json").read_text())
+        assert info["converged"] is True, (system, info)
+        assert info["final_residual"] <= cfg["systems"][system]["viteration"]["epsilon"]
+    for name in ("episodes", "summary", "tests"):
+        table = pd.read_csv(res / f"{name}.csv")
+        numeric = table.select_dtypes("number")
+        assert not numeric.empty and np.isfinite(numeric.to_numpy()).all(), name
+    summary = pd.read_csv(res / "summary.csv").set_index(["system", "method"])
+    assert summary.loc[("pendulum", "discrete"), "success_rate"] > 0
+    assert (summary["mean_ci_low"] <= summary["mean_avg_reward"]).all()
+    assert (summary["mean_avg_reward"] <= summary["mean_ci_high"]).all()
+    tests = pd.read_csv(res / "tests.csv")
+    assert set(tests["outcome"]) == {"avg_reward", "ss_error", "chattering"}
+    n_methods = len(cfg["methods"])
+    per_family = tests.groupby(["system", "outcome"]).size()
+    assert (per_family == 2 * n_methods - 3).all()  # each pair once: fine_grid vs discrete once
+    assert ((tests["p_value"] > 0) & (tests["p_holm"] <= 1)).all()
+    assert (tests["p_holm"] >= tests["p_value"]).all()
+
+
 def test_progress_is_logged(quick_run):
     """Long stages get --progress: their logs show tqdm bars."""
     system = next(iter(quick_run.config["systems"]))
@@ -154,13 +181,36 @@ def test_killed_during_viterate_then_rerun_gives_the_same_tables(quick_run, tmp_
         os.killpg(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(timeout=60)
-    vfunctions = [
-        workdir / "results" / run / s / "vfunction.pt" for s in quick_run.config["systems"]
-    ]
+    results = workdir / "results" / run
+    systems = list(quick_run.config["systems"])
+    vfunctions = [results / s / "vfunction.pt" for s in systems]
     assert not all(p.exists() for p in vfunctions), "kill came after V-iteration"
-    assert not (workdir / "results" / run / "summary.csv").exists()
+    assert not (results / "summary.csv").exists()
+    # the jobs killed mid-run: a V-iteration log with output but no benchmark (Snakemake writes
+    # that when a job ends); their artifacts must be absent, not truncated
+    killed_jobs = {
+        s
+        for s in systems
+        if (logs / f"{s}.log").exists()
+        and (logs / f"{s}.log").stat().st_size > 0
+        and not (results / "benchmarks" / "viterate" / f"{s}.tsv").exists()
+    }
+    assert killed_jobs, "no V-iteration job was running at the kill"
+    for s in killed_jobs:
+        assert not (results / s / "vfunction.pt").exists(), s
+    missing_vf = {s for s, p in zip(systems, vfunctions, strict=True) if not p.exists()}
+    missing_tr = {s for s in systems if not (results / s / "transitions.pt").exists()}
     snakemake(workdir, "--unlock", "--cores", "1")
-    snakemake(workdir, "--cores", "2", "--rerun-incomplete")
+    resume = snakemake(workdir, "--cores", "2", "--rerun-incomplete")
+    out = resume.stdout + resume.stderr
+    reran = {
+        rule: set(re.findall(rf"rule {rule}:\n(?:[^\n]*\n)*?\s+wildcards: system=(\w+)", out))
+        for rule in ("sample", "viterate")
+    }
+    # the resume re-made exactly what was missing: the killed and not-yet-started jobs
+    assert reran["viterate"] == missing_vf, out[-4000:]
+    assert reran["sample"] == missing_tr, out[-4000:]
+    assert not list(workdir.rglob("*.tmp")), "a temporary file was left behind"
     killed, clean = _read_tables(workdir / "results" / run), _read_tables(quick_run.results)
     for name in clean:
         # Exact: sampling, V-iteration and evaluation are deterministic (timing columns aside).
