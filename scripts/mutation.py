@@ -80,6 +80,34 @@ def _results(workdir: Path, env: dict) -> dict[str, str]:
     return status
 
 
+_DIFFS = """
+import json, sys
+from mutmut.__main__ import find_mutant
+from mutmut.mutation.diff_apply import get_diff_for_mutant
+out = {}
+for name in json.load(sys.stdin):
+    out[name] = get_diff_for_mutant(name, path=find_mutant(name).path)
+print(json.dumps(out))
+"""
+
+
+def _diffs(workdir: Path, env: dict, mutants: list[str]) -> dict[str, str]:
+    """The diff of every given mutant, in one process (``mutmut show`` per mutant is slow)."""
+    if not mutants:
+        return {}
+    proc = subprocess.run(
+        [sys.executable, "-c", _DIFFS],
+        cwd=workdir,
+        env=env,
+        input=json.dumps(mutants),
+        capture_output=True,
+        text=True,
+    )
+    if proc.returncode != 0:
+        return {m: f"(diff unavailable: {proc.stderr[-300:]})" for m in mutants}
+    return json.loads(proc.stdout)
+
+
 def run_target(name: str, budget: float, children: int) -> dict:
     module, tests = TARGETS[name]
     with tempfile.TemporaryDirectory(prefix=f"mutmut-{name}-") as tmp:
@@ -106,16 +134,7 @@ def run_target(name: str, budget: float, children: int) -> dict:
             timed_out = True
         seconds = time.monotonic() - start
         status = _results(work, env)
-        diffs = {}
-        for mutant, s in status.items():
-            if s == "survived":
-                diffs[mutant] = subprocess.run(
-                    [sys.executable, "-m", "mutmut", "show", mutant],
-                    cwd=work,
-                    env=env,
-                    capture_output=True,
-                    text=True,
-                ).stdout
+        diffs = _diffs(work, env, [m for m, st in status.items() if st == "survived"])
     counts: dict[str, int] = {}
     for s in status.values():
         counts[s] = counts.get(s, 0) + 1

@@ -386,3 +386,107 @@ def test_cli_stats_deterministic_bytes(tmp_path):
     args = ["stats", "--config", str(config), "--tables", str(bad)]
     args += ["--out-episodes", str(tmp_path / "e.csv"), "--out-summary", str(tmp_path / "s.csv")]
     assert cli.main([*args, "--out-tests", str(tmp_path / "x.csv")]) == 2
+
+
+def test_cli_stats_reads_the_config_stats_block_seed_and_method_order(tmp_path):
+    """Without --resamples/--confidence the config's stats block decides; the config seed
+    seeds every bootstrap (summary and tests); methods come in the config's order; a config
+    without a seed uses seed 0."""
+    episodes = _episodes()
+    tables = []
+    for (system, method), group in episodes.groupby(["system", "method"]):
+        path = tmp_path / f"{system}_{method}.csv"
+        group.to_csv(path, index=False)
+        tables.append(str(path))
+    methods = {"other": {}, "fine_grid": {}, "discrete": {}}  # not alphabetical
+    x = episodes.query("system == 'pendulum' and method == 'other'")["avg_reward"].to_numpy()
+    y = episodes.query("system == 'pendulum' and method == 'discrete'")["avg_reward"].to_numpy()
+    for name, seed in (("seeded", 5), ("unseeded", None)):
+        conf = {"run": "t", "systems": {"pendulum": {}, "mountain_car_3d": {}}, "methods": methods,
+                "stats": {"resamples": 999, "confidence": 0.8}}  # fmt: skip
+        if seed is not None:
+            conf["seed"] = seed
+        config = tmp_path / f"{name}.yaml"
+        config.write_text(yaml.safe_dump(conf, sort_keys=False))
+        out = [tmp_path / f"{name}_{n}.csv" for n in ("episodes", "summary", "tests")]
+        args = ["stats", "--config", str(config), "--tables", *tables]
+        args += ["--out-episodes", str(out[0]), "--out-summary", str(out[1])]
+        assert cli.main([*args, "--out-tests", str(out[2])]) == 0
+        summary, tests = pd.read_csv(out[1]), pd.read_csv(out[2])
+        assert summary["method"].tolist()[:3] == ["other", "fine_grid", "discrete"]
+        row = summary.query("system == 'pendulum' and method == 'other'")
+        expected = bootstrap_ci(x, np.mean, seed or 0, confidence=0.8, n_resamples=999)
+        np.testing.assert_allclose(
+            [row["mean_ci_low"].item(), row["mean_ci_high"].item()], expected, rtol=1e-15
+        )
+        t = find_test(tests, "pendulum", "other", "discrete")
+        expected = bootstrap_ci(x - y, np.mean, seed or 0, confidence=0.8, n_resamples=999)
+        np.testing.assert_allclose(
+            [t["mean_diff_ci_low"], t["mean_diff_ci_high"]], expected, rtol=1e-15
+        )
+
+
+def test_find_test_reads_both_directions_and_only_its_outcome():
+    tests = pd.DataFrame(
+        [
+            # a decoy first: same system, another outcome, the same pair
+            ["s", "ss_error", "fine_grid", "discrete", 5, 1.0, 0.5, 0.6, 9.0, 8.0, 10.0, 7.0, 0.9],
+            ["s", "avg_reward", "other", "fine_grid", 5, 2.0, 0.1, 0.2, 5.0, 4.0, 6.0, 3.0, 0.8],
+            [
+                "s",
+                "avg_reward",
+                "fine_grid",
+                "discrete",
+                5,
+                3.0,
+                0.02,
+                0.04,
+                1.0,
+                0.5,
+                1.5,
+                0.7,
+                0.6,
+            ],
+            ["t", "avg_reward", "fine_grid", "discrete", 5, 4.0, 0.3, 0.3, 2.0, 1.0, 3.0, 2.5, 0.4],
+        ],
+        columns=TEST_COLUMNS,
+    )
+    direct = find_test(tests, "s", "fine_grid", "discrete")
+    assert direct["mirrored"] is False and direct["outcome"] == "avg_reward"
+    assert (direct["p_holm"], direct["mean_diff"], direct["hl_shift"]) == (0.04, 1.0, 0.7)
+    back = find_test(tests, "s", "discrete", "fine_grid")
+    assert back["mirrored"] is True and back["outcome"] == "avg_reward"
+    assert (back["method"], back["baseline"]) == ("discrete", "fine_grid")
+    assert (back["mean_diff"], back["mean_diff_ci_low"], back["mean_diff_ci_high"]) == (
+        -1.0,
+        -1.5,
+        -0.5,
+    )
+    assert back["hl_shift"] == -0.7 and back["prob_improvement"] == pytest.approx(0.4)
+    assert (back["p_value"], back["p_holm"], back["statistic"]) == (0.02, 0.04, 3.0)
+    ss = find_test(tests, "s", "discrete", "fine_grid", "ss_error")
+    assert ss["mean_diff"] == -9.0 and ss["p_holm"] == 0.6
+    assert find_test(tests, "s", "other", "discrete") is None
+    assert find_test(tests, "t", "other", "fine_grid") is None
+
+
+def test_tost_and_load_tables_refuse_bad_input(tmp_path):
+    assert tost_paired([0.0], 1.0) == (0.5, 0.5, 0.5)  # one pair: the smallest p is 1/2
+    with pytest.raises(ValueError, match="non-empty 1-D"):
+        tost_paired([], 1.0)
+    with pytest.raises(ValueError, match="non-empty 1-D"):
+        tost_paired([[0.1, 0.2]], 1.0)
+    with pytest.raises(ValueError, match="margin must be positive"):
+        tost_paired([0.1], -1.0)
+    from pdtorch.stats import load_tables
+
+    with pytest.raises(ValueError, match="no episode tables"):
+        load_tables([])
+    bad = tmp_path / "bad.csv"
+    _episodes().drop(columns="chattering").to_csv(bad, index=False)
+    with pytest.raises(ValueError, match="are not the episode table's"):
+        load_tables([str(bad)])
+    good = tmp_path / "good.csv"
+    _episodes().to_csv(good, index=False)
+    loaded = load_tables([str(good)], method_order=["other", "discrete"])
+    assert list(dict.fromkeys(loaded["method"])) == ["other", "discrete", "fine_grid"]
