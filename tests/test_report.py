@@ -203,13 +203,14 @@ _PROBE = (
     "window.addEventListener('error',e=>__errors.push(String(e.message||e.target&&e.target.src||e)),true);"
     "const _ce=console.error;console.error=(...a)=>{__errors.push(a.join(' '));_ce(...a)};"
     "window.addEventListener('load',()=>{const imgs=[...document.images];"
-    # a figure is blank when its pixels (drawn at a 200 px width) have almost no spread
+    # a figure is blank when its grey levels (drawn at a 200 px width) have almost no spread:
+    # a standard deviation below 5 of 255 (the report's figures: 17 to 96; a white image: 0)
     "const blank=imgs.filter(i=>{const c=document.createElement('canvas');"
     "c.width=200;c.height=Math.max(1,Math.round(200*i.naturalHeight/Math.max(1,i.naturalWidth)));"
     "const g=c.getContext('2d');g.drawImage(i,0,0,c.width,c.height);"
-    "const d=g.getImageData(0,0,c.width,c.height).data;let s=0,s2=0,n=0,dark=0;"
-    "for(let k=0;k<d.length;k+=4){const v=(d[k]+d[k+1]+d[k+2])/3;s+=v;s2+=v*v;n++;if(v<128)dark++;}"
-    "const sd=Math.sqrt(Math.max(0,s2/n-(s/n)**2));return sd<5||dark<0.002*n;}).map(i=>i.alt);"
+    "const d=g.getImageData(0,0,c.width,c.height).data;let s=0,s2=0,n=0;"
+    "for(let k=0;k<d.length;k+=4){const v=(d[k]+d[k+1]+d[k+2])/3;s+=v;s2+=v*v;n++;}"
+    "return Math.sqrt(Math.max(0,s2/n-(s/n)**2))<5;}).map(i=>i.alt);"
     "const shown=imgs.filter(i=>{const r=i.getBoundingClientRect();"
     "return r.width>50&&r.height>50;}).length;"
     "const r={errors:__errors,images:imgs.length,shown:shown,blank:blank,"
