@@ -231,6 +231,18 @@ def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
     return tables
 
 
+def significance_floors(tests: pd.DataFrame, alpha: float) -> list[dict]:
+    """Per system: the smallest Holm-adjusted p its family allows, ``min(1, m * 2 / 2**n)``
+    (m comparisons of n pairs, every difference of one sign), flagged when it is >= alpha -
+    then no comparison on that system can be significant, whatever the policies do."""
+    out = []
+    for system, fam in tests[tests["outcome"] == "avg_reward"].groupby("system", sort=False):
+        m, n = len(fam), int(fam["n"].max())
+        floor = min(1.0, m * 2.0 ** (1 - n))
+        out.append({"system": system, "m": m, "n": n, "floor": floor, "blocked": floor >= alpha})
+    return out
+
+
 TEST_TABLE_COLUMNS = [
     ("W", "statistic", 4),
     ("p", "p_value", 2),
@@ -521,6 +533,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         system_info=system_info,
         tables=results_tables(inputs),
         test_tables=paired_test_tables(inputs),
+        floors=significance_floors(inputs.tests, claims_mod.ALPHA),
         test_columns=TEST_TABLE_COLUMNS,
         margin=margin,
         confidence=confidence,
