@@ -250,3 +250,52 @@ def test_chebyshev_method_takes_the_higher_peak_between_nodes():
     g = two_peaks(res.actions[:, 0])
     assert (res.actions[:, 0] > 0.75).all() and (res.actions[:, 0] < 0.85).all()
     assert (g > best_node + 0.1).all()
+
+
+# ------------------------------------------------------------------ start-grid helpers
+@pytest.mark.parametrize("shape", [(3, 2), (2, 7), (4, 3, 5), (2, 2, 2), (1, 6, 1), (3, 4, 4, 3)])
+def test_local_maxima_equals_a_maximum_filter(shape):
+    """A grid point is a local maximum iff it is >= every neighbour in the action dims (not
+    across the batch dim): scipy's 3-wide maximum filter with edge replication."""
+    from scipy.ndimage import maximum_filter
+
+    gen = torch.Generator().manual_seed(sum(shape))
+    for values in (
+        torch.randn(shape, generator=gen, dtype=DT),
+        torch.randint(0, 3, shape, generator=gen).to(DT),  # plateaus: ties count as maxima
+    ):
+        size = (1,) + (3,) * (len(shape) - 1)
+        expected = values.numpy() >= maximum_filter(values.numpy(), size=size, mode="nearest")
+        assert torch.equal(cp._local_maxima(values), torch.from_numpy(expected))
+
+
+def test_default_grid_sizes():
+    assert [cp.default_grid(m) for m in (1, 2, 3, 4, 5)] == [201, 41, 15, 7, 7]
+
+
+def test_maximise_uses_the_default_grid_when_none_is_given():
+    """grid = 0 means default_grid(m): the same starts, hence the same result, as asking for
+    it; a many-peaked polynomial needs it (7 points miss the global peak)."""
+    nodes = cp.lobatto_nodes(40)
+    values = torch.cos(15 * nodes) + 0.3 * nodes  # 7 peaks, the highest near u = 0.84
+    coeffs = cp.coefficients(values.view(1, -1))
+    u0, v0 = cp.maximise(coeffs)
+    u1, v1 = cp.maximise(coeffs, grid=cp.default_grid(1))
+    assert torch.equal(u0, u1) and torch.equal(v0, v1)
+    fine = torch.linspace(-1, 1, 200_001, dtype=DT)
+    assert v0.item() >= cp.evaluate_grid(coeffs, [fine]).max().item() - 1e-9
+    _, v7 = cp.maximise(coeffs, grid=7, starts=1)
+    assert v7.item() < v0.item() - 0.05
+
+
+def test_autograd_hessian_with_a_linear_dimension():
+    """Degree 1 in one dimension: its second derivative has no graph; the Hessian row is 0."""
+    gen = torch.Generator().manual_seed(3)
+    coeffs = torch.randn(2, 2, 4, generator=gen, dtype=DT)  # degrees (1, 3)
+    u = torch.rand(2, 5, 2, generator=gen, dtype=DT) * 2 - 1
+    p, g, h = cp.gradient_hessian(coeffs, u)
+    pa, ga, ha = cp.gradient_hessian_analytic(coeffs, u)
+    assert h.shape == (2, 5, 2, 2)
+    assert torch.allclose(p, pa, atol=1e-12) and torch.allclose(g, ga, atol=1e-10)
+    assert torch.allclose(h, ha, atol=1e-9)
+    assert torch.equal(h[..., 0, 0], torch.zeros_like(h[..., 0, 0]))
