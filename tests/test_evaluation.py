@@ -410,3 +410,23 @@ def test_metrics_window_at_horizons_not_a_multiple_of_4(t):
     # ...one at the window's first state does
     states[t - w + 1, 0, 0] = 0.5
     assert bool(episode_table("pendulum", "fake", roll).iloc[0]["success"]) is False
+
+
+def test_evaluation_settings_defaults_and_validation():
+    from pdtorch.config import ConfigError
+    from pdtorch.evaluation import evaluation_settings
+
+    def conf(ev):
+        return {"systems": {"pendulum": {"evaluation": ev}}}
+
+    assert evaluation_settings(conf({}), "pendulum") == {
+        "horizon": 200,
+        "initial_states": 100,
+        "trajectories": 3,
+    }
+    assert evaluation_settings(conf({"horizon": 1, "trajectories": 1}), "pendulum")["horizon"] == 1
+    for bad in (0, -3, 1.5, True, "10"):
+        with pytest.raises(ConfigError, match=r"evaluation\.horizon: must be an integer >= 1"):
+            evaluation_settings(conf({"horizon": bad}), "pendulum")
+    with pytest.raises(ConfigError, match="needed to evaluate 'pendulum'"):
+        evaluation_settings(conf(None), "pendulum")
