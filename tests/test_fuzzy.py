@@ -303,3 +303,50 @@ def test_make_cores_off_center_keeps_center_on_a_core():
 def test_make_cores_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
         make_cores(**kwargs)
+
+
+# ------------------------------------------------------------------ make_cores edge cases
+def test_make_cores_edge_cases_by_hand():
+    from pdtorch.fuzzy import make_cores
+
+    f64 = torch.float64
+    assert torch.equal(make_cores(0.0, 1.0, 2), torch.tensor([0.0, 1.0], dtype=f64))
+    assert make_cores(0.0, 1.0, 2).dtype == f64
+    with pytest.raises(ValueError, match="at least 2 cores, got count=1"):
+        make_cores(0.0, 1.0, 1)
+    with pytest.raises(ValueError, match="low < high"):
+        make_cores(1.0, 1.0, 3)
+    # periodic: [-pi, pi), centred on 0 unless told
+    two = make_cores(-math.pi, math.pi, 2, periodic=True)
+    assert torch.equal(two, torch.tensor([-math.pi, 0.0], dtype=f64))
+    six = make_cores(-math.pi, math.pi, 6, periodic=True)
+    assert torch.allclose(six, torch.tensor([-3, -2, -1, 0, 1, 2], dtype=f64) * math.pi / 3)
+    with pytest.raises(ValueError, match=r"inside \[-3.14159"):
+        make_cores(-math.pi, math.pi, 4, periodic=True, center=math.pi)
+    # non-periodic: the centre must lie strictly inside (low, high)
+    for bad in (0.0, 4.0):
+        with pytest.raises(ValueError, match=r"must lie inside \(0.0, 4.0\)"):
+            make_cores(0.0, 4.0, 5, center=bad)
+    # an off-centre non-uniform grid: 3 cores left of the centre 1, 3 right, squared spacing
+    cores = make_cores(0.0, 4.0, 7, center=1.0, exponent=2.0)
+    s = torch.tensor([-1, -2 / 3, -1 / 3, 0, 1 / 3, 2 / 3, 1], dtype=f64)
+    w = torch.sign(s) * s**2
+    expected = torch.where(w < 0, 1.0 + w * 1.0, 1.0 + w * 3.0)
+    assert torch.allclose(cores, expected, atol=1e-15) and cores[3] == 1.0
+    with pytest.raises(ValueError, match="needs a center"):
+        make_cores(0.0, 4.0, 7, exponent=2.0)
+
+
+def test_core_states_and_interpolate_shapes():
+    p = FuzzyPartition(
+        [torch.tensor([0.0, 1.0, 2.0], dtype=F64), torch.tensor([-1.0, 1.0], dtype=F64)],
+        [False, False],
+    )
+    states = p.core_states()
+    # "ij" order: the last dimension fastest
+    assert states.tolist() == [[0, -1], [0, 1], [1, -1], [1, 1], [2, -1], [2, 1]]
+    values = torch.arange(6, dtype=torch.float64)
+    x = states.view(2, 3, 2)  # any leading shape
+    assert torch.equal(p.interpolate(values, x), values.view(2, 3))
+    with pytest.raises(ValueError, match=r"values must have shape \(6,\), got \(5,\)"):
+        p.interpolate(values[:5], x)
