@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -12,8 +13,10 @@ from html.parser import HTMLParser
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
 
 from pdtorch.report import claims
+from pdtorch.stats import find_test
 
 CHROMIUM = next(
     (shutil.which(b) for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)),
@@ -21,44 +24,66 @@ CHROMIUM = next(
 )
 
 
+CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
 class _Collector(HTMLParser):
-    """Every tag's attributes, and the numbers of the results tables with their text."""
+    """Every tag's attributes, the numbers of the results and tests tables with their text,
+    and the verdict of every claim."""
 
     def __init__(self):
         super().__init__()
         self.attrs: list[tuple[str, dict]] = []
         self.numbers: list[dict] = []
-        self._system = self._method = self._baseline = None
+        self.verdicts: dict[int, str] = {}
+        self._table = self._system = self._method = self._baseline = self._outcome = None
         self._span: dict | None = None
+        self._claim: int | None = None
+        self._verdict: str | None = None
 
     def handle_starttag(self, tag, attrs):
         a = dict(attrs)
         self.attrs.append((tag, a))
-        if tag == "table":
+        classes = (a.get("class") or "").split()
+        if tag == "div" and "claim" in classes and (a.get("id") or "").startswith("claim"):
+            self._claim = int(a["id"][5:])
+        elif tag == "span" and "verdict" in classes and self._claim is not None:
+            self._verdict = ""
+        elif tag == "table":
             self._system = a.get("data-system")
+            self._table = (a.get("class") or "").split()[0] if a.get("class") else None
         elif tag == "tr":
             self._method = a.get("data-method")
-        elif tag == "td":
+            self._outcome = a.get("data-outcome")
             self._baseline = a.get("data-baseline")
-        elif tag == "span" and "num" in (a.get("class") or "").split() and self._system:
+        elif tag == "td" and self._table == "results":
+            self._baseline = a.get("data-baseline")
+        elif tag == "span" and "num" in classes and self._system:
             self._span = {
                 **a,
+                "table": self._table,
                 "system": self._system,
                 "method": self._method,
                 "baseline": self._baseline,
+                "outcome": self._outcome,
                 "text": "",
             }
 
     def handle_data(self, data):
         if self._span is not None:
             self._span["text"] += data
+        if self._verdict is not None:
+            self._verdict += data
 
     def handle_endtag(self, tag):
         if tag == "span" and self._span is not None:
             self.numbers.append(self._span)
             self._span = None
+        elif tag == "span" and self._verdict is not None:
+            self.verdicts[self._claim] = self._verdict.strip()
+            self._verdict = self._claim = None
         elif tag == "table":
-            self._system = None
+            self._system = self._table = None
 
 
 def parse(html: str) -> _Collector:
@@ -82,24 +107,31 @@ def test_report_is_self_contained(quick_run):
     assert len(imgs) >= 6 and all(a["src"].startswith("data:image/png;base64,") for a in imgs)
 
 
-@pytest.mark.slow
-def test_results_table_numbers_equal_the_csvs(quick_run):
+def _check_numbers(html: str, quick_run) -> None:
+    """Every number of the results and tests tables equals its CSV cell, and is shown to its
+    stated digits; every system x method row and every tests.csv row is there."""
     summary = pd.read_csv(quick_run.results / "summary.csv")
     tests = pd.read_csv(quick_run.results / "tests.csv")
-    numbers = parse(quick_run.report.read_text()).numbers
+    numbers = parse(html).numbers
     systems = [s for s, c in quick_run.config["systems"].items() if c.get("evaluation")]
-    seen = set()
+    seen, test_rows = set(), set()
     for n in numbers:
-        if n["data-col"] == "p_holm":
-            row = tests[
+        if n["table"] == "tests":
+            sel = tests[
                 (tests["system"] == n["system"])
+                & (tests["outcome"] == n["outcome"])
                 & (tests["method"] == n["method"])
                 & (tests["baseline"] == n["baseline"])
             ]
+            test_rows.add((n["system"], n["outcome"], n["method"], n["baseline"], n["data-col"]))
+            expected = float(sel.iloc[0][n["data-col"]]) if len(sel) == 1 else None
+        elif n["data-col"] == "p_holm":  # results table: read in its direction (mirrored)
+            t = find_test(tests, n["system"], n["method"], n["baseline"])
+            sel, expected = [t], float(t["p_holm"]) if t else None
         else:
-            row = summary[(summary["system"] == n["system"]) & (summary["method"] == n["method"])]
-        assert len(row) == 1, n
-        expected = float(row.iloc[0][n["data-col"]])
+            sel = summary[(summary["system"] == n["system"]) & (summary["method"] == n["method"])]
+            expected = float(sel.iloc[0][n["data-col"]]) if len(sel) == 1 else None
+        assert len(sel) == 1 and expected is not None, n
         value = float(n["data-value"])
         assert value == expected or (math.isnan(value) and math.isnan(expected)), n
         shown = float(n["text"].replace("−", "-")) / float(n["data-scale"])
@@ -122,39 +154,85 @@ def test_results_table_numbers_equal_the_csvs(quick_run):
             } <= cols
             if m != "discrete":
                 assert (s, m, "p_holm", "discrete") in seen
+            if m != "fine_grid":
+                assert (s, m, "p_holm", "fine_grid") in seen
+    # every row of tests.csv, with its effect sizes
+    for _, t in tests.iterrows():
+        for col in ("p_holm", "mean_diff", "mean_diff_ci_low", "hl_shift"):
+            assert (t["system"], t["outcome"], t["method"], t["baseline"], col) in test_rows
+
+
+def _expected_verdicts(quick_run) -> dict[int, str]:
+    """The claims recomputed from the run's CSVs and config."""
+    from pdtorch import config as cfg
+
+    conf = cfg.load(quick_run.results / "config.yaml")
+    result = claims.check_claims(
+        pd.read_csv(quick_run.results / "summary.csv"),
+        pd.read_csv(quick_run.results / "tests.csv"),
+        pd.read_csv(quick_run.results / "episodes.csv"),
+        [s for s, c in conf["systems"].items() if c.get("evaluation")],
+        margin=conf["stats"]["equivalence_margin"],
+        confidence=conf["stats"]["confidence"],
+    )
+    return {c.number: c.verdict for c in result}
+
+
+@pytest.mark.slow
+def test_results_table_numbers_equal_the_csvs(quick_run):
+    _check_numbers(quick_run.report.read_text(), quick_run)
 
 
 @pytest.mark.slow
 def test_report_states_every_claim(quick_run):
     html = quick_run.report.read_text()
-    for k in range(1, 5):
-        block = html[html.index(f'id="claim{k}"') :]
-        verdict = re.search(r'class="verdict">([^<]+)<', block).group(1)
-        assert verdict.startswith(
-            ("reproduced", "partly reproduced", "not reproduced", "not testable")
-        )
+    verdicts = parse(html).verdicts
+    assert sorted(verdicts) == [1, 2, 3, 4]
+    assert verdicts == _expected_verdicts(quick_run)
+    for v in verdicts.values():
+        assert v.startswith(claims.VERDICTS)
+    conf = yaml.safe_load((quick_run.results / "config.yaml").read_text())
+    margin = conf["stats"]["equivalence_margin"]
+    assert f"δ = {margin:g} × |fine_grid's" in html  # the margin is printed
+    assert "exactly" in html and "Hodges–Lehmann" in html  # the methods text
     assert "Provenance" in html and "snakemake" in html and "torch" in html
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(
-    CHROMIUM is None, reason="Chromium is not installed (Debian package `chromium`)"
+_PROBE = (
+    "<script>window.__errors=[];"
+    "window.addEventListener('error',e=>__errors.push(String(e.message||e.target&&e.target.src||e)),true);"
+    "const _ce=console.error;console.error=(...a)=>{__errors.push(a.join(' '));_ce(...a)};"
+    "window.addEventListener('load',()=>{const imgs=[...document.images];"
+    # a figure is blank when its grey levels (drawn at a 200 px width) have almost no spread:
+    # a standard deviation below 5 of 255 (the report's figures: 17 to 96; a white image: 0)
+    "const blank=imgs.filter(i=>{const c=document.createElement('canvas');"
+    "c.width=200;c.height=Math.max(1,Math.round(200*i.naturalHeight/Math.max(1,i.naturalWidth)));"
+    "const g=c.getContext('2d');g.drawImage(i,0,0,c.width,c.height);"
+    "const d=g.getImageData(0,0,c.width,c.height).data;let s=0,s2=0,n=0;"
+    "for(let k=0;k<d.length;k+=4){const v=(d[k]+d[k+1]+d[k+2])/3;s+=v;s2+=v*v;n++;}"
+    "return Math.sqrt(Math.max(0,s2/n-(s/n)**2))<5;}).map(i=>i.alt);"
+    "const shown=imgs.filter(i=>{const r=i.getBoundingClientRect();"
+    "return r.width>50&&r.height>50;}).length;"
+    "const r={errors:__errors,images:imgs.length,shown:shown,blank:blank,"
+    "broken:imgs.filter(i=>!(i.complete&&i.naturalWidth>0)).map(i=>i.alt)};"
+    "const p=document.createElement('pre');p.id='__probe';p.textContent=JSON.stringify(r);"
+    "document.body.appendChild(p);});</script>"
 )
+
+
+@pytest.mark.slow
 def test_report_renders_in_headless_chromium(quick_run, tmp_path):
-    """Open the report (file://) in headless Chromium: no console errors, every <img> decoded."""
-    probe = (
-        "<script>window.__errors=[];"
-        "window.addEventListener('error',e=>__errors.push(String(e.message||e.target&&e.target.src||e)),true);"
-        "const _ce=console.error;console.error=(...a)=>{__errors.push(a.join(' '));_ce(...a)};"
-        "window.addEventListener('load',()=>{const imgs=[...document.images];"
-        "const r={errors:__errors,images:imgs.length,"
-        "broken:imgs.filter(i=>!(i.complete&&i.naturalWidth>0)).map(i=>i.alt)};"
-        "const p=document.createElement('pre');p.id='__probe';p.textContent=JSON.stringify(r);"
-        "document.body.appendChild(p);});</script>"
-    )
+    """Open the report (file://) in headless Chromium: no console errors, every <img> decoded,
+    shown and not blank; the rendered DOM has the claim verdicts and the tables' cells of the
+    CSVs. Skips without Chromium - except under CI=true, where it fails."""
+    if CHROMIUM is None:
+        message = "Chromium is not installed (Debian package `chromium`)"
+        if CI:
+            pytest.fail(f"{message}; CI=true requires the browser test to run")
+        pytest.skip(message)
     html = quick_run.report.read_text()
     probed = tmp_path / "report.html"
-    probed.write_text(html.replace("<head>", "<head>" + probe, 1))
+    probed.write_text(html.replace("<head>", "<head>" + _PROBE, 1))
     proc = subprocess.run(
         [
             CHROMIUM,
@@ -163,78 +241,181 @@ def test_report_renders_in_headless_chromium(quick_run, tmp_path):
             "--disable-gpu",
             "--enable-logging=stderr",
             "--virtual-time-budget=10000",
+            "--window-size=1280,2000",
             "--dump-dom",
             probed.as_uri(),
         ],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=180,
     )
-    match = re.search(r'<pre id="__probe">(.*?)</pre>', proc.stdout)
+    dom = proc.stdout
+    match = re.search(r'<pre id="__probe">(.*?)</pre>', dom)
     assert match, f"no probe output; stderr:\n{proc.stderr[-3000:]}"
     result = json.loads(match.group(1).replace("&quot;", '"').replace("&amp;", "&"))
     assert result["errors"] == []
-    assert result["images"] == html.count("<img ")
+    assert result["images"] == html.count("<img ") >= 6
     assert result["broken"] == []
+    assert result["blank"] == []
+    assert result["shown"] == result["images"]
     console = [line for line in proc.stderr.splitlines() if "CONSOLE" in line and "rror" in line]
     assert console == []
+    # what the browser rendered: the verdicts recomputed from the CSVs, and every table cell
+    rendered = parse(dom)
+    assert rendered.verdicts == _expected_verdicts(quick_run)
+    _check_numbers(dom, quick_run)
 
 
 # ---------------------------------------------------------------------------- claims, fast
-def _synthetic(cheb_shift: float, cheb_evals: float = 10.0):
-    """Tables of one system where chebyshev's avg reward is discrete's + cheb_shift."""
-    rng = np.random.default_rng(0)
-    base = rng.normal(-2.0, 0.3, 30)
-    rows = []
-    for method, shift, ss, chat, evals in [
-        ("discrete", 0.0, 0.5, 0.4, 9.0),
-        ("fine_grid", 0.5, 0.2, 0.3, 121.0),
-        ("chebyshev", cheb_shift, 0.1, 0.05, cheb_evals),
-    ]:
-        for i, b in enumerate(base):
-            rows.append(
-                {
-                    "system": "sys",
-                    "method": method,
-                    "initial_state": i,
-                    "avg_reward": b + shift + 0.01 * rng.normal(),
-                    "ss_error": ss + 0.01 * rng.random(),
-                    "chattering": chat + 0.01 * rng.random(),
-                    "evals_per_decision": evals,
-                    "success": True,
-                    "ms_per_decision": 1.0,
-                }
-            )
-    episodes = pd.DataFrame(rows)
+_DEFAULT = {  # per method: avg-reward shift from discrete, ss error, chattering, evals/decision
+    "discrete": (0.0, 0.5, 0.4, 9.0),
+    "fine_grid": (0.5, 0.2, 0.3, 121.0),
+    "chebyshev": (0.5, 0.1, 0.05, 10.0),
+    "other": (0.2, 0.3, 0.3, 50.0),
+}
+
+
+CLAIM_SETTINGS = {"margin": 0.01, "confidence": 0.95}  # the schema's defaults
+
+
+def _tables(spec: dict[str, dict], n: int = 30, seed: int = 0):
+    """(summary, tests, episodes) of synthetic systems with a known answer to every claim.
+
+    ``spec[system]`` overrides :data:`_DEFAULT` per method (a tuple, or ``None`` to leave the
+    method out); chebyshev's average reward is fine_grid's + (its shift - fine_grid's) + tiny
+    paired noise, so that "equal to fine_grid" is exactly that.
+    """
     from pdtorch.stats import compare, summarize
 
-    return summarize(episodes, seed=0, n_resamples=999), compare(episodes), episodes
+    rng = np.random.default_rng(seed)
+    rows = []
+    for system, overrides in spec.items():
+        params = {**_DEFAULT, **overrides}
+        base = rng.normal(-2.0, 0.3, n)
+        fg = (
+            base + params["fine_grid"][0] + 0.01 * rng.normal(size=n)
+            if params["fine_grid"]
+            else None
+        )
+        for method, p in params.items():
+            if p is None:
+                continue
+            shift, ss, chat, evals = p
+            if method == "chebyshev" and fg is not None:
+                reward = fg + (shift - params["fine_grid"][0]) + 0.0005 * rng.normal(size=n)
+            elif method == "fine_grid":
+                reward = fg
+            else:
+                reward = base + shift + 0.01 * rng.normal(size=n)
+            for i in range(n):
+                rows.append(
+                    {
+                        "system": system,
+                        "method": method,
+                        "initial_state": i,
+                        "avg_reward": reward[i],
+                        "ss_error": ss + 0.01 * rng.random(),
+                        "chattering": chat + 0.01 * rng.random(),
+                        "evals_per_decision": evals,
+                        "success": True,
+                        "ms_per_decision": 1.0,
+                    }
+                )
+    episodes = pd.DataFrame(rows)
+    return (
+        summarize(episodes, seed=0, n_resamples=999),
+        compare(episodes, seed=0, n_resamples=999),
+        episodes,
+    )
 
 
-def test_claims_reproduced_when_chebyshev_is_better():
-    verdicts = [c.verdict for c in claims.check_claims(*_synthetic(0.5), ["sys"])]
-    assert verdicts == ["reproduced"] * 4
+def _verdicts(spec, **kw):
+    summary, tests, episodes = _tables(spec)
+    kw = {**CLAIM_SETTINGS, **kw}
+    return [c.verdict for c in claims.check_claims(summary, tests, episodes, list(spec), **kw)]
 
 
-def test_claims_not_reproduced_when_chebyshev_is_worse():
-    result = claims.check_claims(*_synthetic(-0.5), ["sys"])
-    assert result[0].verdict == "not reproduced"  # chebyshev worse than discrete
-    assert result[3].verdict == "not reproduced"  # and significantly worse than fine_grid
+def test_every_claim_reproduced_on_every_system():
+    assert _verdicts({"a": {}, "b": {}}) == ["reproduced"] * 4
+
+
+def test_every_claim_partly_reproduced():
+    worse = {
+        "fine_grid": (-0.3, 0.7, 0.3, 121.0),  # below discrete in reward, above in ss error
+        "chebyshev": (-0.1, 0.6, 0.5, 10.0),  # chatters more than both; 0.2 above fine_grid
+    }
+    assert _verdicts({"a": {}, "b": worse}) == ["partly reproduced (1 of 2 systems)"] * 4
+
+
+def test_every_claim_not_reproduced():
+    bad = {
+        "fine_grid": (-0.3, 0.7, 0.3, 121.0),
+        "chebyshev": (-0.6, 0.6, 0.5, 10.0),
+    }
+    assert _verdicts({"a": bad, "b": bad}) == ["not reproduced"] * 4
+
+
+def test_every_claim_not_testable_without_chebyshev():
+    """'Every paper method holds' cannot hold - nor fail - when a paper method was not run."""
+    assert _verdicts({"a": {"chebyshev": None}}) == ["not testable"] * 4
+    # without discrete, claims 1-3 are untestable, claim 4 still decided
+    assert _verdicts({"a": {"discrete": None}}) == ["not testable"] * 3 + ["reproduced"]
+
+
+def test_untestable_system_counts_as_not_holding():
+    summary, tests, episodes = _tables({"a": {}, "b": {"chebyshev": None}})
+    result = claims.check_claims(summary, tests, episodes, ["a", "b"], **CLAIM_SETTINGS)
+    assert [c.verdict for c in result] == ["partly reproduced (1 of 2 systems)"] * 4
+    assert all(c.untestable == ["b"] and "Not testable on b" in c.note for c in result)
 
 
 def test_claim_4_needs_far_fewer_evaluations():
-    result = claims.check_claims(*_synthetic(0.5, cheb_evals=100.0), ["sys"])
+    summary, tests, episodes = _tables({"a": {"chebyshev": (0.5, 0.1, 0.05, 13.0)}})
+    result = claims.check_claims(summary, tests, episodes, ["a"], **CLAIM_SETTINGS)
     assert result[3].verdict == "not reproduced"
-    assert result[3].rows[0]["evals"] == 100.0
+    row = result[3].rows[0]
+    assert row["equivalent"] == "yes" and row["evals_ratio"] == pytest.approx(13 / 121)
 
 
-def test_claims_not_testable_without_chebyshev():
-    summary, tests, episodes = _synthetic(0.5)
-    keep = summary["method"] != "chebyshev"
-    result = claims.check_claims(
-        summary[keep],
-        tests[tests["method"] != "chebyshev"],
-        episodes[episodes["method"] != "chebyshev"],
-        ["sys"],
+def test_claim_4_discrete_is_not_equivalent_to_fine_grid():
+    """The old criterion (mean above fine_grid's unpaired CI) let a worse method pass."""
+    # chebyshev 0.02 below fine_grid on every state: within fine_grid's unpaired CI of the mean
+    # (half-width ~0.1 for 30 states of sd 0.3), but 1.3 % of |mean|, outside a 1 % margin
+    summary, tests, episodes = _tables({"a": {"chebyshev": (0.48, 0.1, 0.05, 10.0)}})
+    fg = summary.query("method == 'fine_grid'").iloc[0]
+    ch = summary.query("method == 'chebyshev'").iloc[0]
+    assert ch["mean_avg_reward"] >= fg["mean_ci_low"]  # the old criterion would pass it
+    result = claims.check_claims(summary, tests, episodes, ["a"], **CLAIM_SETTINGS)
+    row = result[3].rows[0]
+    assert result[3].verdict == "not reproduced" and row["equivalent"] == "no"
+    assert row["margin"] == pytest.approx(0.01 * abs(fg["mean_avg_reward"]))
+    assert row["mean_diff_ci_high"] < -row["margin"]  # the paired CI shows why
+    # a margin of 3 % makes the same tables equivalent
+    result = claims.check_claims(summary, tests, episodes, ["a"], margin=0.03, confidence=0.95)
+    assert result[3].verdict == "reproduced" and result[3].rows[0]["p_tost"] < claims.ALPHA
+
+
+def test_direction_is_the_hodges_lehmann_shift_not_the_mean():
+    """Most states better, a few much worse: the mean is lower, the HL shift higher. The claim
+    and the report's marker follow the HL shift (the statistic that goes with the test)."""
+    summary, tests, episodes = _tables({"a": {}})
+    sel = (episodes["method"] == "chebyshev") & (episodes["initial_state"] < 3)
+    episodes.loc[sel, "avg_reward"] -= 20.0  # three catastrophic episodes
+    from pdtorch.stats import compare, find_test, summarize
+
+    summary, tests = summarize(episodes, 0, n_resamples=999), compare(episodes, n_resamples=999)
+    t = find_test(tests, "a", "chebyshev", "discrete")
+    assert t["mean_diff"] < 0 < t["hl_shift"] and t["p_holm"] < claims.ALPHA
+    claim_1 = claims.check_claims(summary, tests, episodes, ["a"], **CLAIM_SETTINGS)[0]
+    row = next(r for r in claim_1.rows if r["method"] == "chebyshev")
+    assert row["holds"] and row["value"] < row["baseline_value"]
+
+
+def test_claim_verdict_rule():
+    assert claims.verdict({}) == "not testable"
+    assert claims.verdict({"a": None}) == "not testable"
+    assert claims.verdict({"a": True, "b": True}) == "reproduced"
+    assert (
+        claims.verdict({"a": True, "b": False, "c": None}) == "partly reproduced (1 of 3 systems)"
     )
-    assert [c.verdict for c in result][2:] == ["not testable", "not testable"]
+    assert claims.verdict({"a": False, "b": None}) == "not reproduced"

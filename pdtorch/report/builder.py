@@ -31,7 +31,7 @@ from .. import config as cfg
 from .. import derivation
 from ..derivation.base import Objective
 from ..io import ArtifactError, atomic_write_text
-from ..stats import BASELINES
+from ..stats import BASELINES, find_test
 from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from . import claims as claims_mod
@@ -217,23 +217,62 @@ def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
                 "ms": number(r["ms_per_decision"], "ms_per_decision", digits=3),
             }
             for baseline in BASELINES:
-                t = tests[
-                    (tests["system"] == system)
-                    & (tests["method"] == r["method"])
-                    & (tests["baseline"] == baseline)
-                ]
-                if t.empty:
+                t = find_test(tests, system, r["method"], baseline, "avg_reward")
+                if t is None:
                     cells[baseline] = None
                     continue
-                t = t.iloc[0]
                 cell = number(t["p_holm"], "p_holm", digits=2)
                 cell["significant"] = claims_mod.significant(float(t["p_holm"]))
-                cell["better"] = float(t["prob_improvement"]) > 0.5
-                cell["prob"] = float(t["prob_improvement"])
+                cell["better"] = float(t["hl_shift"]) > 0  # the one direction statistic
+                cell["hl"] = float(t["hl_shift"])
                 cells[baseline] = cell
             rows.append(cells)
         tables[system] = rows
     return tables
+
+
+def significance_floors(tests: pd.DataFrame, alpha: float) -> list[dict]:
+    """Per system: the smallest Holm-adjusted p its family allows, ``min(1, m * 2 / 2**n)``
+    (m comparisons of n pairs, every difference of one sign), flagged when it is >= alpha -
+    then no comparison on that system can be significant, whatever the policies do."""
+    out = []
+    for system, fam in tests[tests["outcome"] == "avg_reward"].groupby("system", sort=False):
+        m, n = len(fam), int(fam["n"].max())
+        floor = min(1.0, m * 2.0 ** (1 - n))
+        out.append({"system": system, "m": m, "n": n, "floor": floor, "blocked": floor >= alpha})
+    return out
+
+
+TEST_TABLE_COLUMNS = [
+    ("W", "statistic", 4),
+    ("p", "p_value", 2),
+    ("p (Holm)", "p_holm", 2),
+    ("mean diff", "mean_diff", 3),
+    ("CI low", "mean_diff_ci_low", 3),
+    ("CI high", "mean_diff_ci_high", 3),
+    ("HL shift", "hl_shift", 3),
+    ("P(improvement)", "prob_improvement", 3),
+]
+
+
+def paired_test_tables(inputs: Inputs) -> dict[str, list[dict]]:
+    """Per system, every row of ``tests.csv`` (all outcomes) as report cells."""
+    out: dict[str, list[dict]] = {}
+    for system in inputs.eval_systems:
+        rows = []
+        for _, t in inputs.tests[inputs.tests["system"] == system].iterrows():
+            rows.append(
+                {
+                    "outcome": t["outcome"],
+                    "method": t["method"],
+                    "baseline": t["baseline"],
+                    "n": int(t["n"]),
+                    "cells": [number(t[col], col, digits=d) for _, col, d in TEST_TABLE_COLUMNS],
+                    "significant": claims_mod.significant(float(t["p_holm"])),
+                }
+            )
+        out[system] = rows
+    return out
 
 
 # ---------------------------------------------------------------------------- figures
@@ -448,8 +487,16 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
     env.filters["fmt"] = _fmt
     figs = all_figures(inputs, figures_dir)
     per_rule, per_job = runtime_tables(inputs.benchmarks)
+    settings = inputs.config["stats"]
+    margin = float(settings["equivalence_margin"])
+    confidence = float(settings["confidence"])
     claim_list = claims_mod.check_claims(
-        inputs.summary, inputs.tests, inputs.episodes, inputs.eval_systems
+        inputs.summary,
+        inputs.tests,
+        inputs.episodes,
+        inputs.eval_systems,
+        margin=margin,
+        confidence=confidence,
     )
     system_info = []
     for system in inputs.systems:
@@ -480,6 +527,12 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         methods=inputs.methods,
         system_info=system_info,
         tables=results_tables(inputs),
+        test_tables=paired_test_tables(inputs),
+        floors=significance_floors(inputs.tests, claims_mod.ALPHA),
+        test_columns=TEST_TABLE_COLUMNS,
+        margin=margin,
+        confidence=confidence,
+        fewer=claims_mod.FEWER_FACTOR,
         figs=figs,
         claims=claim_list,
         alpha=claims_mod.ALPHA,
@@ -508,4 +561,12 @@ def build(
     return Path(out)
 
 
-__all__ = ["FIG2_STATES", "Inputs", "build", "load_inputs", "render", "results_tables"]
+__all__ = [
+    "FIG2_STATES",
+    "Inputs",
+    "build",
+    "load_inputs",
+    "render",
+    "results_tables",
+    "paired_test_tables",
+]
