@@ -158,6 +158,18 @@ class FuzzyPartition:
         t = ((xd - left) / (right - left)).clamp(0.0, 1.0)
         return lo, hi, t
 
+    def cells(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per dimension the lower core index ``(n, B)`` (long) and the fraction ``(n, B)``.
+
+        What :meth:`memberships` is made of (the same arithmetic): along dimension d a
+        state lies between core ``lo[d]`` and the next one (periodic: core 0 after the
+        last), with membership ``1 - t[d]`` in the lower and ``t[d]`` in the upper core.
+        """
+        if x.ndim != 2 or x.shape[1] != self.ndim:
+            raise ValueError(f"states must have shape (B, {self.ndim}), got {tuple(x.shape)}")
+        cells = [self._dim_cell(x[:, d], d) for d in range(self.ndim)]
+        return torch.stack([c[0] for c in cells]), torch.stack([c[2] for c in cells])
+
     def _corners(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Core indices and memberships laid out ``(2^n, B)``: the fast layout for torch."""
         if x.ndim != 2 or x.shape[1] != self.ndim:

@@ -49,16 +49,23 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write(path, lambda tmp: Path(tmp).write_text(text))
 
 
-def save_artifact(path: str | os.PathLike, kind: str, payload: dict[str, Any]) -> None:
-    """Save ``payload`` as an artifact of ``kind`` (atomically)."""
-    data = {"format": f"pdtorch.{kind}/{FORMAT_VERSION}", **payload}
+def save_artifact(
+    path: str | os.PathLike, kind: str, payload: dict[str, Any], *, version: int = FORMAT_VERSION
+) -> None:
+    """Save ``payload`` as an artifact of ``kind`` (format ``version``, atomically)."""
+    data = {"format": f"pdtorch.{kind}/{version}", **payload}
     atomic_write(path, lambda tmp: torch.save(data, tmp))
 
 
 def load_artifact(
-    path: str | os.PathLike, kind: str, *, config_hash: str | None = None
+    path: str | os.PathLike,
+    kind: str,
+    *,
+    config_hash: str | None = None,
+    version: int = FORMAT_VERSION,
 ) -> dict[str, Any]:
-    """Load an artifact of ``kind``; with ``config_hash``, insist it was made from that config."""
+    """Load an artifact of ``kind`` and format ``version``; with ``config_hash``, insist it
+    was made from that config."""
     path = Path(path)
     if not path.exists():
         raise ArtifactError(f"{kind} artifact {path} does not exist")
@@ -66,10 +73,12 @@ def load_artifact(
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unpickling failure means a bad file
         raise ArtifactError(f"{path} is not a readable pdtorch artifact: {exc}") from exc
-    expected = f"pdtorch.{kind}/{FORMAT_VERSION}"
+    expected = f"pdtorch.{kind}/{version}"
     found = data.get("format") if isinstance(data, dict) else None
     if found != expected:
-        raise ArtifactError(f"{path} has format {found!r}, expected {expected!r}")
+        raise ArtifactError(
+            f"{path} has format {found!r}, expected {expected!r}: rerun the stage that makes it"
+        )
     if config_hash is not None and data.get("config_hash") != config_hash:
         raise ArtifactError(
             f"{path} was made from config hash {data.get('config_hash')!r} but the current "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 from collections.abc import Sequence
 
 import torch
@@ -21,12 +22,17 @@ def action_grid(values: Sequence[Sequence[float]]) -> torch.Tensor:
     return torch.tensor(list(itertools.product(*values)), dtype=DTYPE)
 
 
-@dataclasses.dataclass
-class Transitions:
-    """For core i and action j: memberships of the next state, reward, terminal flag.
+# 2: lean transitions (base cell + fractions) instead of 2^n indices and weights
+TRANSITIONS_FORMAT = 2
 
-    ``next_idx``: ``(N, M, 2^n)`` int32 core indices; ``next_w``: ``(N, M, 2^n)`` memberships;
+
+@dataclasses.dataclass
+class DenseTransitions:
+    """For core i and action j: the 2^n next-state memberships as indices and weights.
+
+    ``next_idx``: ``(N, M, K)`` int32 core indices; ``next_w``: ``(N, M, K)`` memberships;
     ``reward``: ``(N, M)``; ``terminal``: ``(N, M)`` bool, the next state is absorbing.
+    The reference layout (a CSR matrix in :mod:`pdtorch.viteration`); any K, any indices.
     """
 
     next_idx: torch.Tensor
@@ -46,6 +52,81 @@ class Transitions:
     def nbytes(self) -> int:
         return sum(t.element_size() * t.numel() for t in (self.next_idx, self.next_w, self.reward))
 
+
+@dataclasses.dataclass
+class Transitions:
+    """Lean transitions: per core i and action j, the next state's cell and fractions.
+
+    ``base``: ``(N, M)`` int32, the next state's lower-corner core in the *extended* grid
+    (C order over ``ext_shape``: a periodic dimension gets one more core, the first one
+    again, so that a cell never wraps and its 2^n corners are ``base + offset``);
+    ``frac``: ``(n, N, M)`` float64, the per-dimension fractions t (memberships ``1 - t``
+    of the lower, ``t`` of the upper core, exactly :meth:`FuzzyPartition.cells`);
+    ``reward``: ``(N, M)``; ``terminal``: ``(N, M)`` bool, the next state is absorbing.
+    ``4 + 8 n`` bytes per (state, action) for the memberships, against ``12 * 2^n`` dense.
+    """
+
+    base: torch.Tensor
+    frac: torch.Tensor
+    reward: torch.Tensor
+    terminal: torch.Tensor
+    actions: torch.Tensor
+    grid_shape: tuple[int, ...]
+    periodic: tuple[bool, ...]
+
+    def __post_init__(self):
+        self.grid_shape = tuple(int(k) for k in self.grid_shape)
+        self.periodic = tuple(bool(p) for p in self.periodic)
+        n = len(self.grid_shape)
+        if len(self.periodic) != n or self.frac.shape != (n, *self.base.shape):
+            raise ValueError(
+                f"lean transitions: grid of {n} dimensions, periodic flags "
+                f"{self.periodic}, base {tuple(self.base.shape)}, frac {tuple(self.frac.shape)}"
+            )
+
+    @property
+    def num_states(self) -> int:
+        return self.reward.shape[0]
+
+    @property
+    def num_actions(self) -> int:
+        return self.reward.shape[1]
+
+    @property
+    def ext_shape(self) -> tuple[int, ...]:
+        return tuple(k + p for k, p in zip(self.grid_shape, self.periodic, strict=True))
+
+    def nbytes(self) -> int:
+        """Bytes of what a sweep reads per (state, action): base, fractions, reward, terminal."""
+        tensors = (self.base, self.frac, self.reward, self.terminal)
+        return sum(t.element_size() * t.numel() for t in tensors)
+
+    def dense(self) -> DenseTransitions:
+        """The same memberships as 2^n (index, weight) pairs, bit-equal to
+        :meth:`FuzzyPartition.memberships` of the next states (same products, same order)."""
+        n, (N, M) = len(self.grid_shape), self.base.shape
+        rest = self.base.reshape(-1).long()
+        digits = []
+        for k in reversed(self.ext_shape):  # C order: the last dimension is the fastest digit
+            digits.append(rest % k)
+            rest = rest // k
+        digits.reverse()
+        b = N * M
+        idx = torch.zeros(1, b, dtype=torch.long)
+        w = torch.ones(1, b, dtype=self.frac.dtype)
+        for d in range(n):  # as FuzzyPartition._corners: grow the corners dimension by dimension
+            k, lo, t = self.grid_shape[d], digits[d], self.frac[d].reshape(-1)
+            hi = (lo + 1) % k if self.periodic[d] else lo + 1
+            idx = (idx.unsqueeze(1) * k + torch.stack([lo, hi]).unsqueeze(0)).view(-1, b)
+            w = (w.unsqueeze(1) * torch.stack([1.0 - t, t]).unsqueeze(0)).view(-1, b)
+        return DenseTransitions(
+            idx.T.contiguous().view(N, M, -1).to(torch.int32),
+            w.T.contiguous().view(N, M, -1),
+            self.reward,
+            self.terminal,
+            self.actions,
+        )
+
     def save(self, path, *, system: System, config_hash: str = "") -> None:
         """Write the transition artifact (atomically)."""
         save_artifact(
@@ -57,12 +138,15 @@ class Transitions:
                 "config_hash": config_hash,
                 **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)},
             },
+            version=TRANSITIONS_FORMAT,
         )
 
     @classmethod
     def load(cls, path, *, config_hash: str | None = None) -> Transitions:
         """Read a transition artifact; with ``config_hash``, insist it was made from that config."""
-        data = load_artifact(path, "transitions", config_hash=config_hash)
+        data = load_artifact(
+            path, "transitions", config_hash=config_hash, version=TRANSITIONS_FORMAT
+        )
         return cls(**{f.name: data[f.name] for f in dataclasses.fields(cls)})
 
 
@@ -94,9 +178,15 @@ def sample_transitions(
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be positive, got {chunk_size}")
     states = partition.core_states()
-    n_states, n_actions, k = states.shape[0], actions.shape[0], partition.num_memberships
-    next_idx = torch.empty(n_states, n_actions, k, dtype=torch.int32)
-    next_w = torch.empty(n_states, n_actions, k, dtype=DTYPE)
+    n_states, n_actions, n = states.shape[0], actions.shape[0], partition.ndim
+    ext_shape = [k + p for k, p in zip(partition.shape, partition.periodic, strict=True)]
+    if math.prod(ext_shape) >= 2**31:
+        raise ValueError(f"grid {partition.shape} exceeds the int32 core index range")
+    ext_strides = torch.tensor(
+        [math.prod(ext_shape[d + 1 :]) for d in range(n)], dtype=torch.long
+    ).unsqueeze(1)
+    base = torch.empty(n_states, n_actions, dtype=torch.int32)
+    frac = torch.empty(n, n_states, n_actions, dtype=DTYPE)
     reward = torch.empty(n_states, n_actions, dtype=DTYPE)
     terminal = torch.empty(n_states, n_actions, dtype=torch.bool)
     starts = range(0, n_states, chunk_size)
@@ -112,9 +202,9 @@ def sample_transitions(
                 f"{system.name}: non-finite transition from state {x[i].tolist()} "
                 f"under action {u[i].tolist()}"
             )
-        idx, w = partition.memberships(x_next)
-        next_idx[s:e] = idx.view(e - s, n_actions, k).to(torch.int32)
-        next_w[s:e] = w.view(e - s, n_actions, k)
+        lo, t = partition.cells(x_next)
+        base[s:e] = (lo * ext_strides).sum(0).view(e - s, n_actions).to(torch.int32)
+        frac[:, s:e] = t.view(n, e - s, n_actions)
         reward[s:e] = r.view(e - s, n_actions)
         terminal[s:e] = done.view(e - s, n_actions)
-    return Transitions(next_idx, next_w, reward, terminal, actions)
+    return Transitions(base, frac, reward, terminal, actions, partition.shape, partition.periodic)

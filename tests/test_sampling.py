@@ -48,16 +48,24 @@ def test_action_grid_order_and_errors():
 def test_shapes_and_dtypes(setup):
     system, part, actions = setup()
     tr = sample_transitions(system, part, actions)
-    n, m, k = part.num_cores, actions.shape[0], 2**system.state_dim
-    assert tr.next_idx.shape == (n, m, k) and tr.next_idx.dtype == torch.int32
-    assert tr.next_w.shape == (n, m, k) and tr.next_w.dtype == F64
+    n, m, d = part.num_cores, actions.shape[0], system.state_dim
+    assert tr.base.shape == (n, m) and tr.base.dtype == torch.int32
+    assert tr.frac.shape == (d, n, m) and tr.frac.dtype == F64
     assert tr.reward.shape == (n, m) and tr.terminal.shape == (n, m)
     assert tr.terminal.dtype == torch.bool and not tr.terminal.any()
     assert torch.equal(tr.actions, actions)
     assert tr.num_states == n and tr.num_actions == m
-    assert (tr.next_idx >= 0).all() and (tr.next_idx < n).all()
-    assert torch.allclose(tr.next_w.sum(-1), torch.ones(n, m, dtype=F64), atol=1e-12)
-    assert (tr.next_w >= 0).all()
+    assert tr.grid_shape == part.shape and tr.periodic == part.periodic
+    assert (tr.base >= 0).all() and (tr.base < math.prod(tr.ext_shape)).all()
+    assert ((tr.frac >= 0) & (tr.frac <= 1)).all()
+    dense = tr.dense()
+    assert dense.next_idx.shape == (n, m, 2**d) and dense.next_idx.dtype == torch.int32
+    assert (dense.next_idx >= 0).all() and (dense.next_idx < n).all()
+    assert torch.allclose(dense.next_w.sum(-1), torch.ones(n, m, dtype=F64), atol=1e-12)
+    assert (dense.next_w >= 0).all()
+
+
+FIELDS = ("base", "frac", "reward", "terminal")
 
 
 @pytest.mark.parametrize("setup", [pendulum_setup, car_setup])
@@ -66,7 +74,7 @@ def test_chunked_equals_unchunked(setup):
     whole = sample_transitions(system, part, actions, chunk_size=10**6)
     for chunk in (1, 7, 50):
         parts = sample_transitions(system, part, actions, chunk_size=chunk)
-        for name in ("next_idx", "next_w", "reward", "terminal"):
+        for name in FIELDS:
             assert torch.equal(getattr(parts, name), getattr(whole, name)), (chunk, name)
 
 
@@ -74,6 +82,7 @@ def test_chunked_equals_unchunked(setup):
 def test_entries_equal_system_step_and_reward(setup):
     system, part, actions = setup()
     tr = sample_transitions(system, part, actions, chunk_size=5)
+    dense = tr.dense()
     cores = part.core_states()
     for i in (0, 3, part.num_cores // 2, part.num_cores - 1):
         for j in range(actions.shape[0]):
@@ -81,15 +90,17 @@ def test_entries_equal_system_step_and_reward(setup):
             x_next = system.step(x, u)
             assert float(tr.reward[i, j]) == float(system.reward(x, u, x_next)[0])
             idx, w = part.memberships(x_next)
-            assert torch.equal(tr.next_idx[i, j].long(), idx[0])
-            assert torch.equal(tr.next_w[i, j], w[0])
+            assert torch.equal(dense.next_idx[i, j].long(), idx[0])
+            assert torch.equal(dense.next_w[i, j], w[0])
+            lo, t = part.cells(x_next)
+            assert torch.equal(tr.frac[:, i, j], t[:, 0])
 
 
 def test_memberships_reproduce_next_states():
     """sum_k phi_k(x') c_k = x' for next states inside the (non-periodic) grid: the stored
-    indices point at the right cores, not just any cores with the right weights."""
+    cells point at the right cores, not just any cores with the right weights."""
     system, part, actions = car_setup()
-    tr = sample_transitions(system, part, actions)
+    tr = sample_transitions(system, part, actions).dense()
     cores = part.core_states()
     recon = (cores[tr.next_idx.long()] * tr.next_w.unsqueeze(-1)).sum(-2)  # (N, M, n)
     x = cores.repeat_interleave(actions.shape[0], 0)
@@ -124,5 +135,16 @@ def test_save_load_round_trip(tmp_path):
     tr = sample_transitions(system, part, actions)
     tr.save(tmp_path / "t.pt", system=system, config_hash="abc")
     back = Transitions.load(tmp_path / "t.pt", config_hash="abc")
-    for name in ("next_idx", "next_w", "reward", "terminal", "actions"):
+    for name in (*FIELDS, "actions"):
         assert torch.equal(getattr(back, name), getattr(tr, name))
+    assert back.grid_shape == tr.grid_shape and back.periodic == tr.periodic
+
+
+def test_old_format_is_refused_clearly(tmp_path):
+    from pdtorch.io import ArtifactError, save_artifact
+
+    save_artifact(tmp_path / "old.pt", "transitions", {"config_hash": "abc"}, version=1)
+    with pytest.raises(
+        ArtifactError, match=r"transitions/1.*expected 'pdtorch.transitions/2'.*rerun"
+    ):
+        Transitions.load(tmp_path / "old.pt")
