@@ -1,7 +1,7 @@
-"""V-iteration kernel benchmark: one fuzzy Bellman sweep, ours vs scipy CSR vs the streaming bound.
+"""V-iteration benchmark: time to epsilon, plain vs mpi, CSR vs lean transitions.
 
     python benchmarks/viteration_kernels.py --config workflow/config/default.yaml \\
-        [--system double_pendulum] [--counts 25 25 25 25] [--repeats 9] [--threads 2] [--float32]
+        [--system double_pendulum] [--counts 40 25 40 25] [--rounds 3] [--threads 2]
 
 Same as ``pdtorch bench viter``; see pdtorch/bench.py. Prints a table of medians and the
 ratios; timings on a shared machine are noisy, the ratios (measured in one run) less so.

@@ -1,10 +1,9 @@
-"""Benchmarks that print ratios measured side by side in one run (DESIGN.md §7).
+"""Benchmarks that print ratios measured side by side in one run.
 
-``pdtorch bench viter``: one fuzzy Bellman sweep on identical transition data by
-(a) our kernel (:func:`pdtorch.viteration.bellman_sweep` on :func:`transition_matrix`),
-(b) a scipy.sparse CSR mat-vec doing the same sweep (what a user would write instead),
-(c) the memory-streaming bound: the bytes a sweep must read divided by the read
-bandwidth of this machine measured in the same run. Medians over repeats.
+``pdtorch bench viter``: fuzzy V-iteration to epsilon on one sampled grid by plain
+iteration and modified policy iteration (``mpi``), each on the reference CSR layout and
+on the lean transitions: time to epsilon, full backups, evaluation sweeps, peak RSS and
+bytes per (state, action), every run in its own process, interleaved rounds, medians.
 """
 
 from __future__ import annotations
@@ -16,7 +15,6 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
 import torch
 
 from . import config as cfg
@@ -36,20 +34,6 @@ def median_times(kernels: dict[str, Callable[[], Any]], repeats: int) -> dict[st
     return {name: statistics.median(ts) for name, ts in times.items()}
 
 
-def read_bandwidth(gigabytes: float = 2.0, repeats: int = 5) -> float:
-    """Read bandwidth in bytes/s: median time of a torch sum over a ``gigabytes`` array.
-
-    The array is much larger than any cache, so the sum streams it from memory; a sum
-    is compute-trivial, so its time is the time to read the bytes.
-    """
-    n = int(gigabytes * 1e9) // 8
-    big = torch.ones(n, dtype=torch.float64)  # touched: pages are resident before timing
-    seconds = median_times({"sum": big.sum}, repeats)["sum"]
-    nbytes = big.numel() * big.element_size()
-    del big
-    return nbytes / seconds
-
-
 def config_with_counts(config: dict[str, Any], system: str, counts: list[int] | None) -> dict:
     """A copy of ``config`` whose ``system`` grid has the given core counts (same exponents)."""
     if counts is None:
@@ -64,16 +48,88 @@ def config_with_counts(config: dict[str, Any], system: str, counts: list[int] | 
     return config
 
 
-def sweep_bytes(matrix: torch.Tensor, reward: torch.Tensor) -> int:
-    """Bytes one sweep must read: CSR indices + weights + row pointers, rewards, and V once."""
-    cols, vals, crow = matrix.col_indices(), matrix.values(), matrix.crow_indices()
-    return (
-        cols.numel() * cols.element_size()
-        + vals.numel() * vals.element_size()
-        + crow.numel() * crow.element_size()
-        + reward.numel() * reward.element_size()
-        + matrix.shape[1] * vals.element_size()
+VARIANTS = ("plain-csr", "plain-lean", "mpi-csr", "mpi-lean")
+
+
+def _peak_rss() -> int:
+    """Peak resident set size of this process in bytes (Linux reports KiB)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def worker(task: dict[str, Any]) -> dict[str, Any]:
+    """One measurement in a fresh process (so that its peak RSS is its own).
+
+    ``sample``: sample the grid, save the lean transitions. ``run``: load them, build the
+    variant's layout, V-iterate to epsilon, save the values.
+    """
+    if task.get("threads"):
+        torch.set_num_threads(int(task["threads"]))
+    from .sampling import Transitions, sample_transitions
+    from .viteration import fuzzy_v_iteration
+
+    config = config_with_counts(cfg.load(task["config"]), task["system"], task.get("counts"))
+    name = task["system"]
+    if task["kind"] == "sample":
+        system = cfg.build_system(config, name)
+        partition = cfg.build_partition(config, name, system)
+        actions = cfg.build_actions(config, name, system)
+        start = time.perf_counter()
+        tr = sample_transitions(system, partition, actions)
+        seconds = time.perf_counter() - start
+        tr.save(task["transitions"], system=system)
+        return {
+            "seconds": seconds,
+            "peak_rss": _peak_rss(),
+            "cores": tr.num_states,
+            "actions": tr.num_actions,
+            "grid": list(partition.shape),
+            "gamma": system.gamma,
+        }
+    vconf = cfg.system_config(config, name).get("viteration", {})
+    algorithm, layout = task["variant"].split("-")
+    tr = Transitions.load(task["transitions"])
+    start = time.perf_counter()
+    data = tr.dense() if layout == "csr" else tr
+    if layout == "csr":
+        del tr  # the CSR path holds dense transitions and the matrix, as it did before
+    build = time.perf_counter() - start
+    res = fuzzy_v_iteration(
+        data,
+        float(task["gamma"]),
+        float(vconf.get("epsilon", 1e-6)),
+        max_iterations=int(vconf.get("max_iterations", 10_000)),
+        algorithm=algorithm,
+        evaluation_sweeps=int(task["evaluation_sweeps"]),
     )
+    torch.save(res.values, task["values"])
+    from .viteration import make_operator
+
+    pairs = data.reward.numel()
+    return {
+        "seconds": build + res.wall_time,
+        "peak_rss": _peak_rss(),
+        "iterations": res.iterations,
+        "evaluation_sweeps": res.evaluation_sweeps,
+        "converged": res.converged,
+        "bytes_per_pair": make_operator(data).nbytes() / pairs,
+    }
+
+
+def _spawn(task: dict[str, Any]) -> dict[str, Any]:
+    import json
+    import subprocess
+    import sys
+
+    code = "import json, sys; from pdtorch.bench import worker; "
+    code += "print(json.dumps(worker(json.loads(sys.argv[1]))))"
+    proc = subprocess.run(
+        [sys.executable, "-c", code, json.dumps(task)], capture_output=True, text=True
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"benchmark worker {task} failed:\n{proc.stderr[-2000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def viter_benchmark(
@@ -81,98 +137,90 @@ def viter_benchmark(
     system_name: str = "double_pendulum",
     *,
     counts: list[int] | None = None,
-    repeats: int = 7,
-    bandwidth_gb: float = 2.0,
-    float32: bool = False,
-    transitions_path: str | None = None,
+    rounds: int = 3,
+    variants: tuple[str, ...] = VARIANTS,
+    evaluation_sweeps: int = 20,
+    threads: int | None = None,
     log: Callable[[str], None] = print,
-) -> dict[str, float]:
-    """Time one Bellman sweep three ways on the same data; print a table; return the numbers."""
-    import scipy.sparse
+) -> dict[str, dict[str, float]]:
+    """Time to epsilon, peak RSS and bytes per (state, action) of each variant, side by side.
 
-    from .sampling import Transitions, sample_transitions
-    from .viteration import bellman_sweep, transition_matrix
+    Every measurement runs in its own process; the variants take turns in every round (in
+    a rotated order), so a change of the shared machine's load hits them alike. Medians
+    over the rounds; the spread (min-max) is printed as the noise.
+    """
+    import tempfile
+    from pathlib import Path
 
+    for v in variants:
+        if v not in VARIANTS:
+            raise ValueError(f"unknown variant {v!r}; expected some of {VARIANTS}")
     config = config_with_counts(cfg.load(config_path), system_name, counts)
-    system = cfg.build_system(config, system_name)
-    gamma = system.gamma
-    if transitions_path:
-        transitions = Transitions.load(transitions_path)
-        grid = f"from {transitions_path}"
-    else:
-        partition = cfg.build_partition(config, system_name, system)
-        actions = cfg.build_actions(config, system_name, system)
-        grid = "x".join(map(str, partition.shape))
-        start = time.perf_counter()
-        transitions = sample_transitions(system, partition, actions)
-        log(f"sampled {system_name} {grid} in {time.perf_counter() - start:.1f} s")
-    n, m, k = transitions.next_idx.shape
+    epsilon = float(cfg.system_config(config, system_name).get("viteration", {})["epsilon"])
+    with tempfile.TemporaryDirectory(prefix="pdtorch-bench-") as tmp:
+        base = {"config": config_path, "system": system_name, "counts": counts}
+        base["threads"] = threads
+        tr_path = str(Path(tmp) / "transitions.pt")
+        info = _spawn({**base, "kind": "sample", "transitions": tr_path})
+        gamma = info["gamma"]
+        log(
+            f"{system_name}: grid {'x'.join(map(str, info['grid']))} = {info['cores']} cores x "
+            f"{info['actions']} actions; sampled in {info['seconds']:.1f} s, sampling peak RSS "
+            f"{info['peak_rss'] / 2**30:.2f} GiB; epsilon {epsilon:g}, gamma {gamma}, "
+            f"torch threads {threads or torch.get_num_threads()}"
+        )
+        runs: dict[str, list[dict]] = {v: [] for v in variants}
+        for r in range(rounds):
+            order = variants[r % len(variants) :] + variants[: r % len(variants)]
+            for v in order:
+                task = {**base, "kind": "run", "variant": v, "transitions": tr_path}
+                task.update(gamma=gamma, evaluation_sweeps=evaluation_sweeps)
+                task["values"] = str(Path(tmp) / f"{v}.pt")
+                runs[v].append(_spawn(task))
+                log(f"  round {r + 1}: {v:<10} {runs[v][-1]['seconds']:8.1f} s")
+        values = {v: torch.load(Path(tmp) / f"{v}.pt") for v in variants}
+    ref = variants[0]
+    bound = gamma * epsilon / (1 - gamma)
     log(
-        f"{system_name}: grid {grid}, {n} cores x {m} actions x {k} memberships = "
-        f"{n * m * k / 1e6:.1f}M nonzeros, torch threads {torch.get_num_threads()}"
+        f"\ntime to epsilon: median of {rounds} interleaved rounds [min-max] (shared machine); "
+        f"|dV| = max |V - V_{ref}|, each V is within {bound:.2g} of V*"
     )
-
-    dtype = torch.float32 if float32 else transitions.next_w.dtype
-    matrix = transition_matrix(transitions, dtype=dtype)
-    reward = transitions.reward.to(dtype)
-    gen = torch.Generator().manual_seed(0)
-    values = torch.randn(n, generator=gen, dtype=torch.float64).to(dtype)
-    out, q_buffer = torch.empty_like(values), torch.empty(n * m, dtype=dtype)
-
-    # (b) scipy CSR on the very same arrays (no copies: int32 indices, same weights)
-    csr = scipy.sparse.csr_matrix(
-        (matrix.values().numpy(), matrix.col_indices().numpy(), matrix.crow_indices().numpy()),
-        shape=tuple(matrix.shape),
-        copy=False,
+    head = (
+        f"{'variant':<11} {'time to eps (s)':>22} {'speed-up':>8} {'backups':>7} "
+        f"{'eval sweeps':>11} {'peak RSS GiB':>12} {'B/(s,a)':>8} {'|dV|':>8}"
     )
-    r_np, v_np = reward.numpy(), values.numpy()
-
-    kernels: dict[str, Callable[[], Any]] = {
-        # as fuzzy_v_iteration runs it: reused buffers, no argmax
-        "ours": lambda: bellman_sweep(
-            matrix, reward, values, gamma, out=out, q_buffer=q_buffer, greedy=False
-        ),
-        # the default call: fresh allocations and the greedy index as well
-        "ours_default": lambda: bellman_sweep(matrix, reward, values, gamma),
-        "scipy": lambda: (r_np + gamma * (csr @ v_np).reshape(n, m)).max(axis=1),
-    }
-    # all kernels must agree before any is timed
-    ref = kernels["scipy"]()
-    tol = (1e-4 if float32 else 1e-9) * max(1.0, float(np.abs(ref).max()))
-    for name in ("ours", "ours_default"):
-        err = float(np.abs(kernels[name]()[0].numpy() - ref).max())
-        if not err <= tol:
-            raise RuntimeError(f"{name} disagrees with scipy: max |difference| = {err}")
-
-    t = median_times(kernels, repeats)
-    bandwidth = read_bandwidth(bandwidth_gb, repeats=max(3, repeats // 2))
-    nbytes = sweep_bytes(matrix, reward)
-    t_bound = nbytes / bandwidth
-
-    weights = str(dtype).removeprefix("torch.")
-    rows = [
-        (f"ours: bellman_sweep, reused buffers, no argmax ({weights})", t["ours"]),
-        (f"ours: bellman_sweep default call, with argmax ({weights})", t["ours_default"]),
-        (f"scipy.sparse CSR: (r + g * (csr @ V).reshape) .max ({weights})", t["scipy"]),
-        (f"streaming bound: {nbytes / 1e6:.0f} MB / {bandwidth / 1e9:.1f} GB/s", t_bound),
-    ]
-    log(f"\none Bellman sweep, median of {repeats} interleaved rounds (shared cores: noisy)")
-    log(f"{'kernel':<64} {'ms':>9}")
-    for name, seconds in rows:
-        log(f"{name:<64} {1e3 * seconds:9.1f}")
-    log(f"\nscipy / ours  = {t['scipy'] / t['ours']:5.2f}x   (goal >= 2)")
-    log(f"ours / bound  = {t['ours'] / t_bound:5.2f}x   (goal <= 3)")
-    log(f"default / ours = {t['ours_default'] / t['ours']:5.2f}x")
-    return {
-        "ours_s": t["ours"],
-        "ours_default_s": t["ours_default"],
-        "scipy_s": t["scipy"],
-        "bound_s": t_bound,
-        "bandwidth_Bps": bandwidth,
-        "sweep_bytes": float(nbytes),
-        "nonzeros": float(n * m * k),
-        "threads": float(torch.get_num_threads()),
-    }
+    log(head)
+    out: dict[str, dict[str, float]] = {}
+    t_ref = statistics.median(x["seconds"] for x in runs[ref])
+    for v in variants:
+        ts = [x["seconds"] for x in runs[v]]
+        t = statistics.median(ts)
+        last = runs[v][-1]
+        dv = float((values[v] - values[ref]).abs().max())
+        out[v] = {
+            "seconds": t,
+            "min_s": min(ts),
+            "max_s": max(ts),
+            "speedup": t_ref / t,
+            "iterations": last["iterations"],
+            "evaluation_sweeps": last["evaluation_sweeps"],
+            "peak_rss": max(x["peak_rss"] for x in runs[v]),
+            "bytes_per_pair": last["bytes_per_pair"],
+            "max_dv": dv,
+            "converged": all(x["converged"] for x in runs[v]),
+        }
+        o = out[v]
+        log(
+            f"{v:<11} {t:8.1f} [{min(ts):6.1f}-{max(ts):6.1f}] {o['speedup']:7.2f}x "
+            f"{o['iterations']:7d} {o['evaluation_sweeps']:11d} {o['peak_rss'] / 2**30:12.2f} "
+            f"{o['bytes_per_pair']:8.1f} {dv:8.1e}"
+        )
+        if not o["converged"]:
+            log(f"  warning: {v} stopped at max_iterations before epsilon")
+        if dv > 2 * bound:
+            log(f"  ERROR: {v} differs from {ref} by more than 2 x the bound {bound:.2g}")
+    out["_sampling"] = {k: info[k] for k in ("seconds", "peak_rss", "cores", "actions")}
+    return out
 
 
 def cmd_bench_viter(args: argparse.Namespace) -> None:
@@ -180,21 +228,22 @@ def cmd_bench_viter(args: argparse.Namespace) -> None:
         args.config,
         args.system,
         counts=args.counts,
-        repeats=args.repeats,
-        bandwidth_gb=args.bandwidth_gb,
-        float32=args.float32,
-        transitions_path=args.transitions,
+        rounds=args.rounds,
+        variants=tuple(args.variants),
+        evaluation_sweeps=args.evaluation_sweeps,
+        threads=args.threads,
     )
 
 
 def add_viter_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", required=True, help="run config (YAML) whose grid to use")
     p.add_argument("--system", default="double_pendulum", help="system (default: %(default)s)")
-    p.add_argument("--counts", type=int, nargs="+", help="core counts, e.g. 25 25 25 25")
-    p.add_argument("--repeats", type=int, default=9, help="interleaved timing rounds (median)")
-    p.add_argument("--bandwidth-gb", type=float, default=2.0, help="bandwidth probe size")
-    p.add_argument("--float32", action="store_true", help="float32 weights and values")
-    p.add_argument("--transitions", help="use this transition artifact instead of sampling")
+    p.add_argument("--counts", type=int, nargs="+", help="core counts, e.g. 40 25 40 25")
+    p.add_argument("--rounds", type=int, default=3, help="interleaved rounds (median)")
+    p.add_argument(
+        "--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS, help="what to run"
+    )
+    p.add_argument("--evaluation-sweeps", type=int, default=20, help="mpi sweeps per backup")
 
 
 def cmd_bench_derive(args: argparse.Namespace) -> None:
@@ -207,7 +256,9 @@ def register_cli(sub, stage) -> None:
     """``pdtorch bench viter ...`` (V-iteration kernels) and ``pdtorch bench derive ...``."""
     bench = sub.add_parser("bench", help="benchmarks: print tables of medians and ratios")
     kinds = bench.add_subparsers(dest="benchmark", required=True)
-    p = kinds.add_parser("viter", help="V-iteration sweep: ours vs scipy CSR vs streaming bound")
+    p = kinds.add_parser(
+        "viter", help="V-iteration to epsilon: plain vs mpi, CSR vs lean transitions"
+    )
     add_viter_arguments(p)
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     p.set_defaults(func=cmd_bench_viter)

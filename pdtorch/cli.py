@@ -69,11 +69,16 @@ def cmd_viterate(args: argparse.Namespace) -> None:
         epsilon,
         max_iterations=int(vconf.get("max_iterations", 10_000)),
         progress=args.progress,
+        algorithm=str(vconf.get("algorithm", "plain")),
+        evaluation_sweeps=int(vconf.get("evaluation_sweeps", 20)),
     )
     log.info(
-        "V-iteration %s: %d sweeps, final residual %.3g, converged=%s, %.2f s",
+        "V-iteration %s (%s): %d full backups + %d evaluation sweeps, final residual %.3g, "
+        "converged=%s, %.2f s",
         system.name,
+        result.algorithm,
         result.iterations,
+        result.evaluation_sweeps,
         result.residuals[-1],
         result.converged,
         result.wall_time,
@@ -101,7 +106,9 @@ def cmd_viterate(args: argparse.Namespace) -> None:
             json.dumps(
                 {
                     "system": system.name,
+                    "algorithm": result.algorithm,
                     "iterations": result.iterations,
+                    "evaluation_sweeps": result.evaluation_sweeps,
                     "converged": result.converged,
                     "final_residual": result.residuals[-1],
                     "wall_time_s": result.wall_time,

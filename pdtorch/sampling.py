@@ -158,7 +158,10 @@ def sample_transitions(
     chunk_size: int = 4096,
     progress: bool = False,
 ) -> Transitions:
-    """Next states, rewards and next-state memberships for every core and every action.
+    """Next states' cells and fractions, rewards and terminal flags for every core and action.
+
+    The fractions are :meth:`FuzzyPartition.cells` of the next states, computed by the same
+    code (and in the same chunks, whatever the thread count) as the memberships.
 
     The cores are processed ``chunk_size`` at a time (times all actions), so peak memory
     beyond the output is bounded by the chunk. Small chunks are also faster here: the

@@ -280,10 +280,10 @@ class ResidualBar:
     ``log10(first residual / epsilon)`` decades, so it fills when V-iteration stops and,
     convergence being geometric, its ETA is meaningful."""
 
-    def __init__(self, epsilon: float, disable: bool, desc: str = "V-iteration"):
+    def __init__(self, epsilon: float, disable: bool, desc: str = "V-iteration", file=None):
         self.epsilon, self.first = epsilon, None
         fmt = "{desc}: {percentage:3.0f}%|{bar}| {postfix} [{elapsed}<{remaining}]"
-        self.bar = tqdm(total=1.0, desc=desc, disable=disable, bar_format=fmt)
+        self.bar = tqdm(total=1.0, desc=desc, disable=disable, bar_format=fmt, file=file)
 
     def update(self, residual: float, backups: int) -> None:
         if self.first is None and residual > 0:

@@ -358,3 +358,22 @@ def test_bad_algorithm_and_sweeps():
         fuzzy_v_iteration(tr, 0.9, 1e-6, algorithm="gauss")
     with pytest.raises(ValueError, match="evaluation_sweeps must be >= 0, got -1"):
         fuzzy_v_iteration(tr, 0.9, 1e-6, algorithm="mpi", evaluation_sweeps=-1)
+
+
+def test_progress_bar_total_is_the_way_to_epsilon():
+    import io
+
+    from pdtorch.viteration import ResidualBar
+
+    buf = io.StringIO()
+    bar = ResidualBar(1e-6, disable=False, file=buf)
+    bar.update(1e-2, 1)  # four decades to go
+    assert bar.bar.total == pytest.approx(4.0) and bar.bar.n == 0
+    bar.update(1e-4, 2)
+    assert bar.bar.n == pytest.approx(2.0)
+    bar.update(1e-3, 3)  # a residual may rise (mpi): the bar follows it
+    assert bar.bar.n == pytest.approx(1.0)
+    bar.update(5e-7, 4)  # below epsilon: full, not beyond
+    assert bar.bar.n == pytest.approx(4.0)
+    bar.close()
+    assert "100%" in buf.getvalue() and "residual 5.00e-07" in buf.getvalue()

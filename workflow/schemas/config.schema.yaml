@@ -160,6 +160,20 @@ $defs:
             type: integer
             minimum: 1
             default: 10000
+          algorithm:
+            description: >-
+              plain - the paper's iteration V <- T V; mpi - modified policy iteration: every
+              full backup T V (which picks the greedy actions) is followed by
+              evaluation_sweeps sweeps of the greedy actions only (1/|U| of the cost). Same
+              fixed point; both stop when the full backup moves V by at most epsilon, so
+              that the result is within gamma epsilon / (1 - gamma) of V*.
+            enum: [plain, mpi]
+            default: plain
+          evaluation_sweeps:
+            description: mpi only - single-action evaluation sweeps after each full backup.
+            type: integer
+            minimum: 0
+            default: 20
       evaluation:
         description: >-
           Closed-loop evaluation settings; a system without this block is only sampled
