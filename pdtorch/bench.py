@@ -90,30 +90,28 @@ def worker(task: dict[str, Any]) -> dict[str, Any]:
     vconf = cfg.system_config(config, name).get("viteration", {})
     algorithm, layout = task["variant"].split("-")
     tr = Transitions.load(task["transitions"])
-    start = time.perf_counter()
-    data = tr.dense() if layout == "csr" else tr
-    if layout == "csr":
-        del tr  # the CSR path holds dense transitions and the matrix, as it did before
-    build = time.perf_counter() - start
+    pairs = tr.reward.numel()
+    if layout == "csr":  # column indices, weights, row pointer, reward: as the CSR path reads
+        nbytes = pairs * (2 ** len(tr.grid_shape) * (4 + 8) + 4 + tr.reward.element_size())
+    else:
+        nbytes = tr.nbytes()
     res = fuzzy_v_iteration(
-        data,
+        tr,
         float(task["gamma"]),
         float(vconf.get("epsilon", 1e-6)),
         max_iterations=int(vconf.get("max_iterations", 10_000)),
         algorithm=algorithm,
         evaluation_sweeps=int(task["evaluation_sweeps"]),
+        layout=layout,
     )
     torch.save(res.values, task["values"])
-    from .viteration import make_operator
-
-    pairs = data.reward.numel()
     return {
-        "seconds": build + res.wall_time,
+        "seconds": res.wall_time,  # includes building the layout (CSR: expanding the cells)
         "peak_rss": _peak_rss(),
         "iterations": res.iterations,
         "evaluation_sweeps": res.evaluation_sweeps,
         "converged": res.converged,
-        "bytes_per_pair": make_operator(data).nbytes() / pairs,
+        "bytes_per_pair": nbytes / pairs,
     }
 
 

@@ -71,6 +71,7 @@ def cmd_viterate(args: argparse.Namespace) -> None:
         progress=args.progress,
         algorithm=str(vconf.get("algorithm", "plain")),
         evaluation_sweeps=int(vconf.get("evaluation_sweeps", 20)),
+        layout=str(vconf.get("layout", "csr")),
     )
     log.info(
         "V-iteration %s (%s): %d full backups + %d evaluation sweeps, final residual %.3g, "

@@ -101,30 +101,35 @@ class Transitions:
         tensors = (self.base, self.frac, self.reward, self.terminal)
         return sum(t.element_size() * t.numel() for t in tensors)
 
-    def dense(self) -> DenseTransitions:
+    def dense(self, chunk_rows: int = 1 << 16) -> DenseTransitions:
         """The same memberships as 2^n (index, weight) pairs, bit-equal to
-        :meth:`FuzzyPartition.memberships` of the next states (same products, same order)."""
+        :meth:`FuzzyPartition.memberships` of the next states (same products, same order).
+        Formed ``chunk_rows`` (state, action) pairs at a time: no large temporaries."""
         n, (N, M) = len(self.grid_shape), self.base.shape
-        rest = self.base.reshape(-1).long()
-        digits = []
-        for k in reversed(self.ext_shape):  # C order: the last dimension is the fastest digit
-            digits.append(rest % k)
-            rest = rest // k
-        digits.reverse()
-        b = N * M
-        idx = torch.zeros(1, b, dtype=torch.long)
-        w = torch.ones(1, b, dtype=self.frac.dtype)
-        for d in range(n):  # as FuzzyPartition._corners: grow the corners dimension by dimension
-            k, lo, t = self.grid_shape[d], digits[d], self.frac[d].reshape(-1)
-            hi = (lo + 1) % k if self.periodic[d] else lo + 1
-            idx = (idx.unsqueeze(1) * k + torch.stack([lo, hi]).unsqueeze(0)).view(-1, b)
-            w = (w.unsqueeze(1) * torch.stack([1.0 - t, t]).unsqueeze(0)).view(-1, b)
+        k = 2**n
+        next_idx = torch.empty(N * M, k, dtype=torch.int32)
+        next_w = torch.empty(N * M, k, dtype=self.frac.dtype)
+        flat_base, flat_frac = self.base.reshape(-1), self.frac.reshape(n, -1)
+        for s in range(0, N * M, chunk_rows):
+            e = min(s + chunk_rows, N * M)
+            rest = flat_base[s:e].long()
+            digits = []
+            for size in reversed(self.ext_shape):  # C order: the last dimension is fastest
+                digits.append(rest % size)
+                rest = rest // size
+            digits.reverse()
+            b = e - s
+            idx = torch.zeros(1, b, dtype=torch.long)
+            w = torch.ones(1, b, dtype=self.frac.dtype)
+            for d in range(n):  # as FuzzyPartition._corners: grow the corners one dim at a time
+                size, lo, t = self.grid_shape[d], digits[d], flat_frac[d, s:e]
+                hi = (lo + 1) % size if self.periodic[d] else lo + 1
+                idx = (idx.unsqueeze(1) * size + torch.stack([lo, hi]).unsqueeze(0)).view(-1, b)
+                w = (w.unsqueeze(1) * torch.stack([1.0 - t, t]).unsqueeze(0)).view(-1, b)
+            next_idx[s:e] = idx.T
+            next_w[s:e] = w.T
         return DenseTransitions(
-            idx.T.contiguous().view(N, M, -1).to(torch.int32),
-            w.T.contiguous().view(N, M, -1),
-            self.reward,
-            self.terminal,
-            self.actions,
+            next_idx.view(N, M, k), next_w.view(N, M, k), self.reward, self.terminal, self.actions
         )
 
     def save(self, path, *, system: System, config_hash: str = "") -> None:

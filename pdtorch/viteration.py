@@ -34,6 +34,7 @@ from tqdm.auto import tqdm
 from .sampling import DenseTransitions, Transitions
 
 ALGORITHMS = ("plain", "mpi")
+LAYOUTS = ("csr", "lean")
 
 
 @dataclasses.dataclass
@@ -245,10 +246,15 @@ class LeanOperator:
         return evaluate
 
 
-def make_operator(transitions: Transitions | DenseTransitions):
-    """The Bellman operator for either transition layout."""
+def make_operator(transitions: Transitions | DenseTransitions, layout: str = "csr"):
+    """The Bellman operator: on lean transitions with ``layout="lean"``, else on the CSR
+    matrix (lean transitions are then expanded to their 2^n memberships first)."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"unknown transition layout {layout!r}; expected one of {LAYOUTS}")
     if isinstance(transitions, Transitions):
-        return LeanOperator(transitions)
+        if layout == "lean":
+            return LeanOperator(transitions)
+        return CSROperator(transitions.dense(), dtype=transitions.reward.dtype)
     if isinstance(transitions, DenseTransitions):
         return CSROperator(transitions, dtype=transitions.reward.dtype)
     raise TypeError(f"expected Transitions or DenseTransitions, got {type(transitions).__name__}")
@@ -310,11 +316,14 @@ def fuzzy_v_iteration(
     progress: bool = False,
     algorithm: str = "plain",
     evaluation_sweeps: int = 20,
+    layout: str = "csr",
 ) -> VIResult:
     """Iterate to ``||T V - V||_inf <= epsilon`` (or ``max_iterations`` full backups).
 
     ``algorithm``: ``"plain"`` (the paper's) or ``"mpi"`` with ``evaluation_sweeps``
-    single-action sweeps after every full backup (ignored by plain). Both return ``T V``
+    single-action sweeps after every full backup (ignored by plain). ``layout``: the
+    sweep kernel for lean transitions, ``"csr"`` (expanded to the CSR matrix: faster per
+    sweep, ~200 B per (state, action) for n = 4) or ``"lean"`` (45 B). Both return ``T V``
     of the last full backup, which satisfies ``||V - V*||_inf <= gamma eps / (1 - gamma)``
     when converged (see the module docstring).
     """
@@ -327,7 +336,7 @@ def fuzzy_v_iteration(
     if values.shape != (n,):
         raise ValueError(f"initial values must have shape ({n},), got {tuple(values.shape)}")
     start = time.perf_counter()
-    op = make_operator(transitions)
+    op = make_operator(transitions, layout)
     values = values.to(reward.dtype)
     sweeps = evaluation_sweeps if algorithm == "mpi" else 0
     # two value buffers used in turn: no large allocation inside the loop

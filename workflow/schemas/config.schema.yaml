@@ -174,6 +174,14 @@ $defs:
             type: integer
             minimum: 0
             default: 20
+          layout:
+            description: >-
+              The sweep kernel. csr - the lean transitions are expanded to a CSR matrix of
+              their 2^n memberships (about 200 bytes per state-action pair for 4-D systems);
+              lean - the memberships are formed inside the sweep from the stored cells and
+              fractions (45 bytes per pair): for grids whose CSR matrix does not fit.
+            enum: [csr, lean]
+            default: csr
       evaluation:
         description: >-
           Closed-loop evaluation settings; a system without this block is only sampled
