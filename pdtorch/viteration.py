@@ -18,7 +18,9 @@ Two transition layouts: the reference CSR matrix ``P`` of shape ``(N*M, N)`` wit
 entries per row (:class:`~pdtorch.sampling.DenseTransitions`), and the lean layout
 (:class:`~pdtorch.sampling.Transitions`: base cell + per-dimension fractions) whose 2^n
 weights are formed inside the sweep by a multilinear ``lerp`` tree over state chunks.
-The lean kernel was chosen by measurement: ``pdtorch bench viter``.
+By measurement (``pdtorch bench viter``; one backup on an 11,664-core double pendulum,
+1 thread: CSR ``addmv`` 18.6 ms, lean torch ops 52.7 ms, lean under ``torch.compile``
+24.9 ms after 67 s of compiling) the CSR kernel is the default and lean the memory saver.
 """
 
 from __future__ import annotations
