@@ -289,8 +289,8 @@ class ResidualBar:
     convergence being geometric, its ETA is meaningful."""
 
     def __init__(self, epsilon: float, disable: bool, desc: str = "V-iteration", file=None):
-        self.epsilon, self.first = epsilon, None
-        fmt = "{desc}: {percentage:3.0f}%|{bar}| {postfix} [{elapsed}<{remaining}]"
+        self.epsilon, self.first, self.desc = epsilon, None, desc
+        fmt = "{desc} {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]"
         self.bar = tqdm(total=1.0, desc=desc, disable=disable, bar_format=fmt, file=file)
 
     def update(self, residual: float, backups: int) -> None:
@@ -300,8 +300,8 @@ class ResidualBar:
         if self.first is not None and residual > 0:
             done = math.log10(self.first / residual)
             self.bar.n = min(max(done, 0.0), self.bar.total)
-        self.bar.set_postfix_str(
-            f"residual {residual:.2e} -> {self.epsilon:.0e}, {backups} backups"
+        self.bar.set_description_str(
+            f"{self.desc}: {backups} backups, residual {residual:.2e} -> {self.epsilon:.0e}"
         )
 
     def close(self) -> None:
