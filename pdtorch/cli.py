@@ -70,11 +70,17 @@ def cmd_viterate(args: argparse.Namespace) -> None:
         epsilon,
         max_iterations=int(vconf["max_iterations"]),
         progress=args.progress,
+        algorithm=str(vconf["algorithm"]),
+        evaluation_sweeps=int(vconf["evaluation_sweeps"]),
+        layout=str(vconf["layout"]),
     )
     log.info(
-        "V-iteration %s: %d sweeps, final residual %.3g, converged=%s, %.2f s",
+        "V-iteration %s (%s): %d full backups + %d evaluation sweeps, final residual %.3g, "
+        "converged=%s, %.2f s",
         system.name,
+        result.algorithm,
         result.iterations,
+        result.evaluation_sweeps,
         result.residuals[-1],
         result.converged,
         result.wall_time,
@@ -102,7 +108,9 @@ def cmd_viterate(args: argparse.Namespace) -> None:
             json.dumps(
                 {
                     "system": system.name,
+                    "algorithm": result.algorithm,
                     "iterations": result.iterations,
+                    "evaluation_sweeps": result.evaluation_sweeps,
                     "converged": result.converged,
                     "final_residual": result.residuals[-1],
                     "wall_time_s": result.wall_time,

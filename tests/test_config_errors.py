@@ -180,7 +180,13 @@ def test_load_fills_every_default_the_commands_read(tmp_path):
     assert config["stats"] == {"resamples": 9999, "confidence": 0.95, "equivalence_margin": 0.01}
     sc = config["systems"]["pendulum"]
     assert sc["params"] == {} and sc["actions"] is None
-    assert sc["viteration"] == {"epsilon": 1e-6, "max_iterations": 10000}
+    assert sc["viteration"] == {
+        "epsilon": 1e-6,
+        "max_iterations": 10000,
+        "algorithm": "plain",
+        "evaluation_sweeps": 20,
+        "layout": "csr",
+    }
     assert sc["evaluation"] == {"horizon": 200, "initial_states": 100, "trajectories": 3}
     assert config["gym_eval"] == {
         "envs": {"Pendulum-v1": {"system": "gym_pendulum", "episodes": 100}},
