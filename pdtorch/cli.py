@@ -60,7 +60,7 @@ def cmd_viterate(args: argparse.Namespace) -> None:
     partition = cfg.build_partition(config, args.system, system)
     vconf = cfg.system_config(config, args.system).get("viteration", {})
     transitions = Transitions.load(
-        args.transitions, config_hash=cfg.sampling_hash(config, args.system)
+        args.transitions, config_hash=cfg.sampling_hash(config, args.system), system=args.system
     )
     epsilon = float(vconf.get("epsilon", 1e-6))
     result = fuzzy_v_iteration(

@@ -1,14 +1,18 @@
 """Artifact I/O: atomic writes, versioned formats, and checks that an artifact fits its use.
 
-Artifacts are ``torch.save`` dictionaries with a ``format`` tag (``pdtorch.<kind>/<version>``)
-and the ``config_hash`` of the configuration that produced them. Loading refuses an
-artifact of another kind or version, and (when asked) one made from another config.
+Artifacts are ``torch.save`` dictionaries with a ``format`` tag (``pdtorch.<kind>/<version>``),
+the ``system`` they belong to and the ``config_hash`` of the configuration that produced them.
+Loading checks, in this order, so that the first failure names the true cause: the file
+exists; it is readable (else it is *corrupt*: moved aside to ``<name>.corrupt`` so that a
+rerun of Snakemake remakes it); its kind and version; its system; its config hash.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -16,27 +20,93 @@ import torch
 
 FORMAT_VERSION = 1
 
+# The stage (Snakemake rule and `pdtorch` command) that makes each kind of artifact.
+STAGE = {"transitions": "sample", "vfunction": "viterate"}
+
 
 class ArtifactError(RuntimeError):
-    """An artifact is missing, of the wrong kind or version, or does not match its config."""
+    """An artifact is missing, corrupt, of the wrong kind or version, or does not fit its use."""
+
+
+class CorruptArtifactError(ArtifactError):
+    """An artifact file that cannot be read (truncated, overwritten, not a torch file)."""
+
+
+class WriteError(RuntimeError):
+    """Writing an output failed (disk full, no permission ...); nothing partial is left.
+
+    ``errno`` is the cause's error number (``errno.ENOSPC`` for a full disk).
+    """
+
+    def __init__(self, message: str, errno_: int):
+        super().__init__(message)
+        self.errno = errno_
+
+
+def _remade_by(kind: str) -> str:
+    stage = STAGE.get(kind)
+    return f"rule {stage} (`pdtorch {stage}`)" if stage else "the stage that writes it"
 
 
 def atomic_write(path: str | os.PathLike, write) -> None:
     """Call ``write(tmp_path)`` and move the result to ``path`` in one rename.
 
-    A killed process leaves either the old file or none, never a truncated one.
+    A killed process leaves either the old file or none, never a truncated one. A failed
+    write (e.g. a full disk) removes the temporary file and raises :class:`WriteError`
+    naming ``path`` and the cause.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise _write_error(path, exc) from None
     os.close(fd)
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file ordinary permissions
     try:
         write(tmp)
+        with open(tmp, "rb+") as f:  # data on disk before the rename: a full disk shows here
+            os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, Exception) and _is_write_failure(exc):
+            raise _write_error(path, exc) from None
         raise
+
+
+def _is_write_failure(exc: Exception) -> bool:
+    """An OS-level write failure, also when torch wraps it in a RuntimeError."""
+    if isinstance(exc, OSError):
+        return True
+    text = str(exc)
+    # torch.save reports a failed write as "[enforce fail at inline_container.cc:...]"
+    return isinstance(exc, RuntimeError) and (
+        "inline_container" in text or "No space left" in text or "file write failed" in text
+    )
+
+
+def _write_error(path: Path, exc: Exception) -> WriteError:
+    code = getattr(exc, "errno", None)
+    if code is None and _disk_full(path.parent):
+        code = errno.ENOSPC
+    if code == errno.ENOSPC:
+        cause = "no space left on device (ENOSPC)"
+    elif code == errno.EDQUOT:
+        cause = "disk quota exceeded (EDQUOT)"
+    elif code is not None:
+        cause = f"{os.strerror(code)} ({errno.errorcode.get(code, code)})"
+    else:
+        cause = f"the write failed ({' '.join(str(exc).split())[:200]})"
+    return WriteError(f"cannot write {path}: {cause}; nothing was written", code or errno.EIO)
+
+
+def _disk_full(directory: Path) -> bool:
+    try:
+        st = os.statvfs(directory)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < 1 << 20  # under 1 MiB left
 
 
 def _umask() -> int:
@@ -56,23 +126,63 @@ def save_artifact(path: str | os.PathLike, kind: str, payload: dict[str, Any]) -
 
 
 def load_artifact(
-    path: str | os.PathLike, kind: str, *, config_hash: str | None = None
+    path: str | os.PathLike,
+    kind: str,
+    *,
+    config_hash: str | None = None,
+    system: str | None = None,
 ) -> dict[str, Any]:
-    """Load an artifact of ``kind``; with ``config_hash``, insist it was made from that config."""
+    """Load an artifact of ``kind``; with ``system``/``config_hash``, insist it matches them.
+
+    A file that cannot be read is corrupt: it is renamed to ``<path>.corrupt`` (kept for
+    inspection, out of the way so that rerunning Snakemake remakes ``path``) and a
+    :class:`CorruptArtifactError` names it and the stage that remakes it.
+    """
     path = Path(path)
     if not path.exists():
-        raise ArtifactError(f"{kind} artifact {path} does not exist")
+        raise ArtifactError(f"{kind} artifact {path} does not exist; {_remade_by(kind)} makes it")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - any unpickling failure means a bad file
-        raise ArtifactError(f"{path} is not a readable pdtorch artifact: {exc}") from exc
+    except OSError as exc:  # an I/O error is not corruption: leave the file alone
+        raise ArtifactError(f"cannot read {kind} artifact {path}: {exc.strerror or exc}") from None
+    except Exception:  # noqa: BLE001 - any unpickling failure means a corrupt file
+        raise _corrupt(path, kind) from None
     expected = f"pdtorch.{kind}/{FORMAT_VERSION}"
     found = data.get("format") if isinstance(data, dict) else None
     if found != expected:
-        raise ArtifactError(f"{path} has format {found!r}, expected {expected!r}")
+        raise ArtifactError(
+            f"{path} has format {found!r}, expected {expected!r}: it is not a {kind} artifact "
+            f"of this pdtorch version; remake it with {_remade_by(kind)}"
+        )
+    if system is not None and data.get("system") != system:
+        raise ArtifactError(
+            f"{path} holds a {kind} of system {data.get('system')!r}, not {system!r}: "
+            f"wrong file for this system"
+        )
     if config_hash is not None and data.get("config_hash") != config_hash:
         raise ArtifactError(
             f"{path} was made from config hash {data.get('config_hash')!r} but the current "
-            f"config gives {config_hash!r}: rerun the stage that makes it"
+            f"config gives {config_hash!r}: it is stale; remake it with {_remade_by(kind)}"
         )
     return data
+
+
+def _corrupt(path: Path, kind: str) -> CorruptArtifactError:
+    """Move the unreadable ``path`` aside and describe it (never torch's own advice)."""
+    size = path.stat().st_size
+    if size == 0:
+        what = "the file is empty"
+    elif not zipfile.is_zipfile(path):
+        what = f"not a torch file, {size} bytes (truncated or overwritten)"
+    else:
+        what = f"a damaged torch file, {size} bytes"
+    aside = path.with_name(path.name + ".corrupt")
+    remake = f"rerun snakemake to remake it with {_remade_by(kind)}"
+    try:
+        os.replace(path, aside)
+        moved = f"moved it to {aside.name}; {remake}"
+    except FileNotFoundError:  # a concurrent job moved it first
+        moved = f"moved to {aside.name}; {remake}"
+    except OSError:  # e.g. a read-only directory
+        moved = f"delete it and {remake}"
+    return CorruptArtifactError(f"{kind} artifact {path} is corrupt: {what}; {moved}")

@@ -60,9 +60,11 @@ class Transitions:
         )
 
     @classmethod
-    def load(cls, path, *, config_hash: str | None = None) -> Transitions:
-        """Read a transition artifact; with ``config_hash``, insist it was made from that config."""
-        data = load_artifact(path, "transitions", config_hash=config_hash)
+    def load(
+        cls, path, *, config_hash: str | None = None, system: str | None = None
+    ) -> Transitions:
+        """Read a transition artifact; with ``system``/``config_hash``, insist it matches them."""
+        data = load_artifact(path, "transitions", config_hash=config_hash, system=system)
         return cls(**{f.name: data[f.name] for f in dataclasses.fields(cls)})
 
 

@@ -63,9 +63,8 @@ class VFunction:
         cls, path: str | os.PathLike, *, config_hash: str | None = None, system: str | None = None
     ) -> VFunction:
         """Load a V-function; with ``config_hash``/``system``, insist it matches them."""
-        data = load_artifact(path, "vfunction", config_hash=config_hash)
-        if system is not None and data["system"] != system:
-            raise ArtifactError(f"{path} holds a V-function of {data['system']!r}, not {system!r}")
+        # checks in the order that names the true cause: readable, kind, system, config hash
+        data = load_artifact(path, "vfunction", config_hash=config_hash, system=system)
         partition = FuzzyPartition(data["cores"], data["periodic"])
         if data["values"].shape != (partition.num_cores,):
             raise ArtifactError(

@@ -81,7 +81,7 @@ def test_load_refuses_untagged_payloads(tmp_path, payload):
 
 def test_load_refuses_garbage_and_missing_files(tmp_path):
     (tmp_path / "junk.pt").write_bytes(b"not a torch file")
-    with pytest.raises(ArtifactError, match="not a readable pdtorch artifact"):
+    with pytest.raises(ArtifactError, match="junk.pt is corrupt: not a torch file"):
         load_artifact(tmp_path / "junk.pt", "transitions")
     with pytest.raises(ArtifactError, match="does not exist"):
         load_artifact(tmp_path / "missing.pt", "transitions")
@@ -89,7 +89,7 @@ def test_load_refuses_garbage_and_missing_files(tmp_path):
 
 def test_load_refuses_mismatched_config_hash(tmp_path):
     save_artifact(tmp_path / "a.pt", "transitions", {"config_hash": "aaaa"})
-    with pytest.raises(ArtifactError, match="config hash 'aaaa'.*'bbbb'.*rerun"):
+    with pytest.raises(ArtifactError, match="config hash 'aaaa'.*'bbbb'.*stale; remake it"):
         load_artifact(tmp_path / "a.pt", "transitions", config_hash="bbbb")
     load_artifact(tmp_path / "a.pt", "transitions")  # no hash asked: accepted
 

@@ -1,0 +1,246 @@
+"""Faults a user meets: corrupt artifacts, the wrong artifact, a full disk.
+
+Each names the file, the cause and what remakes it, in one line; nothing partial is left.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import QUICK, snakemake
+from test_io import make_vfunction
+
+from pdtorch.io import (
+    ArtifactError,
+    CorruptArtifactError,
+    WriteError,
+    atomic_write_text,
+    load_artifact,
+    save_artifact,
+)
+from pdtorch.sampling import Transitions
+from pdtorch.vfunction import VFunction
+
+TORCH_ADVICE = ("weights_only", "file an issue", "miniz", "PytorchStreamReader")
+
+
+def corrupt_variants(good: bytes) -> dict[str, bytes]:
+    """Truncations, random bytes, and a valid torch file whose pickle is not allowed."""
+    rng = torch.Generator().manual_seed(0)
+    noise = bytes(torch.randint(0, 256, (4096,), generator=rng, dtype=torch.uint8).tolist())
+    return {
+        "empty": b"",
+        "truncated-half": good[: len(good) // 2],
+        "truncated-tail": good[:-10],
+        "random": noise,
+        "random-pickle-like": b"\x80\x02" + noise,
+    }
+
+
+def unsafe_pickle(path: Path) -> None:
+    torch.save({"format": "pdtorch.vfunction/1", "x": argparse.Namespace(a=1)}, path)
+
+
+@pytest.mark.parametrize("kind", ["vfunction", "transitions"])
+def test_corrupt_artifact_is_named_moved_aside_and_its_stage_named(tmp_path, kind):
+    good = tmp_path / "good.pt"
+    make_vfunction().save(good)
+    stage = {"vfunction": "viterate", "transitions": "sample"}[kind]
+    for name, content in corrupt_variants(good.read_bytes()).items():
+        path = tmp_path / f"{name}.pt"
+        path.write_bytes(content)
+        with pytest.raises(CorruptArtifactError) as info:
+            load_artifact(path, kind)
+        msg = str(info.value)
+        assert str(path) in msg and "corrupt" in msg, (name, msg)
+        assert f"rule {stage}" in msg and "rerun snakemake" in msg, (name, msg)
+        assert not any(a in msg for a in TORCH_ADVICE), (name, msg)
+        assert "\n" not in msg
+        # out of the way (Snakemake remakes a missing input), but kept for inspection
+        assert not path.exists() and (tmp_path / f"{name}.pt.corrupt").read_bytes() == content
+
+
+def test_disallowed_pickle_gets_no_weights_only_advice(tmp_path):
+    path = tmp_path / "v.pt"
+    unsafe_pickle(path)
+    with pytest.raises(CorruptArtifactError) as info:
+        VFunction.load(path)
+    assert not any(a in str(info.value) for a in TORCH_ADVICE), str(info.value)
+
+
+def test_wrong_system_is_reported_before_a_config_hash_mismatch(tmp_path):
+    vf = make_vfunction()  # a pendulum V-function, hash "cafe"
+    vf.save(tmp_path / "v.pt")
+    with pytest.raises(ArtifactError, match=r"system 'pendulum', not 'double_pendulum'"):
+        VFunction.load(tmp_path / "v.pt", config_hash="other", system="double_pendulum")
+    save_artifact(tmp_path / "t.pt", "transitions", {"system": "gym_pendulum", "config_hash": "h"})
+    with pytest.raises(ArtifactError, match=r"system 'gym_pendulum', not 'pendulum'"):
+        Transitions.load(tmp_path / "t.pt", config_hash="other", system="pendulum")
+    with pytest.raises(ArtifactError, match=r"stale; remake it with rule viterate"):
+        VFunction.load(tmp_path / "v.pt", config_hash="other", system="pendulum")
+
+
+def test_an_io_error_is_not_taken_for_corruption(tmp_path, monkeypatch):
+    path = tmp_path / "v.pt"
+    make_vfunction().save(path)
+
+    def eio(*args, **kwargs):
+        raise OSError(errno.EIO, "Input/output error")
+
+    monkeypatch.setattr(torch, "load", eio)
+    with pytest.raises(ArtifactError, match="cannot read vfunction artifact .*Input/output"):
+        load_artifact(path, "vfunction")
+    assert path.exists()  # left alone
+
+
+def run_cli(argv: list[str], capsys=None) -> tuple[int, str]:
+    """``pdtorch ARGV`` as a user runs it: exit code and stderr."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "pdtorch.cli", *argv], capture_output=True, text=True
+    )
+    return proc.returncode, proc.stderr
+
+
+def test_evaluate_with_a_truncated_vfunction_says_so_in_one_line(tmp_path, capsys):
+    vf = tmp_path / "vfunction.pt"
+    make_vfunction().save(vf)
+    vf.write_bytes(vf.read_bytes()[:100])
+    code, err = run_cli(
+        [
+            "evaluate",
+            "--config",
+            str(QUICK),
+            "--system",
+            "pendulum",
+            "--method",
+            "discrete",
+            "--vfunction",
+            str(vf),
+            "--out-table",
+            str(tmp_path / "t.csv"),
+            "--out-trajectories",
+            str(tmp_path / "t.npz"),
+        ],
+        capsys,
+    )
+    assert code == 2
+    lines = [line for line in err.splitlines() if "ERROR" in line]
+    assert len(lines) == 1 and "corrupt" in lines[0] and str(vf) in lines[0], err
+    assert "rule viterate" in lines[0] and "Traceback" not in err
+    assert not vf.exists() and (tmp_path / "vfunction.pt.corrupt").exists()
+
+
+def test_viterate_with_random_bytes_for_transitions(tmp_path, capsys):
+    tr = tmp_path / "transitions.pt"
+    tr.write_bytes(os.urandom(3000))
+    code, err = run_cli(
+        [
+            "viterate",
+            "--config",
+            str(QUICK),
+            "--system",
+            "pendulum",
+            "--transitions",
+            str(tr),
+            "--out",
+            str(tmp_path / "v.pt"),
+        ],
+        capsys,
+    )
+    assert code == 2 and "corrupt" in err and "rule sample" in err, err
+    assert not any(a in err for a in TORCH_ADVICE), err
+    assert not (tmp_path / "v.pt").exists()
+
+
+@pytest.mark.slow
+def test_snakemake_remakes_a_corrupt_vfunction_on_rerun(quick_run, tmp_path):
+    """The failing job moves the corrupt file aside, so the next run remakes it."""
+    work = tmp_path / "copy"
+    shutil.copytree(quick_run.workdir, work, symlinks=True)
+    vf = work / "results" / "quick" / "pendulum" / "vfunction.pt"
+    vf.write_bytes(vf.read_bytes()[:1000])
+    table = work / "results" / "quick" / "pendulum" / "eval" / "discrete.csv"
+    table.unlink()  # so that the next run evaluates from the corrupt file
+    first = snakemake(work, "--cores", "2", check=False)
+    assert first.returncode != 0
+    log = (
+        work / "results" / "quick" / "logs" / "evaluate" / "pendulum" / "discrete.log"
+    ).read_text()
+    assert "is corrupt" in log and "rule viterate" in log, log
+    assert not vf.exists()
+    snakemake(work, "--cores", "2")
+    assert vf.exists() and table.exists()
+    VFunction.load(vf, system="pendulum")
+
+
+# -- disk full -------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def tiny_tmpfs(tmp_path):
+    """A 64 KiB tmpfs (needs root and mount permission; skipped, saying why, elsewhere)."""
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    if shutil.which("mount") is None:
+        pytest.skip("no mount command")
+    proc = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)],
+        capture_output=True,
+        text=True,
+    )
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip() or proc.returncode}")
+    try:
+        yield mnt
+    finally:
+        # lazy: a failed torch.save can hold its (deleted) temporary file open until collected
+        subprocess.run(["umount", "--lazy", str(mnt)], check=False)
+
+
+def test_disk_full_names_file_and_cause_and_leaves_nothing(tiny_tmpfs):
+    path = tiny_tmpfs / "run" / "transitions.pt"
+    big = {"config_hash": "", "x": torch.zeros(200_000, dtype=torch.float64)}  # 1.6 MB
+    with pytest.raises(WriteError) as info:
+        save_artifact(path, "transitions", big)
+    msg = str(info.value)
+    assert str(path) in msg and "no space left on device (ENOSPC)" in msg, msg
+    assert "inline_container" not in msg and "\n" not in msg
+    assert info.value.errno == errno.ENOSPC
+    assert list((tiny_tmpfs / "run").iterdir()) == []
+    with pytest.raises(WriteError, match="ENOSPC"):
+        atomic_write_text(tiny_tmpfs / "big.txt", "x" * 200_000)
+    assert list(tiny_tmpfs.glob("*.txt*")) == []
+
+
+def test_disk_full_simulated_write(tmp_path, monkeypatch):
+    """The same without a tmpfs: torch.save's write fails as on a full disk."""
+
+    def full(obj, f, *args, **kwargs):
+        Path(f).write_bytes(b"partial")
+        raise RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 64 vs 0")
+
+    monkeypatch.setattr(torch, "save", full)
+    monkeypatch.setattr("pdtorch.io._disk_full", lambda directory: True)
+    path = tmp_path / "vfunction.pt"
+    with pytest.raises(WriteError, match=rf"cannot write {path}: no space left on device"):
+        save_artifact(path, "vfunction", {"config_hash": ""})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_reports_a_full_disk_in_one_line(tiny_tmpfs, capsys):
+    out = tiny_tmpfs / "transitions.pt"
+    code, err = run_cli(
+        ["sample", "--config", str(QUICK), "--system", "pendulum", "--out", str(out)], capsys
+    )
+    errors = [line for line in err.splitlines() if "ERROR" in line]
+    assert code == 2 and len(errors) == 1, err
+    assert str(out) in errors[0] and "ENOSPC" in errors[0] and "Traceback" not in err
+    assert list(tiny_tmpfs.iterdir()) == []
