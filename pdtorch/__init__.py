@@ -7,4 +7,12 @@ The stages, each a module: :mod:`pdtorch.systems` (models), :mod:`pdtorch.fuzzy`
 (closed-loop rollouts and metrics), :mod:`pdtorch.stats`, :mod:`pdtorch.report`.
 """
 
+import os
+
 __version__ = "0.1.0"
+
+# Bitwise-reproducible maths: torch computes float64 sin/cos/exp/... of large tensors with
+# MKL's vector library, whose result (in the last bit) depends on the code path MKL picks at
+# run time (CPU dispatch, alignment). Conditional numerical reproducibility pins one path on
+# every x86 CPU. MKL reads this at its first call, so it is set before any torch work.
+os.environ.setdefault("MKL_CBWR", "COMPATIBLE")

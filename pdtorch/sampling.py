@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import torch
 from tqdm.auto import tqdm
@@ -68,6 +69,17 @@ class Transitions:
         return cls(**{f.name: data[f.name] for f in dataclasses.fields(cls)})
 
 
+@contextlib.contextmanager
+def one_thread() -> Iterator[None]:
+    """Run torch single-threaded inside the block (bitwise reproducibility, see below)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
 def sample_transitions(
     system: System,
     partition: FuzzyPartition,
@@ -82,6 +94,13 @@ def sample_transitions(
     beyond the output is bounded by the chunk. Small chunks are also faster here: the
     temporaries stay cached instead of being freshly mapped (double pendulum, 90k cores:
     2048 -> 2.9 s, 8192 -> 3.7 s, 65536 -> 4.2-6.2 s, measured on a loaded machine).
+
+    Bitwise reproducible by construction: the chunks are fixed by ``chunk_size`` alone, and
+    each is computed in one thread, so no vectorised kernel's result depends on where a
+    thread's share of a tensor starts (torch's SIMD body and scalar tail round some
+    functions, e.g. ``atan2`` and ``pow``, differently in the last bit); MKL's vector maths
+    runs on one pinned code path (``MKL_CBWR``, set in :mod:`pdtorch`). The result is the
+    same for any ``torch.set_num_threads``, any competing load and any run.
     """
     if actions.ndim != 2 or actions.shape[1] != system.action_dim:
         raise ValueError(
@@ -102,21 +121,23 @@ def sample_transitions(
     reward = torch.empty(n_states, n_actions, dtype=DTYPE)
     terminal = torch.empty(n_states, n_actions, dtype=torch.bool)
     starts = range(0, n_states, chunk_size)
-    for s in tqdm(starts, desc=f"sampling {system.name}", disable=not progress, unit="chunk"):
-        e = min(s + chunk_size, n_states)
-        x = states[s:e].repeat_interleave(n_actions, dim=0)
-        u = actions.repeat(e - s, 1)
-        x_next, r, done = system.transition(x, u)
-        if not torch.isfinite(x_next).all() or not torch.isfinite(r).all():
-            bad = (~torch.isfinite(x_next).all(1)) | (~torch.isfinite(r))
-            i = int(bad.nonzero()[0])
-            raise FloatingPointError(
-                f"{system.name}: non-finite transition from state {x[i].tolist()} "
-                f"under action {u[i].tolist()}"
-            )
-        idx, w = partition.memberships(x_next)
-        next_idx[s:e] = idx.view(e - s, n_actions, k).to(torch.int32)
-        next_w[s:e] = w.view(e - s, n_actions, k)
-        reward[s:e] = r.view(e - s, n_actions)
-        terminal[s:e] = done.view(e - s, n_actions)
+    bar = tqdm(starts, desc=f"sampling {system.name}", disable=not progress, unit="chunk")
+    with one_thread():  # see the docstring: the result must not depend on the thread count
+        for s in bar:
+            e = min(s + chunk_size, n_states)
+            x = states[s:e].repeat_interleave(n_actions, dim=0)
+            u = actions.repeat(e - s, 1)
+            x_next, r, done = system.transition(x, u)
+            if not torch.isfinite(x_next).all() or not torch.isfinite(r).all():
+                bad = (~torch.isfinite(x_next).all(1)) | (~torch.isfinite(r))
+                i = int(bad.nonzero()[0])
+                raise FloatingPointError(
+                    f"{system.name}: non-finite transition from state {x[i].tolist()} "
+                    f"under action {u[i].tolist()}"
+                )
+            idx, w = partition.memberships(x_next)
+            next_idx[s:e] = idx.view(e - s, n_actions, k).to(torch.int32)
+            next_w[s:e] = w.view(e - s, n_actions, k)
+            reward[s:e] = r.view(e - s, n_actions)
+            terminal[s:e] = done.view(e - s, n_actions)
     return Transitions(next_idx, next_w, reward, terminal, actions)
