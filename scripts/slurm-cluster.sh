@@ -4,6 +4,7 @@
 #   scripts/slurm-cluster.sh up      start munged, slurmctld and slurmd (this host is both the
 #                                    controller and the only compute node); wait until idle
 #   scripts/slurm-cluster.sh down    stop them again, by the PIDs that `up` recorded
+#   scripts/slurm-cluster.sh status  exit 0 if all three daemons run
 #   scripts/slurm-cluster.sh env     print `export SLURM_CONF=...` for the clients
 #
 # It links /etc/slurm/slurm.conf to its config (unless that file exists and is not a link).
@@ -115,5 +116,8 @@ case ${1:-} in
     up) up ;;
     down) down ;;
     env) echo "export SLURM_CONF=$CONF" ;;
-    *) die "usage: $0 up|down|env" ;;
+    status)
+        for d in munged slurmctld slurmd; do running "$STATE/run/$d.pid" || exit 1; done
+        echo "slurm-cluster: running ($CONF)" ;;
+    *) die "usage: $0 up|down|status|env" ;;
 esac
