@@ -70,6 +70,11 @@ onstart:
     write_effective_config(CONFIG)
 
 
+onsuccess:
+    # a job's log is not shown on success: say it here, where the user looks
+    warn_unconverged(RESULTS, SYSTEMS)
+
+
 wildcard_constraints:
     system=alternation(SYSTEMS),
     method=alternation(METHODS),

@@ -79,7 +79,16 @@ def cmd_viterate(args: argparse.Namespace) -> None:
         result.wall_time,
     )
     if not result.converged:
-        log.warning("V-iteration stopped at max_iterations before reaching epsilon=%g", epsilon)
+        message = (
+            f"V-iteration of {system.name} stopped at max_iterations={result.iterations} with "
+            f"residual {result.residuals[-1]:.3g} > epsilon={epsilon:g}"
+        )
+        if vconf.get("require_convergence"):
+            raise RuntimeError(
+                f"{message}; systems.{args.system}.viteration.require_convergence is true: "
+                "raise max_iterations or epsilon"
+            )
+        log.warning("%s (not converged)", message)
     VFunction(
         system=system,
         partition=partition,

@@ -6,7 +6,9 @@ Each names the file, the cause and what remakes it, in one line; nothing partial
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
+import io
 import os
 import shutil
 import subprocess
@@ -15,7 +17,8 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import QUICK, snakemake
+import yaml
+from conftest import QUICK, ROOT, snakemake
 from test_io import make_vfunction
 
 from pdtorch.io import (
@@ -244,3 +247,46 @@ def test_cli_reports_a_full_disk_in_one_line(tiny_tmpfs, capsys):
     assert code == 2 and len(errors) == 1, err
     assert str(out) in errors[0] and "ENOSPC" in errors[0] and "Traceback" not in err
     assert list(tiny_tmpfs.iterdir()) == []
+
+
+# -- V-iteration that stops at max_iterations -------------------------------------------------
+
+
+def test_max_iterations_warns_or_fails_as_the_config_asks(tmp_path):
+    config = yaml.safe_load(QUICK.read_text())
+    config["systems"] = {"pendulum": config["systems"]["pendulum"]}
+    config["systems"]["pendulum"]["viteration"] = {"epsilon": 1e-9, "max_iterations": 3}
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(config))
+    tr = tmp_path / "t.pt"
+    assert (
+        run_cli(["sample", "--config", str(path), "--system", "pendulum", "--out", str(tr)])[0] == 0
+    )
+    argv = ["viterate", "--config", str(path), "--system", "pendulum", "--transitions", str(tr)]
+    code, err = run_cli([*argv, "--out", str(tmp_path / "v.pt")])
+    assert code == 0 and "WARNING" in err and "not converged" in err, err
+    assert "max_iterations=3" in err
+    config["systems"]["pendulum"]["viteration"]["require_convergence"] = True
+    path.write_text(yaml.safe_dump(config))
+    code, err = run_cli([*argv, "--out", str(tmp_path / "v2.pt")])
+    assert code == 2 and "require_convergence is true" in err and "Traceback" not in err, err
+    assert not (tmp_path / "v2.pt").exists()
+
+
+def test_snakemake_prints_unconverged_systems_on_the_terminal(tmp_path):
+    """The onsuccess hook reads viteration.json (a job's log is not shown on success)."""
+    import json
+
+    results = tmp_path / "results"
+    for system, converged in (("a", True), ("b", False)):
+        (results / system).mkdir(parents=True)
+        info = {"converged": converged, "iterations": 5000, "final_residual": 3e-3}
+        (results / system / "viteration.json").write_text(json.dumps(info))
+    code = (ROOT / "workflow" / "rules" / "common.smk").read_text()
+    namespace: dict = {}
+    exec(compile(code, "common.smk", "exec"), namespace)
+    proc_err = io.StringIO()
+    with contextlib.redirect_stderr(proc_err):
+        namespace["warn_unconverged"](results, ["a", "b", "missing"])
+    lines = proc_err.getvalue().splitlines()
+    assert len(lines) == 1 and "V-iteration of b did not converge" in lines[0], lines

@@ -63,3 +63,19 @@ def as_key(obj) -> str:
 
 def alternation(names) -> str:
     return "|".join(re.escape(n) for n in names) or "(?!)"
+
+
+def warn_unconverged(results: Path, systems) -> None:
+    """On the terminal: every system whose V-iteration stopped at max_iterations."""
+    for system in systems:
+        path = results / system / "viteration.json"
+        if path.exists():
+            info = json.loads(path.read_text())
+            if not info.get("converged", True):
+                print(
+                    f"WARNING: V-iteration of {system} did not converge: stopped at "
+                    f"{info['iterations']} sweeps, residual {info['final_residual']:.3g} "
+                    f"(set systems.{system}.viteration.max_iterations higher, or "
+                    "require_convergence: true to make this an error)",
+                    file=sys.stderr,
+                )

@@ -160,6 +160,12 @@ $defs:
             type: integer
             minimum: 1
             default: 10000
+          require_convergence:
+            description: >-
+              true: reaching max_iterations before epsilon fails the job (no V-function is
+              written); false: a warning in the log and on the terminal, and a flag in the report.
+            type: boolean
+            default: false
       evaluation:
         description: >-
           Closed-loop evaluation settings; a system without this block is only sampled
