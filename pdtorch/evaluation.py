@@ -37,9 +37,9 @@ import time
 import numpy as np
 import pandas as pd
 import torch
-from tqdm.auto import tqdm
 
 from .derivation.base import Method, Objective
+from .progress import bar as tqdm
 from .systems.base import DTYPE, System
 from .vfunction import VFunction
 

@@ -8,10 +8,10 @@ import itertools
 from collections.abc import Iterator, Sequence
 
 import torch
-from tqdm.auto import tqdm
 
 from .fuzzy import FuzzyPartition
 from .io import load_artifact, save_artifact
+from .progress import bar as tqdm
 from .systems.base import DTYPE, System
 
 

@@ -16,8 +16,8 @@ import time
 import warnings
 
 import torch
-from tqdm.auto import tqdm
 
+from .progress import bar as tqdm
 from .sampling import Transitions
 
 
