@@ -99,3 +99,22 @@ def test_sampling_does_not_depend_on_the_cpu_code_path(tmp_path, name):
         tmp_path, name, "avx2", 1, MKL_ENABLE_INSTRUCTIONS="AVX2", ATEN_CPU_CAPABILITY="avx2"
     )
     assert_bitwise_equal(plain, avx2, f"{name}: default vs AVX2 code path")
+
+
+def test_v_iteration_does_not_depend_on_the_thread_count():
+    """CSR rows are summed by one thread each: 1, 2 and 8 threads agree bitwise."""
+    from pdtorch.viteration import fuzzy_v_iteration
+
+    config = cfg.load(QUICK)
+    transitions = sample("pendulum")
+    gamma = cfg.build_system(config, "pendulum").gamma
+    threads = torch.get_num_threads()
+    results = []
+    try:
+        for n in (1, 2, 8):
+            torch.set_num_threads(n)
+            results.append(fuzzy_v_iteration(transitions, gamma, 1e-5))
+    finally:
+        torch.set_num_threads(threads)
+    for r in results[1:]:
+        assert torch.equal(r.values, results[0].values) and r.residuals == results[0].residuals
