@@ -9,4 +9,12 @@ call), :mod:`pdtorch.derivation` (policy derivation methods), :mod:`pdtorch.eval
 :mod:`pdtorch.testing` holds synthetic objectives for tests and benchmarks.
 """
 
+import os
+
 __version__ = "0.1.0"
+
+# Bitwise-reproducible maths: torch computes float64 sin/cos/exp/... of large tensors with
+# MKL's vector library, whose result (in the last bit) depends on the code path MKL picks at
+# run time (CPU dispatch, alignment). Conditional numerical reproducibility pins one path on
+# every x86 CPU. MKL reads this at its first call, so it is set before any torch work.
+os.environ.setdefault("MKL_CBWR", "COMPATIBLE")

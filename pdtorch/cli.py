@@ -16,7 +16,7 @@ import time
 import torch
 
 from . import config as cfg
-from .errors import UserError
+from .errors import InputError, UserError
 
 log = logging.getLogger("pdtorch")
 
@@ -61,7 +61,7 @@ def cmd_viterate(args: argparse.Namespace) -> None:
     partition = cfg.build_partition(config, args.system, system)
     vconf = cfg.system_config(config, args.system)["viteration"]
     transitions = Transitions.load(
-        args.transitions, config_hash=cfg.sampling_hash(config, args.system)
+        args.transitions, config_hash=cfg.sampling_hash(config, args.system), system=args.system
     )
     epsilon = float(vconf["epsilon"])
     result = fuzzy_v_iteration(
@@ -86,7 +86,16 @@ def cmd_viterate(args: argparse.Namespace) -> None:
         result.wall_time,
     )
     if not result.converged:
-        log.warning("V-iteration stopped at max_iterations before reaching epsilon=%g", epsilon)
+        message = (
+            f"V-iteration of {system.name} stopped at max_iterations={result.iterations} with "
+            f"residual {result.residuals[-1]:.3g} > epsilon={epsilon:g}"
+        )
+        if vconf["require_convergence"]:
+            raise InputError(
+                f"{message}; systems.{args.system}.viteration.require_convergence is true: "
+                "raise max_iterations or epsilon"
+            )
+        log.warning("%s (not converged)", message)
     VFunction(
         system=system,
         partition=partition,

@@ -31,8 +31,8 @@ import time
 import warnings
 
 import torch
-from tqdm.auto import tqdm
 
+from .progress import bar as tqdm
 from .sampling import DenseTransitions, Transitions
 
 ALGORITHMS = ("plain", "mpi")
@@ -292,7 +292,8 @@ class ResidualBar:
     def __init__(self, epsilon: float, disable: bool, desc: str = "V-iteration", file=None):
         self.epsilon, self.first, self.desc = epsilon, None, desc
         fmt = "{desc} {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]"
-        self.bar = tqdm(total=1.0, desc=desc, disable=disable, bar_format=fmt, file=file)
+        where = {} if file is None else {"file": file}  # default: pdtorch.progress decides
+        self.bar = tqdm(total=1.0, desc=desc, disable=disable, bar_format=fmt, **where)
 
     def update(self, residual: float, backups: int) -> None:
         if self.first is None and residual > 0:
@@ -373,3 +374,24 @@ def fuzzy_v_iteration(
         algorithm,
         evaluations,
     )
+
+
+def unconverged_warnings(results, systems) -> list[str]:
+    """One warning line per system whose ``<results>/<system>/viteration.json`` (the
+    ``viterate`` summary) says it stopped at ``max_iterations`` before reaching epsilon."""
+    import json
+    from pathlib import Path
+
+    lines = []
+    for system in systems:
+        path = Path(results) / system / "viteration.json"
+        if path.exists():
+            info = json.loads(path.read_text())
+            if not info.get("converged", True):
+                lines.append(
+                    f"WARNING: V-iteration of {system} did not converge: stopped at "
+                    f"{info['iterations']} sweeps, residual {info['final_residual']:.3g} "
+                    f"(set systems.{system}.viteration.max_iterations higher, or "
+                    "require_convergence: true to make this an error)"
+                )
+    return lines

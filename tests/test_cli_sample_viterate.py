@@ -72,7 +72,7 @@ def test_viterate_refuses_transitions_of_another_config(tmp_path, caplog):
             ]
         )
     assert code == 2
-    assert "config hash" in caplog.text and "rerun" in caplog.text
+    assert "config hash" in caplog.text and "remake it with rule sample" in caplog.text
     assert not out.exists()
 
 

@@ -186,6 +186,7 @@ def test_load_fills_every_default_the_commands_read(tmp_path):
         "algorithm": "plain",
         "evaluation_sweeps": 20,
         "layout": "csr",
+        "require_convergence": False,
     }
     assert sc["evaluation"] == {"horizon": 200, "initial_states": 100, "trajectories": 3}
     assert config["gym_eval"] == {

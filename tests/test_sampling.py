@@ -145,6 +145,7 @@ def test_old_format_is_refused_clearly(tmp_path):
 
     save_artifact(tmp_path / "old.pt", "transitions", {"config_hash": "abc"}, version=1)
     with pytest.raises(
-        ArtifactError, match=r"transitions/1.*expected 'pdtorch.transitions/2'.*rerun"
+        ArtifactError,
+        match=r"transitions/1.*expected 'pdtorch.transitions/2'.*remake it with rule sample",
     ):
         Transitions.load(tmp_path / "old.pt")

@@ -194,6 +194,12 @@ $defs:
               fractions (45 bytes per pair): for grids whose CSR matrix does not fit.
             enum: [csr, lean]
             default: csr
+          require_convergence:
+            description: >-
+              true: reaching max_iterations before epsilon fails the job (no V-function is
+              written); false: a warning in the log and on the terminal, and a flag in the report.
+            type: boolean
+            default: false
       evaluation:
         description: >-
           Closed-loop evaluation settings; a system without this block is only sampled

@@ -129,3 +129,11 @@ check_jobs_run_this_checkout()  # ... which must be the one the jobs run
 _config = validated(config)
 config.clear()
 config.update(_config)
+
+
+def warn_unconverged(results: Path, systems) -> None:
+    """On the terminal: every system whose V-iteration stopped at max_iterations."""
+    from pdtorch.viteration import unconverged_warnings
+
+    for line in unconverged_warnings(results, systems):
+        print(line, file=sys.stderr)
