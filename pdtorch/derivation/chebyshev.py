@@ -5,7 +5,12 @@ the action box (bounds included), get the coefficients by the discrete Chebyshev
 transform (exact interpolation at the nodes), maximise the polynomial without model
 calls (dense evaluation for starts, projected Newton refinement by autograd), then
 evaluate G once at the refined action and keep it only if it beats the best sampled
-node. Evaluations per decision: ``prod(d_i + 1) + 1``.
+node. Evaluations per decision: ``prod(d_i + 1) + 1``: the paper's variant.
+
+With ``refine_steps > 0`` the chosen action is then refined on the true objective G
+itself (model and V_hat), by adaptive projected gradient ascent with torch.autograd (as
+in ``gradient``): the polynomial finds the basin, G fixes the argmax. The result is the
+best evaluated action, so the safeguard still holds; each step costs 2 evaluations.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import torch
 
 from . import chebyshev_poly as cp
 from .base import Derivation, Method
+from .gradient import ascend
 
 # states per chunk of the polynomial work, so the dense start grid stays a few MB
 _STATE_CHUNK = 256
@@ -65,6 +71,9 @@ class Chebyshev(Method):
     starts: int = 4
     newton_steps: int = 25
     autograd: bool = False
+    refine_steps: int = 0
+    refine_radius: float = 0.05
+    refine_expand: float = 1.5
 
     def __post_init__(self):
         object.__setattr__(self, "degree", check_degree(self.degree))
@@ -74,6 +83,14 @@ class Chebyshev(Method):
             raise ValueError(f"starts must be at least 1, got {self.starts}")
         if self.newton_steps < 0:
             raise ValueError(f"newton_steps must be >= 0, got {self.newton_steps}")
+        if isinstance(self.refine_steps, bool) or not isinstance(self.refine_steps, int):
+            raise ValueError(f"refine_steps must be an int >= 0, got {self.refine_steps!r}")
+        if self.refine_steps < 0:
+            raise ValueError(f"refine_steps must be >= 0, got {self.refine_steps}")
+        if not self.refine_radius > 0:
+            raise ValueError(f"refine_radius must be > 0, got {self.refine_radius}")
+        if not self.refine_expand >= 1:
+            raise ValueError(f"refine_expand must be >= 1, got {self.refine_expand}")
 
     def derive(self, objective, x):
         dtype = x.dtype
@@ -100,5 +117,18 @@ class Chebyshev(Method):
         g_refined = objective(x, refined.unsqueeze(1)).squeeze(1)  # the "+1" evaluation
         node_u = cp.from_unit(nodes[best_node], low, high)
         keep = g_refined > best_node_g
-        actions = torch.where(keep[:, None], refined, node_u)
-        return Derivation(actions.detach(), nodes.shape[0] + 1)
+        actions = torch.where(keep[:, None], refined, node_u).detach()
+        evaluations = nodes.shape[0] + 1
+        if self.refine_steps:
+            best_g = torch.where(keep, g_refined, best_node_g).detach()
+            actions, _ = ascend(
+                objective,
+                x,
+                actions,
+                best_g,
+                self.refine_steps,
+                self.refine_radius,
+                self.refine_expand,
+            )
+            evaluations += 2 * self.refine_steps
+        return Derivation(actions.detach(), evaluations)

@@ -41,35 +41,53 @@ class Gradient(Method):
             raise ValueError(f"expand must be >= 1, got {self.expand}")
 
     def derive(self, objective, x):
-        dtype = x.dtype
-        b = x.shape[0]
-        low, high = objective.low.to(dtype), objective.high.to(dtype)
-        half = 0.5 * (high - low)
-        actions = objective.vfunction.actions.to(dtype)
+        actions = objective.vfunction.actions.to(x.dtype)
         best_u, best_g = best_of(objective, x, actions)
-        best_u, best_g = best_u.detach(), best_g.detach()
-        radius = torch.full((b, 1), float(self.radius), dtype=dtype)
-        direction = torch.zeros_like(best_u)  # normalised ascent direction at best_u
-        trial = best_u
-        for step in range(self.steps):  # loop over iterations
-            with torch.enable_grad():
-                u = trial.detach().clone().requires_grad_(True)
-                g = objective(x, u.unsqueeze(1)).squeeze(1)
-                (grad,) = torch.autograd.grad(g.sum(), u)
-            g = g.detach()
-            # step 0 evaluates the discrete argmax itself: accept it to get its gradient
-            accept = (g > best_g) | (step == 0)
-            best_g = torch.where(accept, g, best_g)
-            best_u = torch.where(accept[:, None], trial, best_u)
-            if step > 0:
-                radius = torch.where(accept[:, None], radius * self.expand, radius * 0.5)
-            grad = torch.nan_to_num(
-                grad * half, nan=0.0, posinf=0.0, neginf=0.0
-            )  # normalised units
-            outward = ((trial <= low) & (grad < 0)) | ((trial >= high) & (grad > 0))
-            grad = torch.where(outward, torch.zeros_like(grad), grad)  # project onto the box
-            norm = grad.norm(dim=1, keepdim=True)
-            new_dir = torch.where(norm > 0, grad / norm.clamp_min(1e-300), torch.zeros_like(grad))
-            direction = torch.where(accept[:, None], new_dir, direction)
-            trial = torch.minimum(torch.maximum(best_u + radius * half * direction, low), high)
+        best_u, _ = ascend(
+            objective, x, best_u.detach(), best_g.detach(), self.steps, self.radius, self.expand
+        )
         return Derivation(best_u, actions.shape[0] + 2 * self.steps)
+
+
+def ascend(
+    objective,
+    x: torch.Tensor,
+    start_u: torch.Tensor,
+    start_g: torch.Tensor,
+    steps: int,
+    radius: float,
+    expand: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Adaptive projected gradient ascent on G from ``start_u`` (with value ``start_g``).
+
+    ``steps`` evaluations of G and its gradient (2 model evaluations each); returns the
+    best evaluated action and its G ``(B, m)``, ``(B,)``: never worse than the start.
+    """
+    dtype = x.dtype
+    b = x.shape[0]
+    low, high = objective.low.to(dtype), objective.high.to(dtype)
+    half = 0.5 * (high - low)
+    best_u, best_g = start_u, start_g
+    rad = torch.full((b, 1), float(radius), dtype=dtype)
+    direction = torch.zeros_like(best_u)  # normalised ascent direction at best_u
+    trial = best_u
+    for step in range(steps):  # loop over iterations
+        with torch.enable_grad():
+            u = trial.detach().clone().requires_grad_(True)
+            g = objective(x, u.unsqueeze(1)).squeeze(1)
+            (grad,) = torch.autograd.grad(g.sum(), u)
+        g = g.detach()
+        # step 0 evaluates the start itself: accept it to get its gradient
+        accept = (g > best_g) | (step == 0)
+        best_g = torch.where(accept, g, best_g)
+        best_u = torch.where(accept[:, None], trial, best_u)
+        if step > 0:
+            rad = torch.where(accept[:, None], rad * expand, rad * 0.5)
+        grad = torch.nan_to_num(grad * half, nan=0.0, posinf=0.0, neginf=0.0)  # normalised units
+        outward = ((trial <= low) & (grad < 0)) | ((trial >= high) & (grad > 0))
+        grad = torch.where(outward, torch.zeros_like(grad), grad)  # project onto the box
+        norm = grad.norm(dim=1, keepdim=True)
+        new_dir = torch.where(norm > 0, grad / norm.clamp_min(1e-300), torch.zeros_like(grad))
+        direction = torch.where(accept[:, None], new_dir, direction)
+        trial = torch.minimum(torch.maximum(best_u + rad * half * direction, low), high)
+    return best_u, best_g

@@ -20,7 +20,8 @@ class DoublePendulum(System):
     - Action ``[tau1, tau2]`` in N m, clipped to ``[-max_tau1, max_tau1] x [-max_tau2, max_tau2]``.
     - Dynamics ``M(theta) theta_dd + C(theta, theta_dot) theta_dot + G(theta) = u`` (DESIGN.md §2),
       RK4 with ``substeps`` steps over ``dt``.
-    - Reward ``-(theta1^2 + 0.05 theta1_dot^2 + theta2^2 + 0.05 theta2_dot^2)``.
+    - Reward ``-(theta1^2 + 0.05 theta1_dot^2 + theta2^2 + 0.05 theta2_dot^2
+      + action_cost (tau1^2 + tau2^2))`` (the paper's: ``action_cost = 0``).
     - Start: hanging down at rest, ``theta1 = pi`` (stored as ``-pi``), ``theta2 = 0``.
     """
 
@@ -45,6 +46,7 @@ class DoublePendulum(System):
     max_tau2: float = 1.0  # N m
     max_speed: float = 2 * math.pi  # rad/s
     substeps: int = 5
+    action_cost: float = 0.0  # 1/(N m)^2, weight of the quadratic action cost in the reward
 
     # Derived inertial parameters (c_i = l_i / 2, I_i = m_i l_i^2 / 3).
     @property
@@ -115,6 +117,14 @@ class DoublePendulum(System):
             dim=1,
         )
 
+    def __post_init__(self):
+        if not (math.isfinite(self.action_cost) and self.action_cost >= 0):
+            raise ValueError(f"action_cost must be finite and >= 0, got {self.action_cost}")
+
     def reward(self, x, u, x_next=None):
         th1, th2 = wrap_angle(x[:, 0]), wrap_angle(x[:, 2])
-        return -(th1**2 + 0.05 * x[:, 1] ** 2 + th2**2 + 0.05 * x[:, 3] ** 2)
+        cost = th1**2 + 0.05 * x[:, 1] ** 2 + th2**2 + 0.05 * x[:, 3] ** 2
+        if self.action_cost:  # the paper's reward has no action term: keep it bit for bit
+            u = self.clip_action(u)
+            cost = cost + self.action_cost * (u**2).sum(dim=1)
+        return -cost

@@ -9,6 +9,8 @@ import torch
 
 from .base import System, as_tensor
 
+DISTANCES = ("l1", "quadratic")
+
 
 @dataclasses.dataclass(frozen=True)
 class MountainCar3D(System):
@@ -19,7 +21,9 @@ class MountainCar3D(System):
     - Action ``[a_x, a_y]``: thrust in ``[-1, 1]^2``.
     - Dynamics, one map step: ``v <- clip(v + power a - 0.0025 cos(3 p))``, ``p <- clip(p + v)``,
       and a coordinate that hits a position bound while moving outward stops.
-    - Reward ``-(|x - 0.5| + |y - 0.5|)`` of the current state.
+    - Reward ``-(|x - 0.5| + |y - 0.5|)`` of the current state (``distance = "l1"``, the
+      paper's), or ``-((x - 0.5)^2 + (y - 0.5)^2)`` (``distance = "quadratic"``: smooth at
+      the goal).
     - Start: at rest at the bottom ``x = y = -pi/6``. Holding the goal on its slope
       takes a steady thrust of ``0.0025 cos(1.5) / 0.001 = 0.177``, which no action of
       the coarse set {-1, 0, 1}^2 gives.
@@ -41,6 +45,13 @@ class MountainCar3D(System):
     max_position: float = 0.6
     max_speed: float = 0.07
     goal_position: float = 0.5
+    distance: str = "l1"  # reward form: "l1" or "quadratic" distance to the goal position
+
+    def __post_init__(self):
+        if self.distance not in DISTANCES:
+            raise ValueError(
+                f"distance must be one of {', '.join(map(repr, DISTANCES))}, got {self.distance!r}"
+            )
 
     def state_bounds(self):
         lo, hi, s = self.min_position, self.max_position, self.max_speed
@@ -71,4 +82,7 @@ class MountainCar3D(System):
         return torch.cat([pos, vel], dim=1)
 
     def reward(self, x, u, x_next=None):
-        return -((x[:, 0] - self.goal_position).abs() + (x[:, 1] - self.goal_position).abs())
+        dx, dy = x[:, 0] - self.goal_position, x[:, 1] - self.goal_position
+        if self.distance == "quadratic":
+            return -(dx**2 + dy**2)
+        return -(dx.abs() + dy.abs())

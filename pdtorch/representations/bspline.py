@@ -1,0 +1,231 @@
+"""``bspline``: fuzzy V-iteration whose memberships are quadratic B-splines over the cores.
+
+Per state dimension, core ``k`` owns the quadratic B-spline with knots at the midpoints
+``mu_{k-2}, mu_{k-1}, mu_k, mu_{k+1}`` of neighbouring cores (``mu_j = (c_j + c_{j+1}) / 2``),
+so non-uniform grids keep their density. A state has 3 non-zero memberships per
+dimension (those of its nearest core and the two neighbours), 3^n in all; they are
+non-negative and sum to 1, so the fuzzy Bellman operator with these memberships is an
+averager and still a gamma-contraction. ``V_hat = sum_k phi_k(x) V_k`` is C1 everywhere
+(the B-splines are) and, being a positive linear combination of the core values, keeps
+any monotonicity the values have along an axis; it does not interpolate them.
+
+Ends: a periodic dimension wraps. A non-periodic one is mirrored at its end cores (ghost
+cores ``2 c_0 - c_j`` carrying ``V_j``), so ``V_hat`` is symmetric about ``c_0``, its
+slope there is 0 and the constant extension beyond the box (states are clamped, like the
+fuzzy partition saturates) is C1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+
+import torch
+
+from ..sampling import sample_transitions
+from ..systems.base import DTYPE
+from ..vfunction import VFunction
+from ..viteration import fuzzy_v_iteration
+from .base import TWO_PI, CoreValueFunction, Representation, base_info, wrap
+
+_PAD = 3  # ghost cores on each side of a dimension
+
+
+def _extended(c: torch.Tensor, periodic: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    """Cores with ``_PAD`` ghosts per side and, per extended index, the core it carries."""
+    k = c.numel()
+    i = torch.arange(-_PAD, k + _PAD)
+    if periodic:
+        fold = i % k
+        pos = c[fold] + TWO_PI * torch.div(i, k, rounding_mode="floor").to(c.dtype)
+    else:
+        # mirror about the end cores: i < 0 carries -i, i > k-1 carries 2(k-1) - i
+        fold = torch.where(i < 0, -i, torch.where(i > k - 1, 2 * (k - 1) - i, i))
+        if int(fold.max()) >= k or int(fold.min()) < 0:
+            raise ValueError(f"a non-periodic B-spline dimension needs >= {_PAD + 1} cores")
+        pos = torch.where(
+            i < 0, 2 * c[0] - c[fold], torch.where(i > k - 1, 2 * c[-1] - c[fold], c[fold])
+        )
+    return pos, fold
+
+
+class BSplinePartition:
+    """Quadratic B-spline memberships on the tensor grid of per-dimension ``cores``.
+
+    Same interface as :class:`~pdtorch.fuzzy.FuzzyPartition` where sampling and
+    V-iteration use it (``memberships``, ``interpolate``, ``core_states``,
+    ``num_memberships``, ``ndim``, ``shape``, ``num_cores``).
+    """
+
+    def __init__(self, cores: Sequence[torch.Tensor], periodic: Sequence[bool]):
+        self.cores = [torch.as_tensor(c, dtype=DTYPE).flatten() for c in cores]
+        self.periodic = tuple(bool(p) for p in periodic)
+        if len(self.cores) != len(self.periodic):
+            raise ValueError(f"{len(self.cores)} core vectors but {len(self.periodic)} flags")
+        for d, c in enumerate(self.cores):
+            if c.numel() < _PAD + 1 or not (c[1:] > c[:-1]).all():
+                raise ValueError(
+                    f"dimension {d}: needs >= {_PAD + 1} strictly increasing cores, "
+                    f"got {c.tolist()}"
+                )
+            if self.periodic[d] and (c[0] < -math.pi or c[-1] >= math.pi):
+                raise ValueError(f"dimension {d} is periodic: cores must lie in [-pi, pi)")
+        self.shape = tuple(c.numel() for c in self.cores)
+        self.ndim = len(self.cores)
+        self.num_cores = math.prod(self.shape)
+        self._tables = []
+        for c, per in zip(self.cores, self.periodic, strict=True):
+            pos, fold = _extended(c, per)
+            self._tables.append((pos, (pos[1:] + pos[:-1]) / 2, fold))
+
+    @property
+    def num_memberships(self) -> int:
+        return 3**self.ndim
+
+    def core_states(self) -> torch.Tensor:
+        mesh = torch.meshgrid(*self.cores, indexing="ij")
+        return torch.stack([m.reshape(-1) for m in mesh], dim=1)
+
+    def _dim_weights(self, x: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Core indices ``(3, B)`` and B-spline weights ``(3, B)`` along dimension ``d``."""
+        pos, mids, fold = self._tables[d]
+        pos, mids = pos.to(x.dtype), mids.to(x.dtype)
+        c, k = self.cores[d], self.shape[d]
+        if self.periodic[d]:
+            xd = wrap(x)
+            xd = torch.where(xd < float(c[0]), xd + TWO_PI, xd)
+        else:
+            xd = torch.clamp(x, float(c[0]), float(c[-1]))
+        # mids[e] lies between extended cores e and e+1; the nearest core j (extended index
+        # e = j + _PAD) has mids[e-1] <= x < mids[e]
+        e = torch.searchsorted(mids, xd.detach(), right=True)
+        e = e.clamp(_PAD, k - 1 + _PAD + (1 if self.periodic[d] else 0))
+        a, b, cc, dd = (mids.index_select(0, e + s) for s in (-2, -1, 0, 1))
+        n1a = (cc - xd) / (cc - b)
+        n1b = (xd - b) / (cc - b)
+        w = torch.stack(
+            [
+                (cc - xd) / (cc - a) * n1a,
+                (xd - a) / (cc - a) * n1a + (dd - xd) / (dd - b) * n1b,
+                (xd - b) / (dd - b) * n1b,
+            ]
+        ).clamp_min(0.0)  # rounding at a knot: tiny negatives
+        idx = torch.stack([fold.index_select(0, e + s) for s in (-1, 0, 1)])
+        return idx, w
+
+    def _corners(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if x.ndim != 2 or x.shape[1] != self.ndim:
+            raise ValueError(f"states must have shape (B, {self.ndim}), got {tuple(x.shape)}")
+        b = x.shape[0]
+        idx = torch.zeros(1, b, dtype=torch.long)
+        w = torch.ones(1, b, dtype=x.dtype)
+        for d in range(self.ndim):  # loop over dimensions only
+            di, dw = self._dim_weights(x[:, d], d)
+            idx = (idx.unsqueeze(1) * self.shape[d] + di.unsqueeze(0)).view(-1, b)
+            w = (w.unsqueeze(1) * dw.unsqueeze(0)).view(-1, b)
+        return idx, w
+
+    def memberships(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Core indices ``(B, 3^n)`` and memberships ``(B, 3^n)``; an index may repeat at a
+        mirrored end (its weights add up, as the sparse sweep does)."""
+        idx, w = self._corners(x)
+        return idx.T.contiguous(), w.T.contiguous()
+
+    def interpolate(self, values: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """``sum_k phi_k(x) values[k]`` at states ``x`` ``(..., n)``."""
+        if values.shape != (self.num_cores,):
+            raise ValueError(f"values must have shape ({self.num_cores},), got {values.shape}")
+        lead = x.shape[:-1]
+        idx, w = self._corners(x.reshape(-1, self.ndim))
+        gathered = values.to(w.dtype).index_select(0, idx.view(-1)).view_as(idx)
+        return (gathered * w).sum(0).reshape(lead)
+
+
+@dataclasses.dataclass
+class BSplineVFunction(CoreValueFunction):
+    """``V_hat(x) = sum_k phi_k(x) values[k]`` with quadratic B-spline memberships."""
+
+    kind = "bspline"
+    chunk_size: int = 1 << 15
+
+    def _setup(self) -> None:
+        self.partition = BSplinePartition(self.cores, self.periodic)
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        if x.shape[-1] != self.ndim:
+            raise ValueError(f"states must have shape (..., {self.ndim}), got {tuple(x.shape)}")
+        lead = x.shape[:-1]
+        flat = x.reshape(-1, self.ndim)
+        out = [  # chunks bound the 3^n memberships per point
+            self.partition.interpolate(self.values, flat[s : s + self.chunk_size])
+            for s in range(0, flat.shape[0], self.chunk_size)
+        ]
+        if not out:
+            return torch.zeros(lead, dtype=x.dtype)
+        return torch.cat(out).reshape(lead)
+
+
+@dataclasses.dataclass(frozen=True)
+class BSpline(Representation):
+    """Own sampling (3^n memberships per next state) and V-iteration on the base's grid.
+
+    ``epsilon`` (None: the base's) and ``max_iterations`` of the V-iteration, which
+    starts from the base's core values (``warm_start``; the fixed point is the same).
+    """
+
+    name = "bspline"
+    epsilon: float | None = None
+    max_iterations: int = 10_000
+    warm_start: bool = True
+    chunk_size: int = 2048
+
+    def __post_init__(self):
+        if self.epsilon is not None and not self.epsilon > 0:
+            raise ValueError(f"epsilon must be > 0 or null (the base's), got {self.epsilon}")
+        if self.max_iterations < 1:
+            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
+        if self.chunk_size < 1:
+            raise ValueError(f"chunk_size must be >= 1, got {self.chunk_size}")
+
+    def build(self, base: VFunction, *, progress: bool = False) -> BSplineVFunction:
+        partition = BSplinePartition(base.partition.cores, base.partition.periodic)
+        start = time.perf_counter()
+        transitions = sample_transitions(
+            base.system, partition, base.actions, chunk_size=self.chunk_size, progress=progress
+        )
+        sampling_time = time.perf_counter() - start
+        epsilon = float(base.epsilon if self.epsilon is None else self.epsilon)
+        result = fuzzy_v_iteration(
+            transitions,
+            float(base.gamma),
+            epsilon,
+            max_iterations=self.max_iterations,
+            initial=base.values.clone() if self.warm_start else None,
+            progress=progress,
+        )
+        info = {
+            **base_info(base),
+            "epsilon": epsilon,
+            "iterations": result.iterations,
+            "residuals": [float(r) for r in result.residuals],
+            "converged": bool(result.converged),
+            "sampling_time": sampling_time,
+            "viteration_time": result.wall_time,
+            "transition_bytes": transitions.nbytes(),
+        }
+        return BSplineVFunction(
+            system=base.system,
+            cores=base.partition.cores,
+            periodic=base.partition.periodic,
+            values=result.values,
+            actions=base.actions.clone(),
+            gamma=float(base.gamma),
+            params=self.params(),
+            info=info,
+            config_hash=base.config_hash,
+        )
+
+    def load(self, path, **checks) -> BSplineVFunction:
+        return BSplineVFunction.load(path, **checks)

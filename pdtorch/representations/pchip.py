@@ -1,0 +1,158 @@
+"""``pchip``: a shape-preserving C1 interpolant of the V-iteration's core values.
+
+Successive 1-D monotone cubic Hermite interpolation (PCHIP) along every state
+dimension, last dimension first: on the cell ``[c_i, c_{i+1}]`` of a dimension the
+interpolant is the cubic Hermite polynomial through the two end values with the
+Fritsch–Butland slopes (a weighted harmonic mean of the neighbouring secants, 0 where
+they differ in sign or one is 0; scipy's ``PchipInterpolator`` uses the same formula).
+Those slopes keep every cell monotone between its end values, so
+
+- along every grid line the interpolant has exactly the extrema of the data, and
+- everywhere, ``V_hat`` lies between the smallest and largest of its cell's 2^n corner
+  values: it creates no value outside what V-iteration computed (the same bound as the
+  multilinear interpolant).
+
+Ends: a periodic (angle) dimension wraps (the slope at the first core uses the last);
+a non-periodic one has slope 0 at its end cores and is constant beyond them, like the
+fuzzy partition saturates, so the extension is C1. A point reads 4^n core values.
+
+Smoothness: C1 across every cell face; inside a cell, the slopes of a later stage
+depend on values interpolated in earlier ones, and where one of those secants crosses 0
+the slope has a kink, so ``V_hat`` is continuous everywhere and C1 away from those sets.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from ..vfunction import VFunction
+from .base import TWO_PI, CoreValueFunction, Representation, base_info, wrap
+
+OFFSETS = torch.arange(-1, 3)  # the 4-core stencil of a cell: i-1, i, i+1, i+2
+
+
+def fritsch_butland(m_left, m_right, h_left, h_right):
+    """Slope at a node between secants ``m_left``, ``m_right`` of intervals ``h_left``, ``h_right``.
+
+    ``(w1 + w2) / (w1 / m_left + w2 / m_right)`` with ``w1 = 2 h_right + h_left``,
+    ``w2 = h_right + 2 h_left`` if the secants have the same strict sign, else 0
+    (written without division by a secant, so autograd stays finite).
+    """
+    w1 = 2 * h_right + h_left
+    w2 = h_right + 2 * h_left
+    same = m_left * m_right > 0
+    den = torch.where(same, w1 * m_right + w2 * m_left, torch.ones_like(m_left))
+    return torch.where(same, (w1 + w2) * m_left * m_right / den, torch.zeros_like(m_left))
+
+
+def hermite(y0, y1, d0, d1, h, t):
+    """Cubic Hermite on a cell of width ``h`` at fraction ``t`` in [0, 1]."""
+    t2 = t * t
+    t3 = t2 * t
+    return (
+        (2 * t3 - 3 * t2 + 1) * y0
+        + (t3 - 2 * t2 + t) * h * d0
+        + (-2 * t3 + 3 * t2) * y1
+        + (t3 - t2) * h * d1
+    )
+
+
+@dataclasses.dataclass
+class PchipVFunction(CoreValueFunction):
+    """Tensor-product (successive) PCHIP of core values; see the module docstring."""
+
+    kind = "pchip"
+    chunk_size: int = 1 << 14
+
+    def _setup(self) -> None:
+        # per dimension, core positions padded so that index lo + 0..3 is the stencil of
+        # cell lo: periodic dims wrap one turn, others get dummy ends (their slopes are 0)
+        self._ext = []
+        for c, per in zip(self.cores, self.periodic, strict=True):
+            if per:
+                self._ext.append(torch.cat([c[-1:] - TWO_PI, c, c[:2] + TWO_PI]))
+            else:
+                self._ext.append(torch.cat([c[:1] - 1.0, c, c[-1:] + 1.0]))
+
+    def _dim_stencil(self, x: torch.Tensor, d: int):
+        """Stencil core indices ``(B, 4)``, widths ``(B, 3)``, end flags, fraction t ``(B,)``."""
+        c, k = self.cores[d].to(x.dtype), self.shape[d]
+        ext = self._ext[d].to(x.dtype)
+        if self.periodic[d]:
+            xd = wrap(x)
+            xd = torch.where(xd < c[0], xd + TWO_PI, xd)
+            lo = (torch.searchsorted(c, xd.detach(), right=True) - 1).clamp(0, k - 1)
+            idx = (lo[:, None] + OFFSETS) % k
+            lo_end = hi_end = torch.zeros_like(lo, dtype=torch.bool)
+        else:
+            xd = torch.clamp(x, c[0], c[-1])
+            lo = (torch.searchsorted(c, xd.detach(), right=True) - 1).clamp(0, k - 2)
+            idx = (lo[:, None] + OFFSETS).clamp(0, k - 1)
+            lo_end, hi_end = lo == 0, lo == k - 2
+        pos = ext[lo[:, None] + OFFSETS + 1]  # (B, 4)
+        widths = pos[:, 1:] - pos[:, :-1]
+        t = ((xd - pos[:, 1]) / widths[:, 1]).clamp(0.0, 1.0)
+        return idx, widths, lo_end, hi_end, t
+
+    def _evaluate(self, x: torch.Tensor) -> torch.Tensor:
+        b, n = x.shape
+        flat = torch.zeros(b, *([1] * n), dtype=torch.long)
+        stencils = []
+        for d in range(n):
+            idx, widths, lo_end, hi_end, t = self._dim_stencil(x[:, d], d)
+            shape = [b] + [1] * n
+            shape[d + 1] = 4
+            flat = flat + (idx * self._strides[d]).view(shape)
+            stencils.append((widths, lo_end, hi_end, t))
+        vals = self.values.to(x.dtype).index_select(0, flat.reshape(-1)).view(flat.shape)
+        for d in range(n - 1, -1, -1):  # reduce the last axis first
+            widths, lo_end, hi_end, t = stencils[d]
+            bshape = [b] + [1] * d  # broadcast per-point quantities over the remaining axes
+            h0, h1, h2 = (widths[:, i].view(bshape) for i in range(3))
+            y0, y1, y2, y3 = vals.unbind(-1)
+            m0, m1, m2 = (y1 - y0) / h0, (y2 - y1) / h1, (y3 - y2) / h2
+            d1 = fritsch_butland(m0, m1, h0, h1)
+            d2 = fritsch_butland(m1, m2, h1, h2)
+            d1 = torch.where(lo_end.view(bshape), torch.zeros_like(d1), d1)
+            d2 = torch.where(hi_end.view(bshape), torch.zeros_like(d2), d2)
+            vals = hermite(y1, y2, d1, d2, h1, t.view(bshape))
+        return vals
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        """``V_hat`` at states ``x`` ``(..., n)``: ``(...)``, differentiable in ``x``."""
+        if x.shape[-1] != self.ndim:
+            raise ValueError(f"states must have shape (..., {self.ndim}), got {tuple(x.shape)}")
+        lead = x.shape[:-1]
+        flat = x.reshape(-1, self.ndim)
+        out = [  # chunks bound the 4^n gathered values per point, not a loop over states
+            self._evaluate(flat[s : s + self.chunk_size])
+            for s in range(0, flat.shape[0], self.chunk_size)
+        ]
+        if not out:
+            return torch.zeros(lead, dtype=x.dtype)
+        return torch.cat(out).reshape(lead)
+
+
+@dataclasses.dataclass(frozen=True)
+class Pchip(Representation):
+    """The PCHIP interpolant of the multilinear V-function's core values (no new V-iteration)."""
+
+    name = "pchip"
+
+    def build(self, base: VFunction, *, progress: bool = False) -> PchipVFunction:
+        return PchipVFunction(
+            system=base.system,
+            cores=base.partition.cores,
+            periodic=base.partition.periodic,
+            values=base.values.clone(),
+            actions=base.actions.clone(),
+            gamma=float(base.gamma),
+            params=self.params(),
+            info=base_info(base),
+            config_hash=base.config_hash,
+        )
+
+    def load(self, path, **checks) -> PchipVFunction:
+        return PchipVFunction.load(path, **checks)
