@@ -202,3 +202,38 @@ def test_autograd_refinement_gives_the_same_actions():
     a = make("chebyshev", degree=6).derive(land, x).actions
     b = make("chebyshev", degree=6, autograd=True).derive(land, x).actions
     torch.testing.assert_close(a, b, rtol=0, atol=1e-8)
+
+
+def test_refinement_on_g_counts_its_evaluations_and_is_never_worse():
+    """refine_steps: 2 evaluations per gradient step on G, never below the paper variant."""
+    from pdtorch.derivation.landscapes import Landscape, true_maximum
+
+    land = Landscape(2)
+    x = land.states(16, "mixed", 4)
+    plain = make("chebyshev", degree=3).derive(land, x)
+    counting = FakeObjective(lambda xs, u: land(xs, u), land.low.tolist(), land.high.tolist())
+    refined = make("chebyshev", degree=3, refine_steps=6).derive(counting, x)
+    assert refined.evaluations == 4 * 4 + 1 + 2 * 6 == plain.evaluations + 12
+    assert counting.total == refined.evaluations * x.shape[0]
+    g_plain = land(x, plain.actions.unsqueeze(1)).squeeze(1)
+    g_ref = land(x, refined.actions.unsqueeze(1)).squeeze(1)
+    assert (g_ref >= g_plain).all()
+    # degree 3 misses the true argmax of this landscape; refinement on G closes most of the gap
+    _, g_true = true_maximum(land, x)
+    gap_plain, gap_ref = (g_true - g_plain).mean(), (g_true - g_ref).mean()
+    assert gap_ref < 0.2 * gap_plain, (gap_plain, gap_ref)
+    assert make("chebyshev", refine_steps=0).derive(land, x).evaluations == 82
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        ({"refine_steps": -1}, "refine_steps"),
+        ({"refine_steps": 1.5}, "refine_steps"),
+        ({"refine_radius": 0.0}, "refine_radius"),
+        ({"refine_expand": 0.5}, "refine_expand"),
+    ],
+)
+def test_refinement_parameters_are_validated(bad, match):
+    with pytest.raises(ValueError, match=match):
+        Chebyshev(**bad)

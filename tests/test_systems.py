@@ -275,3 +275,26 @@ def test_unknown_override_lists_valid_parameters():
     msg = str(err.value)
     for field in ("J", "m", "b", "K", "R", "max_voltage", "substeps"):
         assert f" {field}" in msg or f"{field}," in msg
+
+
+def test_default_reward_forms_are_the_papers_bit_for_bit():
+    gen = torch.Generator().manual_seed(11)
+    dp = systems.make("double_pendulum")
+    x = torch.randn(64, 4, generator=gen, dtype=torch.float64) * 3
+    u = torch.randn(64, 2, generator=gen, dtype=torch.float64) * 3
+    th1, th2 = systems.wrap_angle(x[:, 0]), systems.wrap_angle(x[:, 2])
+    paper = -(th1**2 + 0.05 * x[:, 1] ** 2 + th2**2 + 0.05 * x[:, 3] ** 2)
+    assert torch.equal(dp.reward(x, u), paper)
+    costly = systems.make("double_pendulum", action_cost=0.05)
+    uc = dp.clip_action(u)
+    assert torch.allclose(costly.reward(x, u), paper - 0.05 * (uc**2).sum(1), atol=1e-14)
+    mc = systems.make("mountain_car_3d")
+    p = torch.rand(64, 4, generator=gen, dtype=torch.float64)
+    l1 = -((p[:, 0] - 0.5).abs() + (p[:, 1] - 0.5).abs())
+    assert torch.equal(mc.reward(p, u), l1)
+    quad = systems.make("mountain_car_3d", distance="quadratic").reward(p, u)
+    assert torch.allclose(quad, -((p[:, 0] - 0.5) ** 2 + (p[:, 1] - 0.5) ** 2), atol=0)
+    with pytest.raises(ValueError, match="distance must be one of 'l1', 'quadratic'"):
+        systems.make("mountain_car_3d", distance="l2")
+    with pytest.raises(ValueError, match="action_cost must be finite and >= 0"):
+        systems.make("double_pendulum", action_cost=-1.0)
