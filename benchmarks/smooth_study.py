@@ -11,6 +11,7 @@ around the goal against the discounted LQR gain K*. Prints a markdown table.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import time
 from pathlib import Path
@@ -48,11 +49,13 @@ def main() -> None:
     parser.add_argument("--representations", default="multilinear,pchip,bspline")
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--ball-states", type=int, default=200)
+    parser.add_argument("--tag", default="")
     args = parser.parse_args()
     torch.set_num_threads(1)
     base = VFunction.load(args.base)
     system = base.system
     label = Path(args.base).stem
+    tag = args.tag or label
     x0 = initial_states(system, args.states, args.seed)
     horizon = HORIZON[system.name]
     solution = None
@@ -66,7 +69,7 @@ def main() -> None:
         vf = representations.make(rep_name).build(base)
         build_time = time.perf_counter() - start
         info = getattr(vf, "info", {})
-        print(f"[{label}] {rep_name}: built in {build_time:.1f} s {_cost(info)}", flush=True)
+        print(f"[{tag}] {rep_name}: built in {build_time:.1f} s {_cost(info)}", flush=True)
         v_ball = float("nan")
         if solution is not None:
             with torch.no_grad():
@@ -82,7 +85,8 @@ def main() -> None:
             gain, fitted = float("nan"), 0
             if solution is not None:
                 try:
-                    fit = lqr.fit_gain(lambda x: method.derive(objective, x).actions, system, ball)
+                    policy = functools.partial(_actions, method, objective)
+                    fit = lqr.fit_gain(policy, system, ball)
                     gain, fitted = lqr.gain_error(fit.K, solution.K), fit.states
                 except ValueError as exc:
                     print(f"  gain fit failed: {exc}")
@@ -118,10 +122,17 @@ def main() -> None:
     print(pd.DataFrame(rows).to_markdown(index=False, floatfmt=".4g"))
 
 
+def _actions(method, objective, x):
+    return method.derive(objective, x).actions
+
+
 def _cost(info: dict) -> str:
     keys = ("iterations", "converged", "sampling_time", "viteration_time", "transition_bytes")
-    return " ".join(f"{k}={info[k]:.4g}" if isinstance(info[k], float) else f"{k}={info[k]}"
-                    for k in keys if k in info)
+    return " ".join(
+        f"{k}={info[k]:.4g}" if isinstance(info[k], float) else f"{k}={info[k]}"
+        for k in keys
+        if k in info
+    )
 
 
 if __name__ == "__main__":
