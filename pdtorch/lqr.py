@@ -117,9 +117,7 @@ def system_lqr(
     )
 
 
-def ball_states(
-    system: System, scale: Sequence[float], count: int, seed: int
-) -> torch.Tensor:
+def ball_states(system: System, scale: Sequence[float], count: int, seed: int) -> torch.Tensor:
     """``count`` states uniform in the ellipsoid ``sum (dx_d / scale_d)^2 <= 1`` around the goal."""
     scale_t = torch.as_tensor(scale, dtype=DTYPE)
     if scale_t.shape != (system.state_dim,) or not (scale_t > 0).all():
