@@ -198,18 +198,7 @@ def sample_transitions(
     runs on one pinned code path (``MKL_CBWR``, set in :mod:`pdtorch`). The result is the
     same for any ``torch.set_num_threads``, any competing load and any run.
     """
-    if actions.ndim != 2 or actions.shape[1] != system.action_dim:
-        raise ValueError(
-            f"actions must have shape (M, {system.action_dim}) for {system.name}, "
-            f"got {tuple(actions.shape)}"
-        )
-    if partition.ndim != system.state_dim:
-        raise ValueError(
-            f"the partition has {partition.ndim} dimensions but {system.name} has "
-            f"{system.state_dim} states"
-        )
-    if chunk_size < 1:
-        raise ValueError(f"chunk_size must be positive, got {chunk_size}")
+    _check_inputs(system, partition, actions, chunk_size)
     states = partition.core_states()
     n_states, n_actions, n = states.shape[0], actions.shape[0], partition.ndim
     ext_shape = [k + p for k, p in zip(partition.shape, partition.periodic, strict=True)]
@@ -222,9 +211,64 @@ def sample_transitions(
     frac = torch.empty(n, n_states, n_actions, dtype=DTYPE)
     reward = torch.empty(n_states, n_actions, dtype=DTYPE)
     terminal = torch.empty(n_states, n_actions, dtype=torch.bool)
+    for s, e, x_next, r, done in _next_states(system, states, actions, chunk_size, progress):
+        lo, t = partition.cells(x_next)
+        base[s:e] = (lo * ext_strides).sum(0).view(e - s, n_actions).to(torch.int32)
+        frac[:, s:e] = t.view(n, e - s, n_actions)
+        reward[s:e] = r.view(e - s, n_actions)
+        terminal[s:e] = done.view(e - s, n_actions)
+    return Transitions(base, frac, reward, terminal, actions, partition.shape, partition.periodic)
+
+
+def sample_dense_transitions(
+    system: System,
+    partition,
+    actions: torch.Tensor,
+    *,
+    chunk_size: int = 4096,
+    progress: bool = False,
+) -> DenseTransitions:
+    """Like :func:`sample_transitions`, for any partition with ``core_states()`` and
+    ``memberships(x) -> (indices (B, K), weights (B, K))`` (e.g. the B-spline basis of
+    :mod:`pdtorch.representations.bspline`): the memberships are stored as they are, ``K``
+    per next state. Bitwise reproducible in the same way."""
+    _check_inputs(system, partition, actions, chunk_size)
+    states = partition.core_states()
+    n_states, n_actions = states.shape[0], actions.shape[0]
+    idx_chunks, w_chunks = [], []
+    reward = torch.empty(n_states, n_actions, dtype=DTYPE)
+    terminal = torch.empty(n_states, n_actions, dtype=torch.bool)
+    for s, e, x_next, r, done in _next_states(system, states, actions, chunk_size, progress):
+        idx, w = partition.memberships(x_next)
+        idx_chunks.append(idx.reshape(e - s, n_actions, -1).to(torch.int32))
+        w_chunks.append(w.reshape(e - s, n_actions, -1))
+        reward[s:e] = r.view(e - s, n_actions)
+        terminal[s:e] = done.view(e - s, n_actions)
+    return DenseTransitions(torch.cat(idx_chunks), torch.cat(w_chunks), reward, terminal, actions)
+
+
+def _check_inputs(system: System, partition, actions: torch.Tensor, chunk_size: int) -> None:
+    if actions.ndim != 2 or actions.shape[1] != system.action_dim:
+        raise ValueError(
+            f"actions must have shape (M, {system.action_dim}) for {system.name}, "
+            f"got {tuple(actions.shape)}"
+        )
+    if partition.ndim != system.state_dim:
+        raise ValueError(
+            f"the partition has {partition.ndim} dimensions but {system.name} has "
+            f"{system.state_dim} states"
+        )
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be positive, got {chunk_size}")
+
+
+def _next_states(system: System, states, actions, chunk_size: int, progress: bool):
+    """``(start, end, x_next, reward, done)`` for the cores ``states[start:end]`` times every
+    action, chunk by chunk, each chunk in one thread (see :func:`sample_transitions`)."""
+    n_states, n_actions = states.shape[0], actions.shape[0]
     starts = range(0, n_states, chunk_size)
     bar = tqdm(starts, desc=f"sampling {system.name}", disable=not progress, unit="chunk")
-    with one_thread():  # see the docstring: the result must not depend on the thread count
+    with one_thread():  # the result must not depend on the thread count
         for s in bar:
             e = min(s + chunk_size, n_states)
             x = states[s:e].repeat_interleave(n_actions, dim=0)
@@ -237,9 +281,4 @@ def sample_transitions(
                     f"{system.name}: non-finite transition from state {x[i].tolist()} "
                     f"under action {u[i].tolist()}"
                 )
-            lo, t = partition.cells(x_next)
-            base[s:e] = (lo * ext_strides).sum(0).view(e - s, n_actions).to(torch.int32)
-            frac[:, s:e] = t.view(n, e - s, n_actions)
-            reward[s:e] = r.view(e - s, n_actions)
-            terminal[s:e] = done.view(e - s, n_actions)
-    return Transitions(base, frac, reward, terminal, actions, partition.shape, partition.periodic)
+            yield s, e, x_next, r, done
