@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 TARGETS: dict[str, tuple[str, list[str]]] = {
     "stats": ("pdtorch/stats.py", ["tests/test_stats.py"]),
+    "estimators": ("pdtorch/estimators.py", ["tests/test_stats.py"]),
     "chebyshev_poly": ("pdtorch/derivation/chebyshev_poly.py", ["tests/test_chebyshev.py"]),
     "evaluation": ("pdtorch/evaluation.py", ["tests/test_evaluation.py"]),
     "fuzzy": ("pdtorch/fuzzy.py", ["tests/test_fuzzy.py"]),

@@ -12,11 +12,8 @@ from __future__ import annotations
 import base64
 import dataclasses
 import datetime as dt
-import importlib.metadata
 import logging
 import math
-import platform
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -31,28 +28,15 @@ from .. import config as cfg
 from .. import derivation
 from ..derivation.base import Objective
 from ..io import ArtifactError, atomic_write_text
-from ..stats import BASELINES, find_test
 from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from . import claims as claims_mod
 from . import figures
+from .provenance import git_commit, load_benchmarks, package_versions, runtime_tables
+from .tables import TEST_TABLE_COLUMNS, paired_test_tables, results_tables, significance_floors
 
 log = logging.getLogger("pdtorch.report")
 
-PACKAGES = (
-    "pdtorch",
-    "torch",
-    "numpy",
-    "scipy",
-    "pandas",
-    "matplotlib",
-    "seaborn",
-    "jinja2",
-    "pyyaml",
-    "jsonschema",
-    "snakemake",
-    "gymnasium",
-)
 
 # The state of the paper's Fig. 2, per system with a 2-D action box (a named choice):
 # near the upright unstable equilibrium, where the derived actions decide balancing.
@@ -98,31 +82,6 @@ def _read_csv(path: Path) -> pd.DataFrame:
     if not path.exists():
         raise ArtifactError(f"report input {path} does not exist (run `pdtorch stats` first)")
     return pd.read_csv(path)
-
-
-def load_benchmarks(directory: Path) -> pd.DataFrame:
-    """Snakemake benchmark files ``<rule>/<job>.tsv`` (or ``<rule>.tsv``): one row per job."""
-    rows = []
-    for path in sorted(directory.rglob("*.tsv")) if directory.is_dir() else []:
-        rel = path.relative_to(directory).with_suffix("")
-        parts = rel.parts
-        try:
-            bench = pd.read_csv(path, sep="\t")
-        except (pd.errors.ParserError, pd.errors.EmptyDataError):
-            continue
-        if bench.empty or "s" not in bench:
-            continue
-        last = bench.iloc[-1]
-        rows.append(
-            {
-                "rule": parts[0],
-                "job": "/".join(parts[1:]) or "-",
-                "seconds": float(last["s"]),
-                "max_rss_mb": float(last.get("max_rss", float("nan"))),
-                "cpu_seconds": float(last.get("cpu_time", float("nan"))),
-            }
-        )
-    return pd.DataFrame(rows, columns=["rule", "job", "seconds", "max_rss_mb", "cpu_seconds"])
 
 
 def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
@@ -171,108 +130,6 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         gym=gym,
         benchmarks=load_benchmarks(results / "benchmarks"),
     )
-
-
-# ---------------------------------------------------------------------------- formatting
-def number(
-    value: Any, column: str, *, digits: int = 4, scale: float = 1.0, suffix: str = ""
-) -> dict:
-    """A table number: shown with ``digits`` significant digits, full value kept for checks."""
-    v = float(value)
-    if not math.isfinite(v):
-        return {"text": "–", "value": repr(v), "col": column, "digits": digits, "scale": scale}
-    text = f"{v * scale:.{digits}g}"
-    if text.startswith("-"):
-        text = "−" + text[1:]  # a typographic minus (the checks map it back)
-    return {"text": text, "value": repr(v), "col": column, "digits": digits, "scale": scale}
-
-
-def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
-    """Per system, one row per method: the cells of the report's results table."""
-    tables: dict[str, list[dict]] = {}
-    tests = inputs.tests
-    for system in inputs.eval_systems:
-        rows = []
-        sel = inputs.summary[inputs.summary["system"] == system]
-        best = sel["mean_avg_reward"].max()
-        for _, r in sel.iterrows():
-            cells: dict[str, Any] = {
-                "method": r["method"],
-                "best": bool(r["mean_avg_reward"] == best),
-                "n": int(r["n"]),
-                "mean": number(r["mean_avg_reward"], "mean_avg_reward"),
-                "mean_ci": (
-                    number(r["mean_ci_low"], "mean_ci_low"),
-                    number(r["mean_ci_high"], "mean_ci_high"),
-                ),
-                "iqm": number(r["iqm_avg_reward"], "iqm_avg_reward"),
-                "iqm_ci": (
-                    number(r["iqm_ci_low"], "iqm_ci_low"),
-                    number(r["iqm_ci_high"], "iqm_ci_high"),
-                ),
-                "success": number(r["success_rate"], "success_rate", digits=3, scale=100.0),
-                "ss_error": number(r["mean_ss_error"], "mean_ss_error", digits=3),
-                "chattering": number(r["mean_chattering"], "mean_chattering", digits=3),
-                "evals": number(r["evals_per_decision"], "evals_per_decision", digits=6),
-                "ms": number(r["ms_per_decision"], "ms_per_decision", digits=3),
-            }
-            for baseline in BASELINES:
-                t = find_test(tests, system, r["method"], baseline, "avg_reward")
-                if t is None:
-                    cells[baseline] = None
-                    continue
-                cell = number(t["p_holm"], "p_holm", digits=2)
-                cell["significant"] = claims_mod.significant(float(t["p_holm"]))
-                cell["better"] = float(t["hl_shift"]) > 0  # the one direction statistic
-                cell["hl"] = float(t["hl_shift"])
-                cells[baseline] = cell
-            rows.append(cells)
-        tables[system] = rows
-    return tables
-
-
-def significance_floors(tests: pd.DataFrame, alpha: float) -> list[dict]:
-    """Per system: the smallest Holm-adjusted p its family allows, ``min(1, m * 2 / 2**n)``
-    (m comparisons of n pairs, every difference of one sign), flagged when it is >= alpha -
-    then no comparison on that system can be significant, whatever the policies do."""
-    out = []
-    for system, fam in tests[tests["outcome"] == "avg_reward"].groupby("system", sort=False):
-        m, n = len(fam), int(fam["n"].max())
-        floor = min(1.0, m * 2.0 ** (1 - n))
-        out.append({"system": system, "m": m, "n": n, "floor": floor, "blocked": floor >= alpha})
-    return out
-
-
-TEST_TABLE_COLUMNS = [
-    ("W", "statistic", 4),
-    ("p", "p_value", 2),
-    ("p (Holm)", "p_holm", 2),
-    ("mean diff", "mean_diff", 3),
-    ("CI low", "mean_diff_ci_low", 3),
-    ("CI high", "mean_diff_ci_high", 3),
-    ("HL shift", "hl_shift", 3),
-    ("P(improvement)", "prob_improvement", 3),
-]
-
-
-def paired_test_tables(inputs: Inputs) -> dict[str, list[dict]]:
-    """Per system, every row of ``tests.csv`` (all outcomes) as report cells."""
-    out: dict[str, list[dict]] = {}
-    for system in inputs.eval_systems:
-        rows = []
-        for _, t in inputs.tests[inputs.tests["system"] == system].iterrows():
-            rows.append(
-                {
-                    "outcome": t["outcome"],
-                    "method": t["method"],
-                    "baseline": t["baseline"],
-                    "n": int(t["n"]),
-                    "cells": [number(t[col], col, digits=d) for _, col, d in TEST_TABLE_COLUMNS],
-                    "significant": claims_mod.significant(float(t["p_holm"])),
-                }
-            )
-        out[system] = rows
-    return out
 
 
 # ---------------------------------------------------------------------------- figures
@@ -387,68 +244,6 @@ def all_figures(inputs: Inputs, figures_dir: Path | None) -> dict[str, Any]:
             figures_dir,
         )
     return out
-
-
-# ---------------------------------------------------------------------------- provenance
-def package_versions() -> list[tuple[str, str]]:
-    out = [("python", platform.python_version())]
-    for name in PACKAGES:
-        try:
-            out.append((name, importlib.metadata.version(name)))
-        except importlib.metadata.PackageNotFoundError:
-            out.append((name, "not installed"))
-    return out
-
-
-def git_commit(path: Path | None = None) -> str:
-    """The commit of the pdtorch checkout (``+ uncommitted changes`` if dirty), else ``unknown``."""
-    where = path or Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(
-            ["git", "-C", str(where), "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(  # --no-optional-locks: never touch the repository's index
-            [
-                "git",
-                "--no-optional-locks",
-                "-C",
-                str(where),
-                "status",
-                "--porcelain",
-                "--untracked-files=no",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return f"{commit} + uncommitted changes" if dirty else commit or "unknown"
-
-
-def runtime_tables(bench: pd.DataFrame) -> tuple[list[dict], list[dict]]:
-    """(per rule: jobs, total and max seconds; per job rows) from the benchmark files."""
-    if bench.empty:
-        return [], []
-    per_rule = (
-        bench.groupby("rule", sort=False)
-        .agg(
-            jobs=("seconds", "size"),
-            total=("seconds", "sum"),
-            longest=("seconds", "max"),
-            rss=("max_rss_mb", "max"),
-        )
-        .reset_index()
-    )
-    order = ["sample", "viterate", "evaluate", "gym_eval", "stats", "report"]
-    per_rule["key"] = per_rule["rule"].map(lambda r: order.index(r) if r in order else len(order))
-    per_rule = per_rule.sort_values(["key", "rule"]).drop(columns="key")
-    return per_rule.to_dict("records"), bench.to_dict("records")
 
 
 # ---------------------------------------------------------------------------- render

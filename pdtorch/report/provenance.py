@@ -1,0 +1,111 @@
+"""Provenance of a run for its report: package versions, the git commit, per-rule runtimes."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import platform
+import subprocess
+from pathlib import Path
+
+import pandas as pd
+
+PACKAGES = (
+    "pdtorch",
+    "torch",
+    "numpy",
+    "scipy",
+    "pandas",
+    "matplotlib",
+    "seaborn",
+    "jinja2",
+    "pyyaml",
+    "jsonschema",
+    "snakemake",
+    "gymnasium",
+)
+
+
+def load_benchmarks(directory: Path) -> pd.DataFrame:
+    """Snakemake benchmark files ``<rule>/<job>.tsv`` (or ``<rule>.tsv``): one row per job."""
+    rows = []
+    for path in sorted(directory.rglob("*.tsv")) if directory.is_dir() else []:
+        rel = path.relative_to(directory).with_suffix("")
+        parts = rel.parts
+        try:
+            bench = pd.read_csv(path, sep="\t")
+        except (pd.errors.ParserError, pd.errors.EmptyDataError):
+            continue
+        if bench.empty or "s" not in bench:
+            continue
+        last = bench.iloc[-1]
+        rows.append(
+            {
+                "rule": parts[0],
+                "job": "/".join(parts[1:]) or "-",
+                "seconds": float(last["s"]),
+                "max_rss_mb": float(last.get("max_rss", float("nan"))),
+                "cpu_seconds": float(last.get("cpu_time", float("nan"))),
+            }
+        )
+    return pd.DataFrame(rows, columns=["rule", "job", "seconds", "max_rss_mb", "cpu_seconds"])
+
+
+def package_versions() -> list[tuple[str, str]]:
+    out = [("python", platform.python_version())]
+    for name in PACKAGES:
+        try:
+            out.append((name, importlib.metadata.version(name)))
+        except importlib.metadata.PackageNotFoundError:
+            out.append((name, "not installed"))
+    return out
+
+
+def git_commit(path: Path | None = None) -> str:
+    """The commit of the pdtorch checkout (``+ uncommitted changes`` if dirty), else ``unknown``."""
+    where = path or Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(where), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(  # --no-optional-locks: never touch the repository's index
+            [
+                "git",
+                "--no-optional-locks",
+                "-C",
+                str(where),
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return f"{commit} + uncommitted changes" if dirty else commit or "unknown"
+
+
+def runtime_tables(bench: pd.DataFrame) -> tuple[list[dict], list[dict]]:
+    """(per rule: jobs, total and max seconds; per job rows) from the benchmark files."""
+    if bench.empty:
+        return [], []
+    per_rule = (
+        bench.groupby("rule", sort=False)
+        .agg(
+            jobs=("seconds", "size"),
+            total=("seconds", "sum"),
+            longest=("seconds", "max"),
+            rss=("max_rss_mb", "max"),
+        )
+        .reset_index()
+    )
+    order = ["sample", "viterate", "evaluate", "gym_eval", "stats", "report"]
+    per_rule["key"] = per_rule["rule"].map(lambda r: order.index(r) if r in order else len(order))
+    per_rule = per_rule.sort_values(["key", "rule"]).drop(columns="key")
+    return per_rule.to_dict("records"), bench.to_dict("records")

@@ -1,0 +1,119 @@
+"""The report's tables: per-system results and paired tests, cells formatted for the template.
+
+Each number keeps its full value beside its text, so the browser test can check what the
+page shows against the CSVs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import pandas as pd
+
+from ..stats import BASELINES, find_test
+from . import claims as claims_mod
+
+if TYPE_CHECKING:
+    from .builder import Inputs
+
+
+def number(
+    value: Any, column: str, *, digits: int = 4, scale: float = 1.0, suffix: str = ""
+) -> dict:
+    """A table number: shown with ``digits`` significant digits, full value kept for checks."""
+    v = float(value)
+    if not math.isfinite(v):
+        return {"text": "–", "value": repr(v), "col": column, "digits": digits, "scale": scale}
+    text = f"{v * scale:.{digits}g}"
+    if text.startswith("-"):
+        text = "−" + text[1:]  # a typographic minus (the checks map it back)
+    return {"text": text, "value": repr(v), "col": column, "digits": digits, "scale": scale}
+
+
+def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
+    """Per system, one row per method: the cells of the report's results table."""
+    tables: dict[str, list[dict]] = {}
+    tests = inputs.tests
+    for system in inputs.eval_systems:
+        rows = []
+        sel = inputs.summary[inputs.summary["system"] == system]
+        best = sel["mean_avg_reward"].max()
+        for _, r in sel.iterrows():
+            cells: dict[str, Any] = {
+                "method": r["method"],
+                "best": bool(r["mean_avg_reward"] == best),
+                "n": int(r["n"]),
+                "mean": number(r["mean_avg_reward"], "mean_avg_reward"),
+                "mean_ci": (
+                    number(r["mean_ci_low"], "mean_ci_low"),
+                    number(r["mean_ci_high"], "mean_ci_high"),
+                ),
+                "iqm": number(r["iqm_avg_reward"], "iqm_avg_reward"),
+                "iqm_ci": (
+                    number(r["iqm_ci_low"], "iqm_ci_low"),
+                    number(r["iqm_ci_high"], "iqm_ci_high"),
+                ),
+                "success": number(r["success_rate"], "success_rate", digits=3, scale=100.0),
+                "ss_error": number(r["mean_ss_error"], "mean_ss_error", digits=3),
+                "chattering": number(r["mean_chattering"], "mean_chattering", digits=3),
+                "evals": number(r["evals_per_decision"], "evals_per_decision", digits=6),
+                "ms": number(r["ms_per_decision"], "ms_per_decision", digits=3),
+            }
+            for baseline in BASELINES:
+                t = find_test(tests, system, r["method"], baseline, "avg_reward")
+                if t is None:
+                    cells[baseline] = None
+                    continue
+                cell = number(t["p_holm"], "p_holm", digits=2)
+                cell["significant"] = claims_mod.significant(float(t["p_holm"]))
+                cell["better"] = float(t["hl_shift"]) > 0  # the one direction statistic
+                cell["hl"] = float(t["hl_shift"])
+                cells[baseline] = cell
+            rows.append(cells)
+        tables[system] = rows
+    return tables
+
+
+def significance_floors(tests: pd.DataFrame, alpha: float) -> list[dict]:
+    """Per system: the smallest Holm-adjusted p its family allows, ``min(1, m * 2 / 2**n)``
+    (m comparisons of n pairs, every difference of one sign), flagged when it is >= alpha -
+    then no comparison on that system can be significant, whatever the policies do."""
+    out = []
+    for system, fam in tests[tests["outcome"] == "avg_reward"].groupby("system", sort=False):
+        m, n = len(fam), int(fam["n"].max())
+        floor = min(1.0, m * 2.0 ** (1 - n))
+        out.append({"system": system, "m": m, "n": n, "floor": floor, "blocked": floor >= alpha})
+    return out
+
+
+TEST_TABLE_COLUMNS = [
+    ("W", "statistic", 4),
+    ("p", "p_value", 2),
+    ("p (Holm)", "p_holm", 2),
+    ("mean diff", "mean_diff", 3),
+    ("CI low", "mean_diff_ci_low", 3),
+    ("CI high", "mean_diff_ci_high", 3),
+    ("HL shift", "hl_shift", 3),
+    ("P(improvement)", "prob_improvement", 3),
+]
+
+
+def paired_test_tables(inputs: Inputs) -> dict[str, list[dict]]:
+    """Per system, every row of ``tests.csv`` (all outcomes) as report cells."""
+    out: dict[str, list[dict]] = {}
+    for system in inputs.eval_systems:
+        rows = []
+        for _, t in inputs.tests[inputs.tests["system"] == system].iterrows():
+            rows.append(
+                {
+                    "outcome": t["outcome"],
+                    "method": t["method"],
+                    "baseline": t["baseline"],
+                    "n": int(t["n"]),
+                    "cells": [number(t[col], col, digits=d) for _, col, d in TEST_TABLE_COLUMNS],
+                    "significant": claims_mod.significant(float(t["p_holm"])),
+                }
+            )
+        out[system] = rows
+    return out
