@@ -375,6 +375,7 @@ def test_claim_4_needs_far_fewer_evaluations():
     assert result[3].verdict == "not reproduced"
     row = result[3].rows[0]
     assert row["equivalent"] == "yes" and row["evals_ratio"] == pytest.approx(13 / 121)
+    assert row["control_equivalent"] == "no"  # the synthetic discrete is far below fine_grid
 
 
 def test_claim_4_discrete_is_not_equivalent_to_fine_grid():
@@ -419,3 +420,16 @@ def test_claim_verdict_rule():
         claims.verdict({"a": True, "b": False, "c": None}) == "partly reproduced (1 of 3 systems)"
     )
     assert claims.verdict({"a": False, "b": None}) == "not reproduced"
+
+
+def test_claim_4_says_when_the_margin_accepts_discrete_too():
+    """Equivalence is reported beside the same TOST for discrete: a margin that accepts the
+    method claim 1 calls worse is flagged as uninformative (the verdict's criterion is kept)."""
+    close = {"discrete": (0.495, 0.2, 0.3, 9.0)}  # 0.005 below fine_grid: inside a 1 % margin
+    summary, tests, episodes = _tables({"a": close})
+    claim_4 = claims.check_claims(summary, tests, episodes, ["a"], **CLAIM_SETTINGS)[3]
+    row = claim_4.rows[0]
+    assert row["equivalent"] == "yes" and row["control_equivalent"] == "yes"
+    assert "accepts discrete as equivalent" in claim_4.note
+    tight = claims.check_claims(summary, tests, episodes, ["a"], margin=0.001, confidence=0.95)[3]
+    assert tight.rows[0]["control_equivalent"] == "no" and "accepts discrete" not in tight.note

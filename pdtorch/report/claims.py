@@ -234,9 +234,11 @@ def check_claims(
             ("margin δ", "margin"),
             ("p (TOST)", "p_tost"),
             ("equivalent", "equivalent"),
+            ("discrete equivalent too", "control_equivalent"),
             ("evals ratio", "evals_ratio"),
         ],
     )
+    uninformative = []  # systems where the margin accepts discrete as well
     per4: dict[str, bool | None] = {}
     for system in systems:
         if not {"chebyshev", "fine_grid"} <= present[system]:
@@ -252,6 +254,15 @@ def check_claims(
         else:  # a zero mean leaves no relative margin: equivalence cannot be shown
             p_low = p_high = p_tost = float("nan")
         equivalent = significant(p_tost)
+        # the control: the same TOST for discrete, which claim 1 says is worse. If the margin
+        # accepts it too, equivalence at this margin says little on this system (reported,
+        # not a criterion)
+        control = "–"
+        if "discrete" in present[system] and delta > 0:
+            xd, yd = _paired(episodes, system, "discrete", "fine_grid", "avg_reward")
+            control = "yes" if significant(tost_paired(xd - yd, delta)[2]) else "no"
+            if control == "yes":
+                uninformative.append(system)
         ratio = float(ch["evals_per_decision"]) / float(fg["evals_per_decision"])
         holds = bool(equivalent and ratio * FEWER_FACTOR <= 1.0)
         per4[system] = holds
@@ -271,6 +282,7 @@ def check_claims(
                 "p_high": p_high,
                 "p_tost": p_tost,
                 "equivalent": "yes" if equivalent else "no",
+                "control_equivalent": control,
                 "evals": float(ch["evals_per_decision"]),
                 "baseline_evals": float(fg["evals_per_decision"]),
                 "evals_ratio": ratio,
@@ -288,6 +300,19 @@ def check_claims(
                 f"Not testable on {', '.join(c.untestable)} (a method it is about was not run "
                 f"there); counted as not holding."
             )
+    if uninformative:
+        c4.note = " ".join(
+            filter(
+                None,
+                [
+                    c4.note,
+                    f"On {', '.join(uninformative)} the margin δ accepts discrete as equivalent "
+                    f"to fine_grid too: there every method lies within δ, so equivalence at "
+                    f"this margin says little (a smaller stats.equivalence_margin separates "
+                    f"them).",
+                ],
+            )
+        )
     return claims
 
 
