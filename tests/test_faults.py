@@ -176,8 +176,11 @@ def test_snakemake_remakes_a_corrupt_vfunction_on_rerun(quick_run, tmp_path):
     vf = work / "results" / "quick" / "pendulum" / "vfunction.pt"
     vf.write_bytes(vf.read_bytes()[:1000])
     table = work / "results" / "quick" / "pendulum" / "eval" / "discrete.csv"
-    table.unlink()  # so that the next run evaluates from the corrupt file
-    first = snakemake(work, "--cores", "2", check=False)
+    table.unlink()
+    # only this job, so that it is the one that meets the corrupt file (every pendulum
+    # evaluation would re-run, and the first to start would move the file aside)
+    target = "results/quick/pendulum/eval/discrete.csv"
+    first = snakemake(work, "--cores", "1", target, check=False)
     assert first.returncode != 0
     log = (
         work / "results" / "quick" / "logs" / "evaluate" / "pendulum" / "discrete.log"
