@@ -65,7 +65,8 @@ def test_the_readme_lists_the_commands_this_test_knows():
 def test_every_readme_command_runs_as_written(quick_run, tmp_path):
     work = tmp_path / "readme"
     shutil.copytree(quick_run.workdir, work, symlinks=True)
-    for name in ("Snakefile", "workflow"):
+    # the checkout as a user has it (the Snakefile checks that its pdtorch is the jobs' one)
+    for name in ("Snakefile", "workflow", "pdtorch"):
         (work / name).symlink_to(ROOT / name)
     ran = []
     for command in readme_commands():

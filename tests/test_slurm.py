@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import shutil
 import subprocess
 import time
@@ -70,7 +71,7 @@ def test_quick_workflow_on_slurm_matches_the_local_run(
     work = tmp_path / "slurm_run"
     work.mkdir()
     start = time.perf_counter()
-    snakemake(
+    proc = snakemake(
         work,
         "--profile",
         str(ROOT / "workflow" / "profiles" / "slurm"),
@@ -79,8 +80,9 @@ def test_quick_workflow_on_slurm_matches_the_local_run(
         timeout=3600,
     )
     print(f"quick workflow on SLURM: {time.perf_counter() - start:.0f} s")
-    jobs = list((work / ".snakemake" / "slurm_logs").rglob("*.log"))
-    assert len(jobs) >= 30, f"every job should have gone through sbatch, found {len(jobs)} logs"
+    # the plugin deletes the logs of successful jobs; its own lines name every submission
+    submitted = re.findall(r"has been submitted with SLURM jobid (\d+)", proc.stdout + proc.stderr)
+    assert len(set(submitted)) >= 30, f"every job should have gone through sbatch: {submitted}"
     for name in TABLES:
         local, slurm = quick_run.results / name, work / "results" / "quick" / name
         # byte for byte, field by field, apart from the measured time per decision

@@ -16,6 +16,8 @@ import pytest
 import yaml
 from conftest import QUICK, snakemake, snakemake_command, snakemake_env
 
+from pdtorch.vfunction import VFunction
+
 pytestmark = pytest.mark.slow
 
 TIMING = ["ms_per_decision"]
@@ -156,7 +158,13 @@ def test_planning_does_not_import_gymnasium(tmp_path):
     assert "gym_eval" in proc.stdout  # the config has a gym_eval block: the rule is planned
     imported = {line.split("|")[-1].strip() for line in proc.stderr.splitlines() if "|" in line}
     assert "pdtorch.config" in imported
-    heavy = {m for m in imported if m.split(".")[0] == "gymnasium" or m.startswith("pdtorch.gym")}
+    # the env-id check reads pdtorch.gym.catalog (plain records), nothing that needs gymnasium
+    light = {"pdtorch.gym", "pdtorch.gym.catalog"}
+    heavy = {
+        m
+        for m in imported
+        if m.split(".")[0] == "gymnasium" or (m.startswith("pdtorch.gym") and m not in light)
+    }
     assert not heavy, sorted(heavy)[:10]
 
 
@@ -210,7 +218,11 @@ def test_killed_during_viterate_then_rerun_gives_the_same_tables(quick_run, tmp_
     }
     assert killed_jobs, "no V-iteration job was running at the kill"
     for s in killed_jobs:
-        assert not (results / s / "vfunction.pt").exists(), s
+        # absent, or complete if the job had written it before the kill (Snakemake writes the
+        # benchmark only after the job ends): never truncated
+        path = results / s / "vfunction.pt"
+        if path.exists():
+            VFunction.load(path, system=s)
     missing_vf = {s for s, p in zip(systems, vfunctions, strict=True) if not p.exists()}
     missing_tr = {s for s in systems if not (results / s / "transitions.pt").exists()}
     snakemake(workdir, "--unlock", "--cores", "1")
