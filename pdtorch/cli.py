@@ -96,17 +96,12 @@ def cmd_viterate(args: argparse.Namespace) -> None:
                 "raise max_iterations or epsilon"
             )
         log.warning("%s (not converged)", message)
-    VFunction(
-        system=system,
-        partition=partition,
-        values=result.values,
-        actions=transitions.actions,
-        gamma=system.gamma,
-        epsilon=epsilon,
-        iterations=result.iterations,
-        residuals=result.residuals,
-        converged=result.converged,
-        wall_time=result.wall_time,
+    VFunction.from_iteration(
+        system,
+        partition,
+        transitions.actions,
+        result,
+        epsilon,
         config_hash=cfg.viteration_hash(config, args.system),
     ).save(args.out)
     if args.summary:

@@ -27,8 +27,22 @@ def action_grid(values: Sequence[Sequence[float]]) -> torch.Tensor:
 TRANSITIONS_FORMAT = 2
 
 
+class _TransitionShape:
+    """``num_states`` and ``num_actions`` of a transition layout, read off its ``reward``."""
+
+    reward: torch.Tensor
+
+    @property
+    def num_states(self) -> int:
+        return self.reward.shape[0]
+
+    @property
+    def num_actions(self) -> int:
+        return self.reward.shape[1]
+
+
 @dataclasses.dataclass
-class DenseTransitions:
+class DenseTransitions(_TransitionShape):
     """For core i and action j: the 2^n next-state memberships as indices and weights.
 
     ``next_idx``: ``(N, M, K)`` int32 core indices; ``next_w``: ``(N, M, K)`` memberships;
@@ -42,20 +56,12 @@ class DenseTransitions:
     terminal: torch.Tensor
     actions: torch.Tensor
 
-    @property
-    def num_states(self) -> int:
-        return self.reward.shape[0]
-
-    @property
-    def num_actions(self) -> int:
-        return self.reward.shape[1]
-
     def nbytes(self) -> int:
         return sum(t.element_size() * t.numel() for t in (self.next_idx, self.next_w, self.reward))
 
 
 @dataclasses.dataclass
-class Transitions:
+class Transitions(_TransitionShape):
     """Lean transitions: per core i and action j, the next state's cell and fractions.
 
     ``base``: ``(N, M)`` int32, the next state's lower-corner core in the *extended* grid
@@ -84,14 +90,6 @@ class Transitions:
                 f"lean transitions: grid of {n} dimensions, periodic flags "
                 f"{self.periodic}, base {tuple(self.base.shape)}, frac {tuple(self.frac.shape)}"
             )
-
-    @property
-    def num_states(self) -> int:
-        return self.reward.shape[0]
-
-    @property
-    def num_actions(self) -> int:
-        return self.reward.shape[1]
 
     @property
     def ext_shape(self) -> tuple[int, ...]:

@@ -61,15 +61,4 @@ def solve_sampled(
     result = fuzzy_v_iteration(
         transitions, system.gamma, epsilon, max_iterations=max_iterations, progress=progress
     )
-    return VFunction(
-        system=system,
-        partition=partition,
-        values=result.values,
-        actions=transitions.actions,
-        gamma=system.gamma,
-        epsilon=epsilon,
-        iterations=result.iterations,
-        residuals=result.residuals,
-        converged=result.converged,
-        wall_time=result.wall_time,
-    )
+    return VFunction.from_iteration(system, partition, transitions.actions, result, epsilon)

@@ -58,6 +58,26 @@ class VFunction:
     wall_time: float
     config_hash: str = ""
 
+    @classmethod
+    def from_iteration(
+        cls, system: System, partition: FuzzyPartition, actions, result, epsilon: float, **kw
+    ) -> VFunction:
+        """The V-function of a V-iteration ``result`` (:class:`pdtorch.viteration.VIResult`)
+        on ``partition`` for the discrete set ``actions``; ``kw``: e.g. ``config_hash``."""
+        return cls(
+            system=system,
+            partition=partition,
+            values=result.values,
+            actions=actions,
+            gamma=system.gamma,
+            epsilon=epsilon,
+            iterations=result.iterations,
+            residuals=result.residuals,
+            converged=result.converged,
+            wall_time=result.wall_time,
+            **kw,
+        )
+
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Interpolated value at states ``x`` ``(..., n)``."""
         return self.partition.interpolate(self.values, x)
