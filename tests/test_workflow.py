@@ -232,9 +232,16 @@ def test_killed_during_viterate_then_rerun_gives_the_same_tables(quick_run, tmp_
         rule: set(re.findall(rf"rule {rule}:\n(?:[^\n]*\n)*?\s+wildcards: system=(\w+)", out))
         for rule in ("sample", "viterate")
     }
-    # the resume re-made exactly what was missing: the killed and not-yet-started jobs
-    assert reran["viterate"] == missing_vf, out[-4000:]
-    assert reran["sample"] == missing_tr, out[-4000:]
+    # The resume re-made what was missing (the killed and not-yet-started jobs) and no job that
+    # had not started. A job that started may be remade although its artifact is complete: if it
+    # ended just before the kill, Snakemake had not yet recorded it and still marks the output
+    # incomplete (seen in CI, with the V-iteration log and benchmark both written).
+    started = {
+        rule: {s for s in systems if (results / "logs" / rule / f"{s}.log").exists()}
+        for rule in ("sample", "viterate")
+    }
+    assert missing_vf <= reran["viterate"] <= missing_vf | started["viterate"], out[-4000:]
+    assert missing_tr <= reran["sample"] <= missing_tr | started["sample"], out[-4000:]
     assert not list(workdir.rglob("*.tmp")), "a temporary file was left behind"
     killed, clean = _read_tables(workdir / "results" / run), _read_tables(quick_run.results)
     for name in clean:
