@@ -1,6 +1,7 @@
 """pdtorch: the reproduction pipeline.
 
-    config -> sample (per system) -> viterate (per system) -> evaluate (system x method)
+    config -> sample (per system) -> viterate (per system) -> represent (system x representation)
+           -> evaluate (system x representation x method)
            -> stats (per run) -> report (reports/<run>/report.html)
 
 `snakemake --cores 2` is the full reproduction (workflow/config/default.yaml);
@@ -32,6 +33,24 @@ CONFIG = RESULTS / "config.yaml"
 SYSTEMS = list(config["systems"])
 EVAL_SYSTEMS = [s for s in SYSTEMS if config["systems"][s].get("evaluation")]
 METHODS = list(config["methods"])
+# (system, representation, method) of every evaluate job; multilinear is the V-iteration
+# artifact itself and keeps the paper's paths (eval/<method>.csv)
+EVALUATIONS = [
+    (s, r, m)
+    for s in EVAL_SYSTEMS
+    for r in config["systems"][s]["representations"]
+    for m in pdtorch.config.representation_methods(config, s, r)
+]
+REPRESENTATIONS = sorted({r for _, r, _ in EVALUATIONS} - {"multilinear"})
+
+
+def evaluation_outputs(ext: str) -> list[Path]:
+    """The ``.csv`` or ``.npz`` of every evaluate job (rules evaluate, evaluate_representation)."""
+    return [
+        RESULTS / s / "eval" / (f"{m}.{ext}" if r == "multilinear" else f"{r}/{m}.{ext}")
+        for s, r, m in EVALUATIONS
+    ]
+
 GYM = bool(config.get("gym_eval"))
 
 
@@ -48,10 +67,12 @@ onsuccess:
 wildcard_constraints:
     system=alternation(SYSTEMS),
     method=alternation(METHODS),
+    representation=alternation(REPRESENTATIONS),
 
 
 include: "workflow/rules/sample.smk"
 include: "workflow/rules/viterate.smk"
+include: "workflow/rules/represent.smk"
 include: "workflow/rules/evaluate.smk"
 include: "workflow/rules/stats.smk"
 # Gymnasium hook: rule gym_eval -> results/<run>/gym_eval.csv; rule all and the report take

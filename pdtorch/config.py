@@ -252,6 +252,37 @@ def viteration_hash(config: dict[str, Any], name: str) -> str:
     return stable_hash(viteration_key(config, name))
 
 
+def representation_params(config: dict[str, Any], name: str, representation: str) -> dict:
+    """The parameters of ``systems.<name>.representations.<representation>`` (no ``methods``)."""
+    reps = system_config(config, name).get("representations") or {"multilinear": {}}
+    if representation not in reps:
+        raise ConfigError(
+            f"systems.{name}.representations.{representation}: not in this config; it has: "
+            f"{', '.join(reps)}"
+        )
+    return {k: v for k, v in (reps[representation] or {}).items() if k != "methods"}
+
+
+def representation_methods(config: dict[str, Any], name: str, representation: str) -> list[str]:
+    """The methods evaluated on ``representation`` of system ``name`` (null: all, config order)."""
+    reps = system_config(config, name).get("representations") or {"multilinear": {}}
+    chosen = (reps.get(representation) or {}).get("methods")
+    return list(config.get("methods") or {}) if chosen is None else list(chosen)
+
+
+def representation_key(config: dict[str, Any], name: str, representation: str) -> dict:
+    """What a representation's artifact of ``name`` depends on: the V-function's key + params."""
+    return {
+        **viteration_key(config, name),
+        "representation": representation,
+        "representation_params": representation_params(config, name, representation),
+    }
+
+
+def representation_hash(config: dict[str, Any], name: str, representation: str) -> str:
+    return stable_hash(representation_key(config, name, representation))
+
+
 def gym_eval_key(config: dict[str, Any]) -> dict[str, Any]:
     """The resolved ``gym_eval`` block of a validated config: what the gym-eval stage reads.
 
@@ -296,6 +327,20 @@ def check(config: dict[str, Any]) -> None:
         build_partition(config, name, system)
         build_actions(config, name, system)
     evaluated = [s for s, c in config["systems"].items() if c.get("evaluation")]
+    for name in config["systems"]:
+        for rep in config["systems"][name].get("representations") or {}:
+            key = f"systems.{name}.representations.{rep}"
+            check_representation(key, rep, representation_params(config, name, rep))
+            unknown = [
+                m
+                for m in representation_methods(config, name, rep)
+                if m not in (config.get("methods") or {})
+            ]
+            if unknown:
+                raise ConfigError(
+                    f"{key}.methods: {', '.join(unknown)} not in the methods block (it has: "
+                    f"{', '.join(config.get('methods') or {})})"
+                )
     for method, params in (config.get("methods") or {}).items():
         built = check_method(f"methods.{method}", method, params)
         _check_fits_systems(f"methods.{method}", built, config, evaluated)
@@ -346,8 +391,19 @@ def check_method(key: str, name: str, params: dict[str, Any] | None):
     """
     from . import derivation  # late: derivation imports the heavy parts
 
+    return _check_params(key, derivation.REGISTRY, derivation.make, name, params)
+
+
+def check_representation(key: str, name: str, params: dict[str, Any] | None):
+    """As :func:`check_method`, for V-function representation ``name``; returns the recipe."""
+    from . import representations
+
+    return _check_params(key, representations.REGISTRY, representations.make, name, params)
+
+
+def _check_params(key: str, registry: dict, make, name: str, params: dict[str, Any] | None):
     params = params or {}
-    cls = derivation.REGISTRY.get(name)
+    cls = registry.get(name)
     if cls is not None:
         hints = typing.get_type_hints(cls)
         for field in dataclasses.fields(cls):
@@ -357,7 +413,7 @@ def check_method(key: str, name: str, params: dict[str, Any] | None):
                     f"got {params[field.name]!r}"
                 )
     try:
-        return derivation.make(name, **params)
+        return make(name, **params)
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{key}: {exc}") from exc
 

@@ -41,13 +41,14 @@ import torch
 from .derivation.base import Method, Objective
 from .progress import bar as tqdm
 from .systems.base import DTYPE, System
-from .vfunction import ValueFunction, VFunction
+from .vfunction import ValueFunction
 
 log = logging.getLogger("pdtorch.evaluation")
 
 TABLE_COLUMNS = [
     "system",
     "method",
+    "vfunction",
     "initial_state",
     "avg_reward",
     "discounted_return",
@@ -214,10 +215,12 @@ def episode_table(
     method_name: str,
     roll: Rollout,
     initial_state: list[int] | None = None,
+    vfunction: str = "multilinear",
 ) -> pd.DataFrame:
     """One row per initial state, columns :data:`TABLE_COLUMNS`.
 
-    ``initial_state`` indexes the rows in the run's set of initial states (default 0..B-1).
+    ``vfunction`` names the V-function representation; ``initial_state`` indexes the rows in
+    the run's set of initial states (default 0..B-1).
     """
     metrics = episode_metrics(roll)
     b = roll.batch_size
@@ -228,6 +231,7 @@ def episode_table(
         {
             "system": [system_name] * b,
             "method": [method_name] * b,
+            "vfunction": [vfunction] * b,
             "initial_state": np.asarray(index, dtype=np.int64),
             **{k: v.numpy() for k, v in metrics.items()},
             "evals_per_decision": [roll.evaluations] * b,
@@ -245,6 +249,7 @@ def evaluate(
     trajectory_rows: list[int] | range,
     *,
     progress: bool = False,
+    representation: str = "multilinear",
 ) -> tuple[pd.DataFrame, dict[str, np.ndarray]]:
     """Roll out ``method`` on ``vfunction`` from ``x0``: (episode table, trajectories).
 
@@ -256,7 +261,7 @@ def evaluate(
     if bad:
         raise ValueError(f"trajectory rows {bad} outside the {x0.shape[0]} initial states")
     roll = rollout(Objective(vfunction), method, x0, horizon, progress=progress)
-    table = episode_table(vfunction.system.name, method.name, roll)
+    table = episode_table(vfunction.system.name, method.name, roll, vfunction=representation)
     idx = torch.tensor(rows, dtype=torch.long)
     trajectories = {
         "states": roll.states[:, idx].permute(1, 0, 2).contiguous().numpy(),
@@ -305,13 +310,19 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     system = cfg.build_system(config, args.system)
     settings = evaluation_settings(config, args.system)
     method = build_method(config, args.method)
-    vfunction = VFunction.load(
-        args.vfunction, config_hash=cfg.viteration_hash(config, args.system), system=args.system
-    )
+    from .representations.cli import load_value_function
+
+    vfunction = load_value_function(config, args.system, args.representation, args.vfunction)
     x0 = initial_states(system, settings["initial_states"], int(config["seed"]))
     rows = range(min(settings["trajectories"], settings["initial_states"]))
     table, trajectories = evaluate(
-        vfunction, method, x0, settings["horizon"], rows, progress=args.progress
+        vfunction,
+        method,
+        x0,
+        settings["horizon"],
+        rows,
+        progress=args.progress,
+        representation=args.representation,
     )
     atomic_write(args.out_table, lambda tmp: table.to_csv(tmp, index=False))
 
@@ -321,9 +332,10 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
 
     atomic_write(args.out_trajectories, write_npz)
     log.info(
-        "%s/%s: %d episodes x %d steps, mean avg_reward %.4g, success %.0f %%, "
+        "%s/%s/%s: %d episodes x %d steps, mean avg_reward %.4g, success %.0f %%, "
         "%s evals and %.3g ms per decision",
         system.name,
+        args.representation,
         method.name,
         len(table),
         settings["horizon"],
@@ -339,6 +351,15 @@ def register_cli(sub, stage) -> None:
     p = stage("evaluate", cmd_evaluate, "closed-loop evaluation of one method on one system")
     p.add_argument("--system", required=True)
     p.add_argument("--method", required=True, help="a method of the config's `methods` block")
-    p.add_argument("--vfunction", required=True, help="V-function artifact from `pdtorch viterate`")
+    p.add_argument(
+        "--representation",
+        default="multilinear",
+        help="V-function representation of --vfunction (default: multilinear)",
+    )
+    p.add_argument(
+        "--vfunction",
+        required=True,
+        help="V-function artifact from `pdtorch viterate` (multilinear) or `pdtorch represent`",
+    )
     p.add_argument("--out-table", required=True, help="episode table (.csv) to write")
     p.add_argument("--out-trajectories", required=True, help="trajectories (.npz) to write")

@@ -1,6 +1,7 @@
 """Statistics over the episode tables of a run: summaries with bootstrap CIs and paired tests.
 
-Per system and method (over its episodes, one per initial state):
+Per system, V-function representation (the ``vfunction`` column: ``multilinear`` is the paper's
+fuzzy V-function) and method (over its episodes, one per initial state):
 
 - mean and IQM (interquartile mean, ``scipy.stats.trim_mean(x, 0.25)``) of ``avg_reward``, each
   with a 95 % bootstrap CI (``scipy.stats.bootstrap``, BCa, falling back to percentile when BCa
@@ -20,8 +21,12 @@ method is never compared with itself, and a pair of methods is compared once: ``
   default), enumerated by dynamic programming - no normal approximation, so no floor below
   which p stops being a measurement (its smallest value is ``2 / 2**n``); ``p = 1`` when
   every difference is zero;
-- Holm's correction over one family per (system, outcome): the distinct comparisons of that
-  outcome on that system (with 8 methods: 7 against ``discrete`` + 6 against ``fine_grid``);
+- Holm's correction over one family per (system, representation, outcome): the distinct
+  comparisons of that outcome on that system's representation (with 8 methods: 7 against
+  ``discrete`` + 6 against ``fine_grid``);
+- across representations, one more family per (system, representation, outcome): every method
+  on that representation against the same method on ``multilinear`` (``baseline_vfunction``),
+  paired by initial state as well (all representations share the system's initial states);
 - effect sizes: the paired mean difference with a bootstrap CI of the mean of the differences
   (resampling initial states, i.e. pairs; seeded like the summaries), and the Hodges-Lehmann
   shift (the median of the Walsh averages of the differences) - the estimate that goes with the
@@ -59,6 +64,7 @@ OUTCOMES = ("avg_reward", "ss_error", "chattering")  # the episode columns compa
 SUMMARY_COLUMNS = [
     "system",
     "method",
+    "vfunction",
     "n",
     "mean_avg_reward",
     "mean_ci_low",
@@ -78,6 +84,8 @@ TEST_COLUMNS = [
     "outcome",
     "method",
     "baseline",
+    "vfunction",
+    "baseline_vfunction",
     "n",
     "statistic",
     "p_value",
@@ -98,13 +106,16 @@ def _ordered(found: Iterable[str], preferred: Sequence[str] | None) -> list[str]
     return first + sorted(found - set(first))
 
 
+REFERENCE = "multilinear"  # the paper's V-function: the other representations are compared to it
+
+
 def load_tables(
     paths: Sequence[str],
     *,
     system_order: Sequence[str] | None = None,
     method_order: Sequence[str] | None = None,
 ) -> pd.DataFrame:
-    """The episode tables concatenated and sorted by system, method, initial state."""
+    """The episode tables concatenated and sorted by system, vfunction, method, initial state."""
     from .errors import InputError
 
     if not paths:
@@ -125,20 +136,27 @@ def sort_episodes(
     system_order: Sequence[str] | None = None,
     method_order: Sequence[str] | None = None,
 ) -> pd.DataFrame:
-    """Check for duplicate episodes and sort deterministically (config order first)."""
-    key = ["system", "method", "initial_state"]
+    """Check for duplicate episodes and sort deterministically (config order first, then
+    ``multilinear`` before the other representations)."""
+    key = ["system", "vfunction", "method", "initial_state"]
     dup = episodes.duplicated(key)
     if dup.any():
         first = episodes.loc[dup, key].iloc[0].tolist()
-        raise ValueError(f"episode {first} (system, method, initial_state) appears more than once")
-    episodes = episodes.astype({"system": str, "method": str, "initial_state": np.int64})
+        raise ValueError(
+            f"episode {first} (system, vfunction, method, initial_state) appears more than once"
+        )
+    episodes = episodes.astype(
+        {"system": str, "vfunction": str, "method": str, "initial_state": np.int64}
+    )
     episodes["success"] = episodes["success"].astype(bool)
     sys_rank = {s: i for i, s in enumerate(_ordered(episodes["system"], system_order))}
+    rep_rank = {r: i for i, r in enumerate(_ordered(episodes["vfunction"], [REFERENCE]))}
     met_rank = {m: i for i, m in enumerate(_ordered(episodes["method"], method_order))}
     order = np.lexsort(
         (
             episodes["initial_state"].to_numpy(),
             episodes["method"].map(met_rank).to_numpy(),
+            episodes["vfunction"].map(rep_rank).to_numpy(),
             episodes["system"].map(sys_rank).to_numpy(),
         )
     )
@@ -152,9 +170,10 @@ def summarize(
     confidence: float = 0.95,
     n_resamples: int = 9999,
 ) -> pd.DataFrame:
-    """One row per system x method (order of ``episodes``), columns :data:`SUMMARY_COLUMNS`."""
+    """One row per system x vfunction x method (order of ``episodes``), :data:`SUMMARY_COLUMNS`."""
     rows = []
-    for (system, method), group in episodes.groupby(["system", "method"], sort=False):
+    groups = episodes.groupby(["system", "vfunction", "method"], sort=False)
+    for (system, vfunction, method), group in groups:
         x = group["avg_reward"].to_numpy(dtype=float)
         ci = {"confidence": confidence, "n_resamples": n_resamples}
         mean_lo, mean_hi = bootstrap_ci(x, np.mean, seed, **ci)
@@ -163,6 +182,7 @@ def summarize(
             {
                 "system": system,
                 "method": method,
+                "vfunction": vfunction,
                 "n": len(x),
                 "mean_avg_reward": float(np.mean(x)),
                 "mean_ci_low": mean_lo,
@@ -233,65 +253,97 @@ def compare(
     confidence: float = 0.95,
     n_resamples: int = 9999,
 ) -> pd.DataFrame:
-    """Paired tests of every method against every present baseline, for every outcome.
+    """Paired tests of every method against every present baseline, for every outcome, within
+    each (system, vfunction); then every method on a representation other than ``multilinear``
+    against the same method on ``multilinear``.
 
-    One row per (system, outcome, method, baseline) of :func:`comparisons`, columns
-    :data:`TEST_COLUMNS`; Holm within each (system, outcome).
+    One row per test, columns :data:`TEST_COLUMNS`; Holm within each family (system, vfunction,
+    outcome) of the within-representation tests, and within each (system, vfunction, outcome)
+    of the cross-representation ones.
     """
-    rows = []
-    for system, sys_eps in episodes.groupby("system", sort=False):
-        methods = list(dict.fromkeys(sys_eps["method"]))
-        pairs = comparisons(methods, baselines)
-        for outcome in outcomes:
-            by_method = {
-                m: g.set_index("initial_state")[outcome] for m, g in sys_eps.groupby("method")
-            }
-            first = len(rows)
-            for method, baseline in pairs:
-                paired = pd.concat(
-                    [by_method[method].rename("x"), by_method[baseline].rename("y")],
-                    axis=1,
-                    join="inner",
-                ).sort_index()
-                if len(paired) < max(len(by_method[method]), len(by_method[baseline])):
-                    log.warning(
-                        "%s: %s and %s share only %d initial states",
-                        system,
-                        method,
-                        baseline,
-                        len(paired),
-                    )
-                if paired.empty:
-                    raise ValueError(f"{system}: {method} and {baseline} share no initial state")
-                result = paired_test(
-                    paired["x"].to_numpy(float),
-                    paired["y"].to_numpy(float),
-                    seed,
-                    confidence=confidence,
-                    n_resamples=n_resamples,
-                )
-                rows.append(
-                    {
-                        "system": system,
-                        "outcome": outcome,
-                        "method": method,
-                        "baseline": baseline,
-                        "p_holm": np.nan,
-                        **result,
-                    }
-                )
-            adjusted = holm([r["p_value"] for r in rows[first:]])
-            for r, p in zip(rows[first:], adjusted, strict=True):
-                r["p_holm"] = float(p)
+    ci = {"seed": seed, "confidence": confidence, "n_resamples": n_resamples}
+    rows: list[dict] = []
+    groups = list(episodes.groupby(["system", "vfunction"], sort=False))
+    for (system, vfunction), eps in groups:
+        methods = list(dict.fromkeys(eps["method"]))
+        pairs = [((m, vfunction), (b, vfunction)) for m, b in comparisons(methods, baselines)]
+        rows += _family(system, eps, pairs, outcomes, **ci)
+    for (system, vfunction), eps in groups:
+        reference = episodes[(episodes["system"] == system) & (episodes["vfunction"] == REFERENCE)]
+        if vfunction == REFERENCE or reference.empty:
+            continue
+        present = set(reference["method"])
+        pairs = [
+            ((m, vfunction), (m, REFERENCE)) for m in dict.fromkeys(eps["method"]) if m in present
+        ]
+        rows += _family(system, pd.concat([eps, reference]), pairs, outcomes, **ci)
     return pd.DataFrame(rows, columns=TEST_COLUMNS)
 
 
+def _family(
+    system: str,
+    eps: pd.DataFrame,
+    pairs: list[tuple[tuple[str, str], tuple[str, str]]],
+    outcomes: Sequence[str],
+    **ci,
+) -> list[dict]:
+    """The paired tests of ``pairs`` ((method, vfunction) vs (baseline, baseline_vfunction))
+    on one system, Holm-corrected within each outcome."""
+    rows: list[dict] = []
+    for outcome in outcomes:
+        series = {
+            key: g.set_index("initial_state")[outcome]
+            for key, g in eps.groupby(["method", "vfunction"])
+        }
+        first = len(rows)
+        for a, b in pairs:
+            label_a, label_b = (a[0], b[0]) if a[1] == b[1] else ("/".join(a), "/".join(b))
+            paired = pd.concat(
+                [series[a].rename("x"), series[b].rename("y")], axis=1, join="inner"
+            ).sort_index()
+            if len(paired) < max(len(series[a]), len(series[b])):
+                log.warning(
+                    "%s: %s and %s share only %d initial states",
+                    system,
+                    label_a,
+                    label_b,
+                    len(paired),
+                )
+            if paired.empty:
+                raise ValueError(f"{system}: {label_a} and {label_b} share no initial state")
+            result = paired_test(paired["x"].to_numpy(float), paired["y"].to_numpy(float), **ci)
+            rows.append(
+                {
+                    "system": system,
+                    "outcome": outcome,
+                    "method": a[0],
+                    "baseline": b[0],
+                    "vfunction": a[1],
+                    "baseline_vfunction": b[1],
+                    "p_holm": np.nan,
+                    **result,
+                }
+            )
+        adjusted = holm([r["p_value"] for r in rows[first:]])
+        for r, p in zip(rows[first:], adjusted, strict=True):
+            r["p_holm"] = float(p)
+    return rows
+
+
 def find_test(
-    tests: pd.DataFrame, system: str, method: str, baseline: str, outcome: str = "avg_reward"
+    tests: pd.DataFrame,
+    system: str,
+    method: str,
+    baseline: str,
+    outcome: str = "avg_reward",
+    vfunction: str = REFERENCE,
 ) -> dict | None:
-    """The test of ``method`` against ``baseline``, read in that direction: a row stored as
-    (baseline, method) comes back mirrored (differences negated, P(improvement) = 1 - P)."""
+    """The test of ``method`` against ``baseline`` on representation ``vfunction``, read in that
+    direction: a row stored as (baseline, method) comes back mirrored (differences negated,
+    P(improvement) = 1 - P)."""
     sel = tests[(tests["system"] == system) & (tests["outcome"] == outcome)]
+    if "vfunction" in sel:
+        sel = sel[(sel["vfunction"] == vfunction) & (sel["baseline_vfunction"] == vfunction)]
     row = sel[(sel["method"] == method) & (sel["baseline"] == baseline)]
     if not row.empty:
         return {**row.iloc[0].to_dict(), "mirrored": False}
@@ -338,7 +390,7 @@ def cmd_stats(args: argparse.Namespace) -> None:
     ]:
         atomic_write(path, lambda tmp, table=table: table.to_csv(tmp, index=False))
     log.info(
-        "stats: %d episodes, %d system x method summaries, %d paired tests",
+        "stats: %d episodes, %d system x vfunction x method summaries, %d paired tests",
         len(episodes),
         len(summary),
         len(tests),

@@ -312,6 +312,7 @@ def _tables(spec: dict[str, dict], n: int = 30, seed: int = 0):
                     {
                         "system": system,
                         "method": method,
+                        "vfunction": "multilinear",
                         "initial_state": i,
                         "avg_reward": reward[i],
                         "ss_error": ss + 0.01 * rng.random(),

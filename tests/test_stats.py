@@ -200,7 +200,21 @@ def _episodes(seed: int = 0, n: int = 14) -> pd.DataFrame:
         values = {"discrete": base, "fine_grid": base + 1.0, "other": base + rng.normal(0, 1, n)}
         for method, v in values.items():
             for i in range(n):
-                rows.append([system, method, i, v[i], 10 * v[i], 0.1, 0.2, i % 2 == 0, 3, 0.5])
+                rows.append(
+                    [
+                        system,
+                        method,
+                        "multilinear",
+                        i,
+                        v[i],
+                        10 * v[i],
+                        0.1,
+                        0.2,
+                        i % 2 == 0,
+                        3,
+                        0.5,
+                    ]
+                )
     return pd.DataFrame(rows, columns=TABLE_COLUMNS)
 
 
@@ -333,6 +347,7 @@ def test_cli_stats_deterministic_bytes(tmp_path):
     quick = yaml.safe_load((Path(__file__).parents[1] / "workflow/config/quick.yaml").read_text())
     conf = {"run": "t", "seed": 3, "methods": {"discrete": {}, "fine_grid": {}, "cem": {}}}
     conf["systems"] = {s: quick["systems"][s] for s in ("pendulum", "mountain_car_3d")}
+    conf["systems"]["pendulum"].pop("representations")  # multilinear only
     config = tmp_path / "c.yaml"
     config.write_text(yaml.safe_dump(conf, sort_keys=False))
     episodes = _episodes().replace({"method": {"other": "cem"}})
@@ -406,6 +421,7 @@ def test_cli_stats_reads_the_config_stats_block_seed_and_method_order(tmp_path):
             (Path(__file__).parents[1] / "workflow/config/quick.yaml").read_text()
         )
         systems_block = {s: quick["systems"][s] for s in ("pendulum", "mountain_car_3d")}
+        systems_block["pendulum"].pop("representations")  # multilinear only
         conf = {"run": "t", "methods": methods, "stats": {"resamples": 999, "confidence": 0.8},
                 "systems": systems_block}  # fmt: skip
         if seed is not None:
@@ -434,13 +450,47 @@ def test_find_test_reads_both_directions_and_only_its_outcome():
     tests = pd.DataFrame(
         [
             # a decoy first: same system, another outcome, the same pair
-            ["s", "ss_error", "fine_grid", "discrete", 5, 1.0, 0.5, 0.6, 9.0, 8.0, 10.0, 7.0, 0.9],
-            ["s", "avg_reward", "other", "fine_grid", 5, 2.0, 0.1, 0.2, 5.0, 4.0, 6.0, 3.0, 0.8],
+            [
+                "s",
+                "ss_error",
+                "fine_grid",
+                "discrete",
+                "multilinear",
+                "multilinear",
+                5,
+                1.0,
+                0.5,
+                0.6,
+                9.0,
+                8.0,
+                10.0,
+                7.0,
+                0.9,
+            ],
+            [
+                "s",
+                "avg_reward",
+                "other",
+                "fine_grid",
+                "multilinear",
+                "multilinear",
+                5,
+                2.0,
+                0.1,
+                0.2,
+                5.0,
+                4.0,
+                6.0,
+                3.0,
+                0.8,
+            ],
             [
                 "s",
                 "avg_reward",
                 "fine_grid",
                 "discrete",
+                "multilinear",
+                "multilinear",
                 5,
                 3.0,
                 0.02,
@@ -451,7 +501,23 @@ def test_find_test_reads_both_directions_and_only_its_outcome():
                 0.7,
                 0.6,
             ],
-            ["t", "avg_reward", "fine_grid", "discrete", 5, 4.0, 0.3, 0.3, 2.0, 1.0, 3.0, 2.5, 0.4],
+            [
+                "t",
+                "avg_reward",
+                "fine_grid",
+                "discrete",
+                "multilinear",
+                "multilinear",
+                5,
+                4.0,
+                0.3,
+                0.3,
+                2.0,
+                1.0,
+                3.0,
+                2.5,
+                0.4,
+            ],
         ],
         columns=TEST_COLUMNS,
     )

@@ -33,7 +33,13 @@ from ..vfunction import VFunction
 from . import claims as claims_mod
 from . import figures
 from .provenance import git_commit, load_benchmarks, package_versions, runtime_tables
-from .tables import TEST_TABLE_COLUMNS, paired_test_tables, results_tables, significance_floors
+from .tables import (
+    TEST_TABLE_COLUMNS,
+    paired_test_tables,
+    representation_tables,
+    results_tables,
+    significance_floors,
+)
 
 log = logging.getLogger("pdtorch.report")
 
@@ -75,6 +81,10 @@ class Inputs:
     trajectories: dict[str, dict[str, dict[str, np.ndarray]]]
     gym: pd.DataFrame | None
     benchmarks: pd.DataFrame
+    # summaries and tests on the representations other than multilinear (the rows the other
+    # fields leave out: they hold multilinear, the paper's V-function, only)
+    representation_summary: pd.DataFrame | None = None
+    representation_tests: pd.DataFrame | None = None
 
 
 # ---------------------------------------------------------------------------- loading
@@ -91,6 +101,13 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     summary = _read_csv(results / "summary.csv")
     tests = _read_csv(results / "tests.csv")
     episodes = _read_csv(results / "episodes.csv")
+    reference = summary["vfunction"] == "multilinear"
+    reference_tests = (tests["vfunction"] == "multilinear") & (
+        tests["baseline_vfunction"] == "multilinear"
+    )
+    rep_summary, rep_tests = summary[~reference], tests[~reference_tests]
+    summary, tests = summary[reference], tests[reference_tests]
+    episodes = episodes[episodes["vfunction"] == "multilinear"]
     systems = list(config["systems"])
     eval_systems = [s for s in systems if config["systems"][s].get("evaluation")]
     methods = list(config.get("methods") or {})
@@ -127,6 +144,8 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         vfunctions=vfunctions,
         viteration=viteration,
         trajectories=trajectories,
+        representation_summary=rep_summary,
+        representation_tests=rep_tests,
         gym=gym,
         benchmarks=load_benchmarks(results / "benchmarks"),
     )
@@ -322,6 +341,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         methods=inputs.methods,
         system_info=system_info,
         tables=results_tables(inputs),
+        representation_tables=representation_tables(inputs),
         test_tables=paired_test_tables(inputs),
         floors=significance_floors(inputs.tests, claims_mod.ALPHA),
         test_columns=TEST_TABLE_COLUMNS,

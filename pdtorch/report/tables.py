@@ -31,13 +31,19 @@ def number(
     return {"text": text, "value": repr(v), "col": column, "digits": digits, "scale": scale}
 
 
-def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
-    """Per system, one row per method: the cells of the report's results table."""
+def results_tables(
+    inputs: Inputs, vfunction: str = "multilinear", summary: pd.DataFrame | None = None
+) -> dict[str, list[dict]]:
+    """Per system, one row per method: the cells of the report's results table (on the
+    representation ``vfunction``; ``summary``/tests default to the multilinear ones)."""
     tables: dict[str, list[dict]] = {}
-    tests = inputs.tests
+    tests = inputs.tests if summary is None else inputs.representation_tests
+    summary = inputs.summary if summary is None else summary
     for system in inputs.eval_systems:
         rows = []
-        sel = inputs.summary[inputs.summary["system"] == system]
+        sel = summary[summary["system"] == system]
+        if sel.empty:
+            continue
         best = sel["mean_avg_reward"].max()
         for _, r in sel.iterrows():
             cells: dict[str, Any] = {
@@ -61,7 +67,7 @@ def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
                 "ms": number(r["ms_per_decision"], "ms_per_decision", digits=3),
             }
             for baseline in BASELINES:
-                t = find_test(tests, system, r["method"], baseline, "avg_reward")
+                t = find_test(tests, system, r["method"], baseline, "avg_reward", vfunction)
                 if t is None:
                     cells[baseline] = None
                     continue
@@ -73,6 +79,40 @@ def results_tables(inputs: Inputs) -> dict[str, list[dict]]:
             rows.append(cells)
         tables[system] = rows
     return tables
+
+
+def representation_tables(inputs: Inputs) -> list[dict]:
+    """Per (system, representation other than multilinear): its results table, and per method
+    the test against the same method on multilinear (avg_reward, chattering)."""
+    summary, tests = inputs.representation_summary, inputs.representation_tests
+    out: list[dict] = []
+    if summary is None or summary.empty:
+        return out
+    for vfunction in dict.fromkeys(summary["vfunction"]):
+        tables = results_tables(inputs, vfunction, summary[summary["vfunction"] == vfunction])
+        for system, rows in tables.items():
+            for r in rows:
+                for outcome in ("avg_reward", "chattering"):
+                    sel = tests[
+                        (tests["system"] == system)
+                        & (tests["outcome"] == outcome)
+                        & (tests["method"] == r["method"])
+                        & (tests["baseline"] == r["method"])
+                        & (tests["vfunction"] == vfunction)
+                        & (tests["baseline_vfunction"] == "multilinear")
+                    ]
+                    cell = None
+                    if not sel.empty:
+                        t = sel.iloc[0]
+                        cell = number(t["p_holm"], "p_holm", digits=2)
+                        cell["significant"] = claims_mod.significant(float(t["p_holm"]))
+                        # higher avg_reward is better, lower chattering is
+                        sign = 1.0 if outcome == "avg_reward" else -1.0
+                        cell["better"] = sign * float(t["hl_shift"]) > 0
+                        cell["hl"] = float(t["hl_shift"])
+                    r[f"vs_multilinear_{outcome}"] = cell
+            out.append({"system": system, "vfunction": vfunction, "rows": rows})
+    return out
 
 
 def significance_floors(tests: pd.DataFrame, alpha: float) -> list[dict]:

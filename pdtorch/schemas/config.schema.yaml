@@ -200,6 +200,17 @@ $defs:
               written); false: a warning in the log and on the terminal, and a flag in the report.
             type: boolean
             default: false
+      representations:
+        description: >-
+          V-function representations to evaluate on (pdtorch.representations): name ->
+          its parameters (checked against the representation's dataclass) and an optional
+          methods list (null: every method of the methods block). multilinear is the paper's
+          fuzzy V-function; every other one is built from it by `pdtorch represent`.
+        type: object
+        minProperties: 1
+        default: {multilinear: {}}
+        propertyNames: {$ref: "#/$defs/identifier"}
+        additionalProperties: {$ref: "#/$defs/representation"}
       evaluation:
         description: >-
           Closed-loop evaluation settings; a system without this block is only sampled
@@ -257,3 +268,17 @@ $defs:
       degree per action dimension).
     type: [object, "null"]
     propertyNames: {$ref: "#/$defs/identifier"}
+
+  representation:
+    description: >-
+      A V-function representation's parameters (null or {} for its defaults), checked against
+      its dataclass by pdtorch.config.validate, and methods - the methods evaluated on it
+      (null: all of the methods block).
+    type: [object, "null"]
+    propertyNames: {$ref: "#/$defs/identifier"}
+    properties:
+      methods:
+        type: [array, "null"]
+        minItems: 1
+        uniqueItems: true
+        items: {$ref: "#/$defs/identifier"}

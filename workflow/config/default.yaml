@@ -13,6 +13,10 @@ systems:
     actions: null                   # {-3, -1, 0, 1, 3} V
     viteration: {epsilon: 1.0e-6, max_iterations: 10000}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
+    representations:                # multilinear: the paper's V (the claims are about it)
+      multilinear: {}
+      pchip: {methods: [discrete, fine_grid, chebyshev, gradient]}    # shape-preserving C1
+      bspline: {methods: [discrete, fine_grid, chebyshev, gradient]}  # cubic, fitted to V = TV
   double_pendulum:
     params: {}
     grid:

@@ -10,6 +10,9 @@ systems:
     actions: null
     viteration: {epsilon: 1.0e-5, max_iterations: 5000}
     evaluation: {horizon: 100, initial_states: 8, trajectories: 2}
+    representations:                # multilinear: the paper's V; pchip: shape-preserving C1
+      multilinear: {}
+      pchip: {methods: [discrete, fine_grid, chebyshev]}
   double_pendulum:
     params: {}
     grid:

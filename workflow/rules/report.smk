@@ -8,9 +8,7 @@ rule report:
         episodes=rules.stats.output.episodes,
         vfunctions=expand(rules.viterate.output.vfunction, system=SYSTEMS),
         viteration=expand(rules.viterate.output.summary, system=SYSTEMS),
-        trajectories=expand(
-            rules.evaluate.output.trajectories, system=EVAL_SYSTEMS, method=METHODS
-        ),
+        trajectories=evaluation_outputs("npz"),
         gym=rules.gym_eval.output.table if GYM else [],
     output:
         html=in_report(REPORTS / "report.html", "report"),

@@ -3,7 +3,7 @@
 
 rule stats:
     input:
-        tables=expand(rules.evaluate.output.table, system=EVAL_SYSTEMS, method=METHODS),
+        tables=evaluation_outputs("csv"),
     output:
         episodes=RESULTS / "episodes.csv",
         summary=in_report(RESULTS / "summary.csv", "summary"),

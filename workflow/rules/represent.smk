@@ -1,0 +1,29 @@
+# Stage 2b: V-function representations other than multilinear (the V-iteration artifact itself),
+# per system x representation of systems.<system>.representations.
+
+
+rule represent:
+    input:
+        vfunction=rules.viterate.output.vfunction,
+    output:
+        vfunction=RESULTS / "{system}/vfunction.{representation}.pt",
+    params:
+        # the V-function's key + this representation's parameters: a change re-runs its jobs only
+        key=lambda wc: as_key(
+            pdtorch.config.representation_key(config, wc.system, wc.representation)
+        ),
+        config=CONFIG,
+    conda:
+        "../envs/pdtorch.yaml"
+    log:
+        RESULTS / "logs/represent/{system}/{representation}.log",
+    benchmark:
+        RESULTS / "benchmarks/represent/{system}/{representation}.tsv"
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    shell:
+        "pdtorch represent --config {params.config} --system {wildcards.system}"
+        " --representation {wildcards.representation} --vfunction {input.vfunction}"
+        " --out {output.vfunction} --threads {threads} --progress > {log} 2>&1"
