@@ -51,6 +51,7 @@ class _Collector(HTMLParser):
             self._verdict = ""
         elif tag == "table":
             self._system = a.get("data-system")
+            self._vfunction = a.get("data-vfunction", "multilinear")
             self._table = (a.get("class") or "").split()[0] if a.get("class") else None
         elif tag == "tr":
             self._method = a.get("data-method")
@@ -63,6 +64,7 @@ class _Collector(HTMLParser):
                 **a,
                 "table": self._table,
                 "system": self._system,
+                "vfunction": self._vfunction,
                 "method": self._method,
                 "baseline": self._baseline,
                 "outcome": self._outcome,
@@ -111,10 +113,15 @@ def _check_numbers(html: str, quick_run) -> None:
     """Every number of the results and tests tables equals its CSV cell, and is shown to its
     stated digits; every system x method row and every tests.csv row is there."""
     summary = pd.read_csv(quick_run.results / "summary.csv")
-    tests = pd.read_csv(quick_run.results / "tests.csv")
+    all_tests = pd.read_csv(quick_run.results / "tests.csv")
+    # the tests tables show the multilinear families; the representation tables the rest
+    tests = all_tests[
+        (all_tests["vfunction"] == "multilinear")
+        & (all_tests["baseline_vfunction"] == "multilinear")
+    ]
     numbers = parse(html).numbers
     systems = [s for s, c in quick_run.config["systems"].items() if c.get("evaluation")]
-    seen, test_rows = set(), set()
+    seen, seen_rep, test_rows = set(), set(), set()
     for n in numbers:
         if n["table"] == "tests":
             sel = tests[
@@ -125,11 +132,27 @@ def _check_numbers(html: str, quick_run) -> None:
             ]
             test_rows.add((n["system"], n["outcome"], n["method"], n["baseline"], n["data-col"]))
             expected = float(sel.iloc[0][n["data-col"]]) if len(sel) == 1 else None
+        elif n["data-col"] == "p_holm" and n["baseline"].startswith("vs_multilinear_"):
+            sel = all_tests[
+                (all_tests["system"] == n["system"])
+                & (all_tests["outcome"] == n["baseline"].removeprefix("vs_multilinear_"))
+                & (all_tests["method"] == n["method"])
+                & (all_tests["baseline"] == n["method"])
+                & (all_tests["vfunction"] == n["vfunction"])
+                & (all_tests["baseline_vfunction"] == "multilinear")
+            ]
+            expected = float(sel.iloc[0]["p_holm"]) if len(sel) == 1 else None
         elif n["data-col"] == "p_holm":  # results table: read in its direction (mirrored)
-            t = find_test(tests, n["system"], n["method"], n["baseline"])
+            t = find_test(
+                all_tests, n["system"], n["method"], n["baseline"], vfunction=n["vfunction"]
+            )
             sel, expected = [t], float(t["p_holm"]) if t else None
         else:
-            sel = summary[(summary["system"] == n["system"]) & (summary["method"] == n["method"])]
+            sel = summary[
+                (summary["system"] == n["system"])
+                & (summary["method"] == n["method"])
+                & (summary["vfunction"] == n["vfunction"])
+            ]
             expected = float(sel.iloc[0][n["data-col"]]) if len(sel) == 1 else None
         assert len(sel) == 1 and expected is not None, n
         value = float(n["data-value"])
@@ -137,7 +160,10 @@ def _check_numbers(html: str, quick_run) -> None:
         shown = float(n["text"].replace("−", "-")) / float(n["data-scale"])
         digits = int(n["data-digits"])
         assert math.isclose(shown, expected, rel_tol=0.51 * 10 ** (1 - digits), abs_tol=1e-300), n
-        seen.add((n["system"], n["method"], n["data-col"], n["baseline"]))
+        if n["vfunction"] == "multilinear":
+            seen.add((n["system"], n["method"], n["data-col"], n["baseline"]))
+        else:
+            seen_rep.add((n["system"], n["vfunction"], n["method"], n["data-col"]))
     # every system x method has its row, with every column
     for s in systems:
         for m in quick_run.config["methods"]:
@@ -156,7 +182,11 @@ def _check_numbers(html: str, quick_run) -> None:
                 assert (s, m, "p_holm", "discrete") in seen
             if m != "fine_grid":
                 assert (s, m, "p_holm", "fine_grid") in seen
-    # every row of tests.csv, with its effect sizes
+    # every other representation's summary row is in its table
+    for _, r in summary[summary["vfunction"] != "multilinear"].iterrows():
+        assert (r["system"], r["vfunction"], r["method"], "mean_avg_reward") in seen_rep
+        assert (r["system"], r["vfunction"], r["method"], "p_holm") in seen_rep
+    # every multilinear row of tests.csv, with its effect sizes
     for _, t in tests.iterrows():
         for col in ("p_holm", "mean_diff", "mean_diff_ci_low", "hl_shift"):
             assert (t["system"], t["outcome"], t["method"], t["baseline"], col) in test_rows

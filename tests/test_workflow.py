@@ -42,24 +42,41 @@ def job_counts(dry_run_output: str) -> dict[str, int]:
     return counts
 
 
+def evaluations(config: dict) -> list[tuple[str, str, str]]:
+    """(system, representation, method) of every evaluation of ``config``."""
+    from pdtorch.config import representation_methods, validate
+
+    config = validate(config)
+    return [
+        (s, r, m)
+        for s in eval_systems(config)
+        for r in config["systems"][s]["representations"]
+        for m in representation_methods(config, s, r)
+    ]
+
+
 def test_outputs_exist_with_a_row_per_system_method_state(quick_run):
     cfg = quick_run.config
     res = quick_run.results
     assert quick_run.report.exists()
     episodes = pd.read_csv(res / "episodes.csv")
     expected = {
-        (s, m, i)
-        for s in eval_systems(cfg)
-        for m in cfg["methods"]
+        (s, r, m, i)
+        for s, r, m in evaluations(cfg)
         for i in range(cfg["systems"][s]["evaluation"]["initial_states"])
     }
-    got = list(zip(episodes["system"], episodes["method"], episodes["initial_state"], strict=True))
+    assert {r for _, r, _, _ in expected} == {"multilinear", "pchip"}
+    columns = ["system", "vfunction", "method", "initial_state"]
+    got = list(episodes[columns].itertuples(index=False, name=None))
     assert len(got) == len(set(got)), "duplicate episodes"
     assert set(got) == expected
     summary = pd.read_csv(res / "summary.csv")
-    assert set(zip(summary["system"], summary["method"], strict=True)) == {
-        (s, m) for s in eval_systems(cfg) for m in cfg["methods"]
-    }
+    assert set(summary[columns[:3]].itertuples(index=False, name=None)) == set(evaluations(cfg))
+    for system, rep, method in evaluations(cfg):
+        if rep != "multilinear":
+            assert (res / system / f"vfunction.{rep}.pt").exists()
+            table = pd.read_csv(res / system / "eval" / rep / f"{method}.csv")
+            assert set(table["vfunction"]) == {rep}
     for system in cfg["systems"]:
         assert (res / system / "vfunction.pt").exists()
         assert (res / "logs" / "viterate" / f"{system}.log").exists()
@@ -86,14 +103,17 @@ def test_results_content(quick_run):
         table = pd.read_csv(res / f"{name}.csv")
         numeric = table.select_dtypes("number")
         assert not numeric.empty and np.isfinite(numeric.to_numpy()).all(), name
-    summary = pd.read_csv(res / "summary.csv").set_index(["system", "method"])
-    assert summary.loc[("pendulum", "discrete"), "success_rate"] > 0
+    summary = pd.read_csv(res / "summary.csv").set_index(["system", "vfunction", "method"])
+    assert summary.loc[("pendulum", "multilinear", "discrete"), "success_rate"] > 0
     assert (summary["mean_ci_low"] <= summary["mean_avg_reward"]).all()
     assert (summary["mean_avg_reward"] <= summary["mean_ci_high"]).all()
     tests = pd.read_csv(res / "tests.csv")
     assert set(tests["outcome"]) == {"avg_reward", "ss_error", "chattering"}
     n_methods = len(cfg["methods"])
-    per_family = tests.groupby(["system", "outcome"]).size()
+    within = tests[
+        (tests["vfunction"] == "multilinear") & (tests["baseline_vfunction"] == "multilinear")
+    ]
+    per_family = within.groupby(["system", "outcome"]).size()
     assert (per_family == 2 * n_methods - 3).all()  # each pair once: fine_grid vs discrete once
     assert ((tests["p_value"] > 0) & (tests["p_holm"] <= 1)).all()
     assert (tests["p_holm"] >= tests["p_value"]).all()
@@ -124,6 +144,9 @@ def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_p
     out = proc.stdout + proc.stderr
     counts = job_counts(out)
     expected = {"evaluate": len(eval_systems(cfg)), "stats": 1, "report": 1, "all": 1}
+    on_others = [e for e in evaluations(cfg) if e[1] != "multilinear" and e[2] == method]
+    if on_others:
+        expected["evaluate_representation"] = len(on_others)
     if cfg.get("gym_eval"):  # the Gymnasium stage re-runs iff the method's gym settings changed
         from pdtorch.config import gym_eval_key, validate
 
