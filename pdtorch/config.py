@@ -327,6 +327,14 @@ def check(config: dict[str, Any]) -> None:
         build_partition(config, name, system)
         build_actions(config, name, system)
     evaluated = [s for s, c in config["systems"].items() if c.get("evaluation")]
+    for name in evaluated:
+        # the report's tables, figures and claims are about the paper's V-function
+        reps = config["systems"][name].get("representations") or {"multilinear": {}}
+        if "multilinear" not in reps or (reps["multilinear"] or {}).get("methods") is not None:
+            raise ConfigError(
+                f"systems.{name}.representations: multilinear (the paper's V-function) must be "
+                f"evaluated with every method (multilinear: {{}}), got {reps!r}"
+            )
     for name in config["systems"]:
         for rep in config["systems"][name].get("representations") or {}:
             key = f"systems.{name}.representations.{rep}"

@@ -51,27 +51,41 @@ def test_representations_default_to_multilinear_with_every_method():
 
 def test_unknown_representation_is_named():
     conf = _quick()
-    conf["systems"]["pendulum"]["representations"] = {"spline9": {}}
+    conf["systems"]["pendulum"]["representations"] = {"multilinear": {}, "spline9": {}}
     msg = _invalid(conf)
     assert "systems.pendulum.representations.spline9" in msg and "bspline" in msg
 
 
 def test_bad_representation_parameter_is_named():
     conf = _quick()
-    conf["systems"]["pendulum"]["representations"] = {"bspline": {"max_iterations": "many"}}
+    conf["systems"]["pendulum"]["representations"] = {
+        "multilinear": {},
+        "bspline": {"max_iterations": "many"},
+    }
     msg = _invalid(conf)
     assert "systems.pendulum.representations.bspline.max_iterations" in msg
     assert "integer" in msg and "'many'" in msg
-    conf["systems"]["pendulum"]["representations"] = {"pchip": {"smoothness": 2}}
+    conf["systems"]["pendulum"]["representations"] = {"multilinear": {}, "pchip": {"smoothness": 2}}
     msg = _invalid(conf)
     assert "systems.pendulum.representations.pchip" in msg and "'smoothness'" in msg
 
 
 def test_representation_methods_must_be_in_the_methods_block():
     conf = _quick()
-    conf["systems"]["pendulum"]["representations"] = {"pchip": {"methods": ["newton"]}}
+    conf["systems"]["pendulum"]["representations"] = {
+        "multilinear": {},
+        "pchip": {"methods": ["newton"]},
+    }
     msg = _invalid(conf)
     assert "systems.pendulum.representations.pchip.methods" in msg and "newton" in msg
+
+
+def test_multilinear_is_evaluated_with_every_method():
+    conf = _quick()
+    conf["systems"]["pendulum"]["representations"] = {"pchip": {}}
+    assert "systems.pendulum.representations: multilinear" in _invalid(conf)
+    conf["systems"]["pendulum"]["representations"] = {"multilinear": {"methods": ["discrete"]}}
+    assert "systems.pendulum.representations: multilinear" in _invalid(conf)
 
 
 def test_representation_hash_covers_the_vfunction_and_the_parameters():
