@@ -42,15 +42,6 @@ EVALUATIONS = [
     for m in pdtorch.config.representation_methods(config, s, r)
 ]
 REPRESENTATIONS = sorted({r for _, r, _ in EVALUATIONS} - {"multilinear"})
-
-
-def evaluation_outputs(ext: str) -> list[Path]:
-    """The ``.csv`` or ``.npz`` of every evaluate job (rules evaluate, evaluate_representation)."""
-    return [
-        RESULTS / s / "eval" / (f"{m}.{ext}" if r == "multilinear" else f"{r}/{m}.{ext}")
-        for s, r, m in EVALUATIONS
-    ]
-
 GYM = bool(config.get("gym_eval"))
 
 

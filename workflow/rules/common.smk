@@ -100,6 +100,14 @@ def as_key(obj) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
 
 
+def evaluation_outputs(ext: str) -> list[Path]:
+    """The ``.csv`` or ``.npz`` of every evaluate job (rules evaluate, evaluate_representation)."""
+    return [
+        RESULTS / s / "eval" / (f"{m}.{ext}" if r == "multilinear" else f"{r}/{m}.{ext}")
+        for s, r, m in EVALUATIONS
+    ]
+
+
 def alternation(names) -> str:
     return "|".join(re.escape(n) for n in names) or "(?!)"
 
