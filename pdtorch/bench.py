@@ -51,6 +51,18 @@ def config_with_counts(config: dict[str, Any], system: str, counts: list[int] | 
 VARIANTS = ("plain-csr", "plain-lean", "mpi-csr", "mpi-lean")
 
 
+def parse_variant(variant: str, evaluation_sweeps: int) -> tuple[str, str, int]:
+    """``"mpi-csr"`` or ``"mpi-csr/50"`` (50 evaluation sweeps) -> (algorithm, layout, sweeps)."""
+    name, _, sweeps = variant.partition("/")
+    if name not in VARIANTS or (sweeps and not (sweeps.isdigit() and name.startswith("mpi"))):
+        raise ValueError(
+            f"unknown variant {variant!r}; expected one of {VARIANTS}, an mpi one optionally "
+            "with /SWEEPS (e.g. mpi-csr/50)"
+        )
+    algorithm, layout = name.split("-")
+    return algorithm, layout, int(sweeps) if sweeps else evaluation_sweeps
+
+
 def _peak_rss() -> int:
     """Peak resident set size of this process in bytes (Linux reports KiB)."""
     import resource
@@ -88,7 +100,7 @@ def worker(task: dict[str, Any]) -> dict[str, Any]:
             "gamma": system.gamma,
         }
     vconf = cfg.system_config(config, name).get("viteration", {})
-    algorithm, layout = task["variant"].split("-")
+    algorithm, layout, sweeps = parse_variant(task["variant"], int(task["evaluation_sweeps"]))
     tr = Transitions.load(task["transitions"])
     pairs = tr.reward.numel()
     if layout == "csr":  # column indices, weights, row pointer, reward: as the CSR path reads
@@ -101,7 +113,7 @@ def worker(task: dict[str, Any]) -> dict[str, Any]:
         float(vconf.get("epsilon", 1e-6)),
         max_iterations=int(vconf.get("max_iterations", 10_000)),
         algorithm=algorithm,
-        evaluation_sweeps=int(task["evaluation_sweeps"]),
+        evaluation_sweeps=sweeps,
         layout=layout,
     )
     torch.save(res.values, task["values"])
@@ -151,8 +163,7 @@ def viter_benchmark(
     from pathlib import Path
 
     for v in variants:
-        if v not in VARIANTS:
-            raise ValueError(f"unknown variant {v!r}; expected some of {VARIANTS}")
+        parse_variant(v, evaluation_sweeps)  # refuses a bad name before sampling
     config = config_with_counts(cfg.load(config_path), system_name, counts)
     epsilon = float(cfg.system_config(config, system_name).get("viteration", {})["epsilon"])
     with tempfile.TemporaryDirectory(prefix="pdtorch-bench-") as tmp:
@@ -173,10 +184,10 @@ def viter_benchmark(
             for v in order:
                 task = {**base, "kind": "run", "variant": v, "transitions": tr_path}
                 task.update(gamma=gamma, evaluation_sweeps=evaluation_sweeps)
-                task["values"] = str(Path(tmp) / f"{v}.pt")
+                task["values"] = str(Path(tmp) / f"{v.replace('/', '_')}.pt")
                 runs[v].append(_spawn(task))
                 log(f"  round {r + 1}: {v:<10} {runs[v][-1]['seconds']:8.1f} s")
-        values = {v: torch.load(Path(tmp) / f"{v}.pt") for v in variants}
+        values = {v: torch.load(Path(tmp) / f"{v.replace('/', '_')}.pt") for v in variants}
     ref = variants[0]
     bound = gamma * epsilon / (1 - gamma)
     log(
@@ -184,7 +195,7 @@ def viter_benchmark(
         f"|dV| = max |V - V_{ref}|, each V is within {bound:.2g} of V*"
     )
     head = (
-        f"{'variant':<11} {'time to eps (s)':>22} {'speed-up':>8} {'backups':>7} "
+        f"{'variant':<13} {'time to eps (s)':>22} {'speed-up':>8} {'backups':>7} "
         f"{'eval sweeps':>11} {'peak RSS GiB':>12} {'B/(s,a)':>8} {'|dV|':>8}"
     )
     log(head)
@@ -209,7 +220,7 @@ def viter_benchmark(
         }
         o = out[v]
         log(
-            f"{v:<11} {t:8.1f} [{min(ts):6.1f}-{max(ts):6.1f}] {o['speedup']:7.2f}x "
+            f"{v:<13} {t:8.1f} [{min(ts):6.1f}-{max(ts):6.1f}] {o['speedup']:7.2f}x "
             f"{o['iterations']:7d} {o['evaluation_sweeps']:11d} {o['peak_rss'] / 2**30:12.2f} "
             f"{o['bytes_per_pair']:8.1f} {dv:8.1e}"
         )
@@ -239,7 +250,11 @@ def add_viter_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--counts", type=int, nargs="+", help="core counts, e.g. 40 25 40 25")
     p.add_argument("--rounds", type=int, default=3, help="interleaved rounds (median)")
     p.add_argument(
-        "--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS, help="what to run"
+        "--variants",
+        nargs="+",
+        default=list(VARIANTS),
+        help=f"what to run, some of {' '.join(VARIANTS)}; an mpi variant may name its sweeps "
+        "per backup, e.g. mpi-csr/50 (default: --evaluation-sweeps); the first is the reference",
     )
     p.add_argument("--evaluation-sweeps", type=int, default=20, help="mpi sweeps per backup")
 

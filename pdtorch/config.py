@@ -352,6 +352,7 @@ def check(config: dict[str, Any]) -> None:
     for method, params in (config.get("methods") or {}).items():
         built = check_method(f"methods.{method}", method, params)
         _check_fits_systems(f"methods.{method}", built, config, evaluated)
+    check_studies(config)
     gym = config.get("gym_eval") or {}
     from .gym import lookup_env  # the gym catalog (light: no gymnasium)
 
@@ -379,6 +380,47 @@ def check(config: dict[str, Any]) -> None:
         built = check_method(f"gym_eval.methods.{method}", method, params)
         gym_systems = [env["system"] for env in gym["envs"].values()]
         _check_fits_systems(f"gym_eval.methods.{method}", built, config, gym_systems)
+
+
+def model_name(config: dict[str, Any], name: str) -> str:
+    """The registry system that entry ``systems.<name>`` runs (its ``model`` key, else its name)."""
+    return system_config(config, name).get("model") or name
+
+
+def studies(config: dict[str, Any]) -> dict[str, list[str]]:
+    """The ``resolution`` block: study name -> its system entries, coarse to fine (or ``{}``)."""
+    return {k: list(v) for k, v in (config.get("resolution") or {}).items()}
+
+
+def check_studies(config: dict[str, Any]) -> None:
+    """Each resolution study: entries that exist, are evaluated, run one model, and are
+    ordered by strictly increasing cores (the convergence section's x axis)."""
+    for study, levels in studies(config).items():
+        key = f"resolution.{study}"
+        missing = [e for e in levels if e not in config["systems"]]
+        if missing:
+            raise ConfigError(
+                f"{key}: {', '.join(missing)} not under systems: (it has: "
+                f"{', '.join(config['systems'])})"
+            )
+        unevaluated = [e for e in levels if not config["systems"][e].get("evaluation")]
+        if unevaluated:
+            raise ConfigError(
+                f"{key}: {', '.join(unevaluated)} has no evaluation block (a level's metrics "
+                "are its evaluations)"
+            )
+        models = {e: model_name(config, e) for e in levels}
+        if len(set(models.values())) > 1:
+            raise ConfigError(
+                f"{key}: the levels of a study must run one model, got "
+                + ", ".join(f"{e}: {m}" for e, m in models.items())
+            )
+        cores = [build_partition(config, e).num_cores for e in levels]
+        if any(b <= a for a, b in zip(cores, cores[1:], strict=False)):
+            raise ConfigError(
+                f"{key}: levels must be ordered coarse to fine (strictly increasing cores), got "
+                + ", ".join(f"{e}: {c}" for e, c in zip(levels, cores, strict=True))
+            )
 
 
 def _check_fits_systems(key: str, method, config: dict[str, Any], names: list[str]) -> None:

@@ -118,15 +118,16 @@ class Transitions(_TransitionShape):
                 rest = rest // size
             digits.reverse()
             b = e - s
-            idx = torch.zeros(1, b, dtype=torch.long)
-            w = torch.ones(1, b, dtype=self.frac.dtype)
+            idx = torch.zeros(b, 1, dtype=torch.long)
+            w = torch.ones(b, 1, dtype=self.frac.dtype)
             for d in range(n):  # as FuzzyPartition._corners: grow the corners one dim at a time
                 size, lo, t = self.grid_shape[d], digits[d], flat_frac[d, s:e]
                 hi = (lo + 1) % size if self.periodic[d] else lo + 1
-                idx = (idx.unsqueeze(1) * size + torch.stack([lo, hi]).unsqueeze(0)).view(-1, b)
-                w = (w.unsqueeze(1) * torch.stack([1.0 - t, t]).unsqueeze(0)).view(-1, b)
-            next_idx[s:e] = idx.T
-            next_w[s:e] = w.T
+                # rows of corners (b, 2^d) -> (b, 2^d, 2): contiguous writes, no transpose
+                idx = (idx.unsqueeze(2) * size + torch.stack([lo, hi], 1).unsqueeze(1)).view(b, -1)
+                w = (w.unsqueeze(2) * torch.stack([1.0 - t, t], 1).unsqueeze(1)).view(b, -1)
+            next_idx[s:e] = idx
+            next_w[s:e] = w
         return DenseTransitions(
             next_idx.view(N, M, k), next_w.view(N, M, k), self.reward, self.terminal, self.actions
         )

@@ -144,13 +144,20 @@ class CSROperator:
 
     def policy(self, index: torch.Tensor):
         """``V -> r_pi + gamma P_pi V`` for the actions ``index`` ``(N,)``."""
-        rows = torch.arange(self.num_states)
-        d = self.dense
-        matrix = _csr(
-            d.next_idx[rows, index], d.next_w[rows, index], d.terminal[rows, index],
-            self.num_states, self.dtype,
-        )  # fmt: skip
-        reward = self.reward[rows, index].contiguous()
+        # the chosen rows of the full matrix, whose columns are int32 and whose weights are
+        # already zero after a terminal transition: two row gathers (measured 4x faster
+        # than gathering the memberships and rebuilding from them)
+        n, k = self.num_states, self.matrix.values().numel() // self.reward.numel()
+        rows = torch.arange(n) * self.num_actions + index
+        cols = self.matrix.col_indices().view(-1, k).index_select(0, rows).view(-1)
+        weights = self.matrix.values().view(-1, k).index_select(0, rows).view(-1)
+        crow = torch.arange(0, n * k + 1, k, dtype=torch.int32)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
+            matrix = torch.sparse_csr_tensor(
+                crow, cols, weights, size=(n, n), check_invariants=False
+            )
+        reward = self.reward.view(-1).index_select(0, rows)
 
         def evaluate(values, gamma, out):
             return torch.addmv(reward, matrix, values, alpha=gamma, out=out)

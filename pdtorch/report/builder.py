@@ -31,6 +31,7 @@ from ..io import ArtifactError, atomic_write_text
 from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from . import claims as claims_mod
+from . import convergence
 from . import figures
 from .provenance import git_commit, load_benchmarks, package_versions, runtime_tables
 from .tables import (
@@ -312,6 +313,12 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         margin=margin,
         confidence=confidence,
     )
+    studies = convergence.section(
+        inputs,
+        lambda fig, name, caption: _embed(fig, name, caption, figures_dir),
+        margin=margin,
+        confidence=confidence,
+    )
     system_info = []
     for system in inputs.systems:
         vf = inputs.vfunctions[system]
@@ -350,6 +357,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         fewer=claims_mod.FEWER_FACTOR,
         figs=figs,
         claims=claim_list,
+        studies=studies,
         alpha=claims_mod.ALPHA,
         gym=_gym_section(inputs),
         config_text=inputs.config_text,

@@ -61,6 +61,20 @@ properties:
         exclusiveMinimum: 0
         maximum: 1
         default: 0.01
+  resolution:
+    description: >-
+      Resolution studies for the report's convergence section: study name -> the system
+      entries that are its grid levels, coarse to fine (at least two; every entry evaluated,
+      all of the same model, cores strictly increasing). Each level is an ordinary system
+      entry, so Snakemake caches it on its own.
+    type: object
+    minProperties: 1
+    propertyNames: {$ref: "#/$defs/identifier"}
+    additionalProperties:
+      type: array
+      minItems: 2
+      uniqueItems: true
+      items: {$ref: "#/$defs/identifier"}
   gym_eval:
     # Hook for the Gymnasium stage (workflow/rules/gym.smk, pdtorch gym-eval): when present,
     # results/<run>/gym_eval.csv is made and the report gets a Gymnasium section.
