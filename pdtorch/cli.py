@@ -61,7 +61,9 @@ def cmd_viterate(args: argparse.Namespace) -> None:
     partition = cfg.build_partition(config, args.system, system)
     vconf = cfg.system_config(config, args.system)["viteration"]
     transitions = Transitions.load(
-        args.transitions, config_hash=cfg.sampling_hash(config, args.system), system=args.system
+        args.transitions,
+        config_hash=cfg.sampling_hash(config, args.system),
+        system=cfg.model_name(config, args.system),
     )
     epsilon = float(vconf["epsilon"])
     result = fuzzy_v_iteration(

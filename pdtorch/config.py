@@ -149,12 +149,49 @@ def system_config(config: dict[str, Any], name: str) -> dict[str, Any]:
         raise ConfigError(f"systems.{name}: not in this config; it has: {valid}") from None
 
 
+def model_name(config: dict[str, Any], name: str) -> str:
+    """The registered system that config entry ``name`` runs: ``systems.<name>.model``.
+
+    Default: the entry's own name. An entry with another name runs a variant of a registered
+    system (other constants, grid or reward) side by side with it, e.g.
+    ``double_pendulum_action_cost: {model: double_pendulum, params: {action_cost: 0.05}}``.
+    """
+    return system_config(config, name).get("model") or name
+
+
 def build_system(config: dict[str, Any], name: str) -> System:
     params = system_config(config, name).get("params") or {}  # outside the try: its own key
     try:
-        return systems.make(name, **params)
+        return systems.make(model_name(config, name), **params)
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"systems.{name}.params: {exc}") from exc
+
+
+def method_spec(config: dict[str, Any], name: str) -> tuple[str, dict[str, Any]]:
+    """The registered method and its parameters of ``methods.<name>``.
+
+    ``methods.<name>.method`` names the registered method (default: ``name`` itself), so that
+    one method can run under several names with other parameters, e.g.
+    ``chebyshev_refined: {method: chebyshev, refine_steps: 10}`` beside ``chebyshev``.
+    """
+    methods = config.get("methods") or {}
+    if name not in methods:
+        raise ConfigError(
+            f"methods.{name}: not in this config; it has: {', '.join(methods) or '(none)'}"
+        )
+    return split_method(name, methods[name])
+
+
+def split_method(name: str, params: dict[str, Any] | None) -> tuple[str, dict[str, Any]]:
+    """``(registered method, parameters)`` of a method entry ``name: params``."""
+    params = dict(params or {})
+    return params.pop("method", None) or name, params
+
+
+def build_method(config: dict[str, Any], name: str):
+    """The method of ``methods.<name>`` (see :func:`method_spec`), named ``name``."""
+    registered, params = method_spec(config, name)
+    return check_method(f"methods.{name}", registered, params, label=name)
 
 
 def build_partition(
@@ -228,8 +265,10 @@ def stable_hash(obj: Any) -> str:
 def sampling_key(config: dict[str, Any], name: str) -> dict[str, Any]:
     """What the transition artifact of ``name`` depends on."""
     sc = system_config(config, name)
+    model = model_name(config, name)
     return {
         "system": name,
+        **({"model": model} if model != name else {}),  # the paper's entries keep their hash
         "params": sc.get("params", {}),
         "grid": sc.get("grid"),
         "actions": sc.get("actions"),
@@ -319,9 +358,13 @@ def check(config: dict[str, Any]) -> None:
     if not config.get("systems"):
         raise ConfigError("systems: at least one system is needed")
     for name in config["systems"]:
-        if name not in systems.REGISTRY:
+        model = model_name(config, name)
+        if model not in systems.REGISTRY:
+            key = f"systems.{name}" + (".model" if model != name else "")
+            hint = "" if model != name else " (or give its model: a registered system)"
             raise ConfigError(
-                f"systems.{name}: unknown system; valid systems: {', '.join(systems.names())}"
+                f"{key}: unknown system {model!r}{hint}; valid systems: "
+                f"{', '.join(systems.names())}"
             )
         system = build_system(config, name)
         build_partition(config, name, system)
@@ -349,8 +392,8 @@ def check(config: dict[str, Any]) -> None:
                     f"{key}.methods: {', '.join(unknown)} not in the methods block (it has: "
                     f"{', '.join(config.get('methods') or {})})"
                 )
-    for method, params in (config.get("methods") or {}).items():
-        built = check_method(f"methods.{method}", method, params)
+    for method in config.get("methods") or {}:
+        built = build_method(config, method)
         _check_fits_systems(f"methods.{method}", built, config, evaluated)
     gym = config.get("gym_eval") or {}
     from .gym import lookup_env  # the gym catalog (light: no gymnasium)
@@ -376,7 +419,8 @@ def check(config: dict[str, Any]) -> None:
     top = config.get("methods") or {}
     for method, params in gym_methods.items():
         params = top.get(method) if params is None else params
-        built = check_method(f"gym_eval.methods.{method}", method, params)
+        registered, params = split_method(method, params)
+        built = check_method(f"gym_eval.methods.{method}", registered, params, label=method)
         gym_systems = [env["system"] for env in gym["envs"].values()]
         _check_fits_systems(f"gym_eval.methods.{method}", built, config, gym_systems)
 
@@ -391,15 +435,25 @@ def _check_fits_systems(key: str, method, config: dict[str, Any], names: list[st
             raise ConfigError(f"{key}: {exc} (system {name})") from exc
 
 
-def check_method(key: str, name: str, params: dict[str, Any] | None):
+def check_method(key: str, name: str, params: dict[str, Any] | None, label: str | None = None):
     """Check the parameters of method ``name`` against its dataclass; the error names ``key``.
 
     The dataclass is the one source of truth: its fields are the parameter names, their type
-    hints the types, and its own ``__post_init__`` checks the values. Returns the method.
+    hints the types, and its own ``__post_init__`` checks the values. Returns the method,
+    named ``label`` (its config name) if given.
     """
     from . import derivation  # late: derivation imports the heavy parts
 
-    return _check_params(key, derivation.REGISTRY, derivation.make, name, params)
+    if label not in (None, name) and name not in derivation.REGISTRY:
+        raise ConfigError(
+            f"{key}.method: unknown derivation method {name!r}; valid derivation methods: "
+            f"{', '.join(derivation.names())}"
+        )
+    method = _check_params(key, derivation.REGISTRY, derivation.make, name, params)
+    if label is not None and label != name:
+        method = dataclasses.replace(method)
+        object.__setattr__(method, "name", label)
+    return method
 
 
 def check_representation(key: str, name: str, params: dict[str, Any] | None):

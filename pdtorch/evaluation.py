@@ -250,8 +250,11 @@ def evaluate(
     *,
     progress: bool = False,
     representation: str = "multilinear",
+    system_name: str | None = None,
 ) -> tuple[pd.DataFrame, dict[str, np.ndarray]]:
     """Roll out ``method`` on ``vfunction`` from ``x0``: (episode table, trajectories).
+
+    The table's ``system`` is ``system_name`` (a config entry's name), default the system's.
 
     The trajectories of ``trajectory_rows`` are numpy arrays ``states`` ``(K, T+1, n)``,
     ``actions`` ``(K, T, m)``, ``rewards`` ``(K, T)`` and ``initial_state`` ``(K,)``.
@@ -261,7 +264,9 @@ def evaluate(
     if bad:
         raise ValueError(f"trajectory rows {bad} outside the {x0.shape[0]} initial states")
     roll = rollout(Objective(vfunction), method, x0, horizon, progress=progress)
-    table = episode_table(vfunction.system.name, method.name, roll, vfunction=representation)
+    table = episode_table(
+        system_name or vfunction.system.name, method.name, roll, vfunction=representation
+    )
     idx = torch.tensor(rows, dtype=torch.long)
     trajectories = {
         "states": roll.states[:, idx].permute(1, 0, 2).contiguous().numpy(),
@@ -286,22 +291,6 @@ def evaluation_settings(config: dict, system: str) -> dict[str, int]:
     return {key: ev[key] for key in ("horizon", "initial_states", "trajectories")}
 
 
-def build_method(config: dict, name: str) -> Method:
-    """The method ``name`` with its parameters from ``methods.<name>`` of the config."""
-    from . import config as cfg
-    from . import derivation
-
-    methods = config.get("methods") or {}
-    if name not in methods:
-        raise cfg.ConfigError(
-            f"methods.{name}: not in this config; it has: {', '.join(methods) or '(none)'}"
-        )
-    try:
-        return derivation.make(name, **(methods[name] or {}))
-    except (ValueError, TypeError) as exc:
-        raise cfg.ConfigError(f"methods.{name}: {exc}") from exc
-
-
 def cmd_evaluate(args: argparse.Namespace) -> None:
     from . import config as cfg
     from .io import atomic_write
@@ -309,7 +298,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     config = cfg.load(args.config)
     system = cfg.build_system(config, args.system)
     settings = evaluation_settings(config, args.system)
-    method = build_method(config, args.method)
+    method = cfg.build_method(config, args.method)
     from .representations.cli import load_value_function
 
     vfunction = load_value_function(config, args.system, args.representation, args.vfunction)
@@ -323,6 +312,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
         rows,
         progress=args.progress,
         representation=args.representation,
+        system_name=args.system,
     )
     atomic_write(args.out_table, lambda tmp: table.to_csv(tmp, index=False))
 
@@ -334,7 +324,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     log.info(
         "%s/%s/%s: %d episodes x %d steps, mean avg_reward %.4g, success %.0f %%, "
         "%s evals and %.3g ms per decision",
-        system.name,
+        args.system,
         args.representation,
         method.name,
         len(table),

@@ -202,7 +202,7 @@ def test_load_fills_every_default_the_commands_read(tmp_path):
 def test_a_config_can_set_everything_a_method_class_accepts():
     """Per-dimension Chebyshev degrees (a list) pass and reach the method as the class has them."""
     from pdtorch import derivation
-    from pdtorch.evaluation import build_method
+    from pdtorch.config import build_method
 
     config = yaml.safe_load(QUICK.read_text())
     config["methods"]["chebyshev"] = {"degree": [4, 6], "autograd": True, "grid": 0}

@@ -119,7 +119,7 @@ def gym_eval(
     for eid, env in settings["envs"].items():
         vf = vfunctions[env["system"]]
         for name, params in settings["methods"].items():
-            agent = Agent.for_env(eid, vf, derivation.make(name, **params))
+            agent = Agent.for_env(eid, vf, _method(name, params))
             res = run_episodes(
                 eid, agent, env["episodes"], settings["seed"], batch=settings["batch"]
             )
@@ -188,3 +188,11 @@ def register_cli(sub, stage) -> None:
     p.add_argument("--out", required=True, help="summary CSV to write (gym_eval.csv)")
     p.add_argument("--out-episodes", help="optional per-episode CSV (returns, lengths, seeds)")
     p.add_argument("--episodes", type=int, help="override the episodes of every environment")
+
+
+def _method(name: str, params: dict) -> derivation.Method:
+    """The gym_eval method ``name`` (``method:`` picks the registered one, as in the config)."""
+    from .. import config as cfg
+
+    registered, params = cfg.split_method(name, params)
+    return cfg.check_method(f"gym_eval.methods.{name}", registered, params, label=name)

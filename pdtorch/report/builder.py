@@ -25,7 +25,6 @@ import torch
 import yaml
 
 from .. import config as cfg
-from .. import derivation
 from ..derivation.base import Objective
 from ..io import ArtifactError, atomic_write_text
 from ..systems.base import DTYPE
@@ -116,7 +115,7 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         vfunctions[system] = VFunction.load(
             results / system / "vfunction.pt",
             config_hash=cfg.viteration_hash(config, system),
-            system=system,
+            system=cfg.model_name(config, system),
         )
         summary_path = results / system / "viteration.json"
         viteration[system] = (
@@ -174,7 +173,7 @@ def fig2(inputs: Inputs, colors, figures_dir: Path | None) -> Figure | None:
     objective = Objective(vf)
     chosen = {}
     for method in inputs.methods:
-        m = derivation.make(method, **(inputs.config["methods"][method] or {}))
+        m = cfg.build_method(inputs.config, method)
         with torch.enable_grad():
             chosen[method] = m.derive(objective, state.unsqueeze(0)).actions[0].detach().numpy()
     fig = figures.objective_landscape(
@@ -232,7 +231,7 @@ def all_figures(inputs: Inputs, figures_dir: Path | None) -> dict[str, Any]:
         names = vf.system.state_names
         out["slices"].append(
             _embed(
-                figures.vfunction_slice(vf),
+                figures.vfunction_slice(vf, title=system),
                 f"vslice_{system}",
                 f"{system}: V̂ over ({names[d0]}, {names[d1]}), the other state variables at the "
                 f"goal; star: the goal, dots: the fuzzy cores.",

@@ -184,8 +184,13 @@ def slice_dims(vfunction: VFunction) -> tuple[int, int]:
     return 0, 1
 
 
-def vfunction_slice(vfunction: VFunction, *, points: int = 151) -> plt.Figure:
-    """V̂ over two state dimensions, the others at the goal; black dots: the fuzzy cores."""
+def vfunction_slice(
+    vfunction: VFunction, *, points: int = 151, title: str | None = None
+) -> plt.Figure:
+    """V̂ over two state dimensions, the others at the goal; black dots: the fuzzy cores.
+
+    ``title``: the config entry's name (default: the system's).
+    """
     system = vfunction.system
     d0, d1 = slice_dims(vfunction)
     low, high = system.state_bounds()
@@ -210,7 +215,8 @@ def vfunction_slice(vfunction: VFunction, *, points: int = 151) -> plt.Figure:
         ax.set_ylabel(_label(names[d1]))
         others = [names[d] for d in range(system.state_dim) if d not in (d0, d1)]
         ax.set_title(
-            system.name + (f" ({', '.join(map(_label, others))} at the goal)" if others else "")
+            (title or system.name)
+            + (f" ({', '.join(map(_label, others))} at the goal)" if others else "")
         )
     return fig
 

@@ -20,10 +20,11 @@ def load_value_function(config: dict, system: str, representation: str, path):
 
     params = cfg.representation_params(config, system, representation)
     recipe = make(representation, **params)
+    model = cfg.model_name(config, system)  # the artifact names its registered system
     if representation == DEFAULT:
-        return recipe.load(path, config_hash=cfg.viteration_hash(config, system), system=system)
+        return recipe.load(path, config_hash=cfg.viteration_hash(config, system), system=model)
     return recipe.load(
-        path, config_hash=cfg.representation_hash(config, system, representation), system=system
+        path, config_hash=cfg.representation_hash(config, system, representation), system=model
     )
 
 
@@ -43,7 +44,9 @@ def cmd_represent(args: argparse.Namespace) -> None:
         f"systems.{args.system}.representations.{args.representation}", args.representation, params
     )
     base = VFunction.load(
-        args.vfunction, config_hash=cfg.viteration_hash(config, args.system), system=args.system
+        args.vfunction,
+        config_hash=cfg.viteration_hash(config, args.system),
+        system=cfg.model_name(config, args.system),
     )
     start = time.perf_counter()
     value = recipe.build(base, progress=args.progress)

@@ -118,6 +118,13 @@ $defs:
     additionalProperties: false
     required: [grid]
     properties:
+      model:
+        description: >-
+          The registered system this entry runs (default: the entry's name), so that variants
+          of one system (other constants, reward, grid) run side by side under their own
+          names, e.g. double_pendulum_action_cost: {model: double_pendulum, params:
+          {action_cost: 0.05}}.
+        $ref: "#/$defs/identifier"
       params:
         description: >-
           Overrides of the system's constants (dataclass fields of the System subclass,
@@ -265,9 +272,13 @@ $defs:
       A derivation method's parameters (null or {} for the method's defaults). Names, types
       and values are checked against the method's dataclass by pdtorch.config.validate, so
       every field the class accepts can be set (e.g. chebyshev degree: 4 or [4, 6], one
-      degree per action dimension).
+      degree per action dimension). method - the registered method to run under this name
+      (default: the name itself), so one method can run twice with other parameters, e.g.
+      chebyshev_refined: {method: chebyshev, refine_steps: 10}.
     type: [object, "null"]
     propertyNames: {$ref: "#/$defs/identifier"}
+    properties:
+      method: {$ref: "#/$defs/identifier"}
 
   representation:
     description: >-
