@@ -426,11 +426,6 @@ def check(config: dict[str, Any]) -> None:
         _check_fits_systems(f"gym_eval.methods.{method}", built, config, gym_systems)
 
 
-def model_name(config: dict[str, Any], name: str) -> str:
-    """The registry system that entry ``systems.<name>`` runs (its ``model`` key, else its name)."""
-    return system_config(config, name).get("model") or name
-
-
 def studies(config: dict[str, Any]) -> dict[str, list[str]]:
     """The ``resolution`` block: study name -> its system entries, coarse to fine (or ``{}``)."""
     return {k: list(v) for k, v in (config.get("resolution") or {}).items()}

@@ -30,8 +30,7 @@ from ..io import ArtifactError, atomic_write_text
 from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from . import claims as claims_mod
-from . import convergence
-from . import figures
+from . import convergence, figures
 from .provenance import git_commit, load_benchmarks, package_versions, runtime_tables
 from .tables import (
     TEST_TABLE_COLUMNS,
@@ -286,11 +285,8 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
-    """The report's HTML."""
-    start = time.perf_counter()
-    if figures_dir is not None:
-        figures_dir.mkdir(parents=True, exist_ok=True)
+def environment() -> jinja2.Environment:
+    """The report's template environment (``templates/``, the ``fmt`` filter)."""
     env = jinja2.Environment(
         loader=jinja2.PackageLoader("pdtorch.report", "templates"),
         autoescape=jinja2.select_autoescape(["html"]),
@@ -299,6 +295,15 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         lstrip_blocks=True,
     )
     env.filters["fmt"] = _fmt
+    return env
+
+
+def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
+    """The report's HTML."""
+    start = time.perf_counter()
+    if figures_dir is not None:
+        figures_dir.mkdir(parents=True, exist_ok=True)
+    env = environment()
     figs = all_figures(inputs, figures_dir)
     per_rule, per_job = runtime_tables(inputs.benchmarks)
     settings = inputs.config["stats"]

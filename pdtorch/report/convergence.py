@@ -110,7 +110,9 @@ def ss_gaps(table: pd.DataFrame, levels: list[str]) -> dict[str, list[float]]:
         for e in levels:
             try:
                 row.append(
-                    float(ml.loc[(e, m), "mean_ss_error"] - ml.loc[(e, "discrete"), "mean_ss_error"])
+                    float(
+                        ml.loc[(e, m), "mean_ss_error"] - ml.loc[(e, "discrete"), "mean_ss_error"]
+                    )
                 )
             except KeyError:
                 row.append(float("nan"))
@@ -129,7 +131,9 @@ def _trend(values: list[float]) -> str:
     )
     how = "monotonically" if monotone else "not monotonically"
     if last < first:
-        return f"shrinks ({how}) by {100 * (1 - last / first):.0f} % of |gap|" if first else "shrinks"
+        return (
+            f"shrinks ({how}) by {100 * (1 - last / first):.0f} % of |gap|" if first else "shrinks"
+        )
     if last > first:
         return f"grows ({how}) by {100 * (last / first - 1):.0f} % of |gap|" if first else "grows"
     return "does not change"
@@ -153,7 +157,9 @@ def answer(
         if len(set(verdicts)) > 1:
             changes.append(
                 f"claim {n}: "
-                + ", ".join(f"{v} at {r['level']}" for v, r in zip(verdicts, per_level, strict=True))
+                + ", ".join(
+                    f"{v} at {r['level']}" for v, r in zip(verdicts, per_level, strict=True)
+                )
             )
     return {"gaps": gap_lines, "changes": changes}
 
@@ -178,9 +184,9 @@ def figure(table: pd.DataFrame, study: str) -> plt.Figure:
         )
         if column == "mean_avg_reward":
             for (_, method), g in table.groupby(["vfunction", "method"], sort=False):
-                err = np.vstack(
-                    [g[column] - g["mean_ci_low"], g["mean_ci_high"] - g[column]]
-                ).clip(min=0)
+                err = np.vstack([g[column] - g["mean_ci_low"], g["mean_ci_high"] - g[column]]).clip(
+                    min=0
+                )
                 ax.errorbar(g["cores"], g[column], yerr=err, fmt="none", ecolor=colors[method])
         ax.set_xscale("log")
         ax.set_xlabel("cores")

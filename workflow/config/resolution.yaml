@@ -40,10 +40,12 @@ systems:
     viteration: {epsilon: 1.0e-6, max_iterations: 10000, algorithm: mpi}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
     representations: *pendulum_representations
-  # The double pendulum: 90,000, 345,744 (default.yaml) and 1,016,064 cores. bspline is left
-  # out: its 3^4 = 81 memberships per (state, action) make 7.4e8 on the finest level, ~9 GB
-  # of indices and weights before the CSR sweep copies them - over the 8 GiB budget.
-  # pchip reads 4^4 = 256 core values per V(x); METHODS_NOTE below.
+  # The double pendulum: 90,000, 345,744 (default.yaml) and 1,089,936 cores. bspline is
+  # left out: its 3^4 = 81 memberships per (state, action) make 7.9e8 on the finest level,
+  # ~9.5 GB as int32 indices and float64 weights before the CSR sweep copies them: over
+  # the 8 GiB budget. pchip reads 4^4 = 256 core values per V(x): fine_grid (961 points)
+  # on it measured 113 ms per decision against 21.8 on multilinear (chebyshev 26 vs 13),
+  # so fine_grid runs on multilinear only here (add it to the list to run those jobs).
   double_pendulum_l1:
     model: double_pendulum
     params: {}
@@ -57,7 +59,7 @@ systems:
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
     representations: &dp_representations
       multilinear: {}
-      pchip: {methods: [discrete, fine_grid, chebyshev, gradient]}
+      pchip: {methods: [discrete, chebyshev, gradient]}
   double_pendulum_l2:               # default.yaml's grid
     model: double_pendulum
     params: {}
@@ -75,9 +77,9 @@ systems:
     params: {}
     grid:
       - {count: 36, exponent: 1.3}
-      - {count: 28, exponent: 1.5}
+      - {count: 29, exponent: 1.5}
       - {count: 36, exponent: 1.3}
-      - {count: 28, exponent: 1.5}
+      - {count: 29, exponent: 1.5}
     actions: null
     viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
