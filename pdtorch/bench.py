@@ -107,6 +107,7 @@ def worker(task: dict[str, Any]) -> dict[str, Any]:
         nbytes = pairs * (2 ** len(tr.grid_shape) * (4 + 8) + 4 + tr.reward.element_size())
     else:
         nbytes = tr.nbytes()
+    cpu = time.process_time()
     res = fuzzy_v_iteration(
         tr,
         float(task["gamma"]),
@@ -116,9 +117,11 @@ def worker(task: dict[str, Any]) -> dict[str, Any]:
         evaluation_sweeps=sweeps,
         layout=layout,
     )
+    cpu = time.process_time() - cpu
     torch.save(res.values, task["values"])
     return {
         "seconds": res.wall_time,  # includes building the layout (CSR: expanding the cells)
+        "cpu_seconds": cpu,  # all threads: on a loaded machine closer to the work than wall
         "peak_rss": _peak_rss(),
         "iterations": res.iterations,
         "evaluation_sweeps": res.evaluation_sweeps,
@@ -191,19 +194,23 @@ def viter_benchmark(
     ref = variants[0]
     bound = gamma * epsilon / (1 - gamma)
     log(
-        f"\ntime to epsilon: median of {rounds} interleaved rounds [min-max] (shared machine); "
+        f"\ntime to epsilon: median of {rounds} interleaved rounds [min-max] (shared machine; "
+        "CPU s: the process's CPU time over all threads, median); "
         f"|dV| = max |V - V_{ref}|, each V is within {bound:.2g} of V*"
     )
     head = (
         f"{'variant':<13} {'time to eps (s)':>22} {'speed-up':>8} {'backups':>7} "
-        f"{'eval sweeps':>11} {'peak RSS GiB':>12} {'B/(s,a)':>8} {'|dV|':>8}"
+        f"{'eval sweeps':>11} {'peak RSS GiB':>12} {'B/(s,a)':>8} {'|dV|':>8} "
+        f"{'CPU s':>7} {'CPU speed-up':>12}"
     )
     log(head)
     out: dict[str, dict[str, float]] = {}
     t_ref = statistics.median(x["seconds"] for x in runs[ref])
+    c_ref = statistics.median(x.get("cpu_seconds", float("nan")) for x in runs[ref])
     for v in variants:
         ts = [x["seconds"] for x in runs[v]]
         t = statistics.median(ts)
+        cpu = statistics.median(x.get("cpu_seconds", float("nan")) for x in runs[v])
         last = runs[v][-1]
         dv = float((values[v] - values[ref]).abs().max())
         out[v] = {
@@ -211,6 +218,8 @@ def viter_benchmark(
             "min_s": min(ts),
             "max_s": max(ts),
             "speedup": t_ref / t,
+            "cpu_seconds": cpu,
+            "cpu_speedup": c_ref / cpu,
             "iterations": last["iterations"],
             "evaluation_sweeps": last["evaluation_sweeps"],
             "peak_rss": max(x["peak_rss"] for x in runs[v]),
@@ -222,7 +231,7 @@ def viter_benchmark(
         log(
             f"{v:<13} {t:8.1f} [{min(ts):6.1f}-{max(ts):6.1f}] {o['speedup']:7.2f}x "
             f"{o['iterations']:7d} {o['evaluation_sweeps']:11d} {o['peak_rss'] / 2**30:12.2f} "
-            f"{o['bytes_per_pair']:8.1f} {dv:8.1e}"
+            f"{o['bytes_per_pair']:8.1f} {dv:8.1e} {cpu:7.1f} {o['cpu_speedup']:11.2f}x"
         )
         if not o["converged"]:
             log(f"  warning: {v} stopped at max_iterations before epsilon")

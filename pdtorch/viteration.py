@@ -355,6 +355,7 @@ def fuzzy_v_iteration(
     residuals: list[float] = []
     bar = ResidualBar(epsilon, disable=not progress)
     converged, evaluations = False, 0
+    policy: torch.Tensor | None = None  # the greedy actions whose sweep `evaluate` is
     for it in range(1, max_iterations + 1):
         new_values, index = op.backup(values, gamma, spare, greedy=sweeps > 0)
         residual = float(torch.sub(new_values, values, out=diff).abs_().max())
@@ -367,7 +368,9 @@ def fuzzy_v_iteration(
             converged = True
             break
         if sweeps:
-            evaluate = op.policy(index)
+            if policy is None or not torch.equal(index, policy):
+                # building the policy's matrix costs about a backup: only when it changed
+                evaluate, policy = op.policy(index), index
             for _ in range(sweeps):
                 values, spare = evaluate(values, gamma, spare), values
             evaluations += sweeps
