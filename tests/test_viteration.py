@@ -15,6 +15,7 @@ from pdtorch.viteration import (
     LeanOperator,
     bellman_sweep,
     fuzzy_v_iteration,
+    make_operator,
     transition_matrix,
 )
 
@@ -377,3 +378,27 @@ def test_progress_bar_total_is_the_way_to_epsilon():
     assert bar.bar.n == pytest.approx(4.0)
     bar.close()
     assert "100%" in buf.getvalue() and "residual 5.00e-07" in buf.getvalue()
+
+
+@pytest.mark.parametrize("layout", ["csr", "lean"])
+def test_policy_sweep_is_the_chosen_actions_backup(layout):
+    """``op.policy(index)`` computes ``r[i, a_i] + gamma (1 - terminal) sum_k w V[idx]`` of
+    the chosen action per state (checked elementwise against the memberships, with
+    terminal transitions and a random policy, so a wrong row or a lost mask shows)."""
+    if layout == "csr":
+        tr = random_transitions(30, 5, 4, 3, terminal_rate=0.3)
+        dense = tr
+    else:
+        _, tr, dense = sampled("double_pendulum", [6, 5, 6, 5])
+    op = make_operator(tr, layout)
+    g = torch.Generator().manual_seed(1)
+    n, m = dense.reward.shape
+    index = torch.randint(0, m, (n,), generator=g)
+    values = torch.randn(n, generator=g, dtype=F64)
+    got = op.policy(index)(values, 0.9, torch.empty(n, dtype=F64))
+    rows = torch.arange(n)
+    future = (dense.next_w[rows, index] * values[dense.next_idx[rows, index].long()]).sum(-1)
+    future = torch.where(dense.terminal[rows, index], 0.0, future)
+    want = dense.reward[rows, index] + 0.9 * future
+    assert torch.allclose(got, want, rtol=0, atol=1e-12)
+    assert dense.terminal[rows, index].any() or layout == "lean"
