@@ -4,6 +4,7 @@ section on synthetic tables (the resolution run itself is far too long for the t
 from __future__ import annotations
 
 import copy
+import functools
 import re
 import types
 from pathlib import Path
@@ -142,6 +143,11 @@ def test_adding_a_level_runs_only_that_level(tmp_path):
 
 
 # ------------------------------------------------------------- convergence on synthetic tables
+@functools.cache
+def _synthetic_tables(spec_items: tuple) -> tuple:
+    return _tables({s: {**dict(o), "other": None} for s, o in spec_items})
+
+
 def _synthetic_study():
     """Three levels of one model: chebyshev's ss error closes on discrete's (|gap| 0.2, 0.1,
     0.05); fine_grid's jumps above it on the finest level (|gap| 0.3, 0.3, 0.4: claim 2
@@ -151,7 +157,9 @@ def _synthetic_study():
         "pendulum_b": {"chebyshev": (0.5, 0.4, 0.05, 10.0), "fine_grid": (0.5, 0.2, 0.3, 121.0)},
         "pendulum_c": {"chebyshev": (0.5, 0.45, 0.05, 10.0), "fine_grid": (0.5, 0.9, 0.3, 121.0)},
     }
-    summary, tests, episodes = _tables({s: {**o, "other": None} for s, o in spec.items()})
+    summary, tests, episodes = _synthetic_tables(
+        tuple((s, tuple(o.items())) for s, o in spec.items())
+    )
     config = cfg.validate(_study_config(p=list(spec)))
     benchmarks = pd.DataFrame(
         [
