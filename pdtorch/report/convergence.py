@@ -164,12 +164,13 @@ def answer(
     return {"gaps": gap_lines, "changes": changes}
 
 
-def figure(table: pd.DataFrame, study: str) -> plt.Figure:
-    """Each metric against cores (log scale): a colour per method, a line style per
-    representation; mean average reward with its bootstrap CI as error bars."""
+def figure(table: pd.DataFrame, study: str, methods: list[str]) -> plt.Figure:
+    """Each metric against cores (log scale): a colour per method (the report's colours for
+    ``methods``, the config's order), a line style per representation; mean average reward
+    with its bootstrap CI as error bars."""
     fig, axes = plt.subplots(1, len(METRICS), figsize=(4.2 * len(METRICS), 3.6))
-    methods = list(dict.fromkeys(table["method"]))
     colors = report_figures.palette(methods)
+    order = [m for m in methods if m in set(table["method"])]
     for ax, (column, label) in zip(axes, METRICS, strict=True):
         sns.lineplot(
             data=table,
@@ -179,6 +180,7 @@ def figure(table: pd.DataFrame, study: str) -> plt.Figure:
             style="vfunction",
             markers=True,
             palette=colors,
+            hue_order=order,
             ax=ax,
             legend=ax is axes[-1],
         )
@@ -225,7 +227,7 @@ def section(
             confidence=confidence,
         )
         gaps = ss_gaps(table, levels)
-        fig = figure(table, study)
+        fig = figure(table, study, list(config.get("methods") or {}))
         out.append(
             {
                 "study": study,
