@@ -169,8 +169,9 @@ def figure(table: pd.DataFrame, study: str, methods: list[str]) -> plt.Figure:
     ``methods``, the config's order), a line style per representation; mean average reward
     with its bootstrap CI as error bars."""
     fig, axes = plt.subplots(1, len(METRICS), figsize=(4.2 * len(METRICS), 3.6))
-    colors = report_figures.palette(methods)
-    order = [m for m in methods if m in set(table["method"])]
+    found = list(dict.fromkeys(table["method"]))
+    colors = report_figures.palette([*methods, *(m for m in found if m not in methods)])
+    order = [m for m in colors if m in found]
     for ax, (column, label) in zip(axes, METRICS, strict=True):
         sns.lineplot(
             data=table,
