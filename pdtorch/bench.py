@@ -195,13 +195,14 @@ def viter_benchmark(
     bound = gamma * epsilon / (1 - gamma)
     log(
         f"\ntime to epsilon: median of {rounds} interleaved rounds [min-max] (shared machine; "
-        "CPU s: the process's CPU time over all threads, median); "
+        "CPU s: the process's CPU time over all threads, median; per-round: median of the "
+        f"speed-ups against {variants[0]} within each round); "
         f"|dV| = max |V - V_{ref}|, each V is within {bound:.2g} of V*"
     )
     head = (
         f"{'variant':<13} {'time to eps (s)':>22} {'speed-up':>8} {'backups':>7} "
         f"{'eval sweeps':>11} {'peak RSS GiB':>12} {'B/(s,a)':>8} {'|dV|':>8} "
-        f"{'CPU s':>7} {'CPU speed-up':>12}"
+        f"{'CPU s':>7} {'CPU speed-up':>12} {'per-round':>9}"
     )
     log(head)
     out: dict[str, dict[str, float]] = {}
@@ -211,6 +212,10 @@ def viter_benchmark(
         ts = [x["seconds"] for x in runs[v]]
         t = statistics.median(ts)
         cpu = statistics.median(x.get("cpu_seconds", float("nan")) for x in runs[v])
+        # the ratio within each round (its runs are adjacent: less exposed to load drift)
+        per_round = statistics.median(
+            a["seconds"] / b["seconds"] for a, b in zip(runs[ref], runs[v], strict=True)
+        )
         last = runs[v][-1]
         dv = float((values[v] - values[ref]).abs().max())
         out[v] = {
@@ -219,6 +224,7 @@ def viter_benchmark(
             "max_s": max(ts),
             "speedup": t_ref / t,
             "cpu_seconds": cpu,
+            "round_speedup": per_round,
             "cpu_speedup": c_ref / cpu,
             "iterations": last["iterations"],
             "evaluation_sweeps": last["evaluation_sweeps"],
@@ -231,7 +237,8 @@ def viter_benchmark(
         log(
             f"{v:<13} {t:8.1f} [{min(ts):6.1f}-{max(ts):6.1f}] {o['speedup']:7.2f}x "
             f"{o['iterations']:7d} {o['evaluation_sweeps']:11d} {o['peak_rss'] / 2**30:12.2f} "
-            f"{o['bytes_per_pair']:8.1f} {dv:8.1e} {cpu:7.1f} {o['cpu_speedup']:11.2f}x"
+            f"{o['bytes_per_pair']:8.1f} {dv:8.1e} {cpu:7.1f} {o['cpu_speedup']:11.2f}x "
+            f"{per_round:8.2f}x"
         )
         if not o["converged"]:
             log(f"  warning: {v} stopped at max_iterations before epsilon")
@@ -250,6 +257,7 @@ def cmd_bench_viter(args: argparse.Namespace) -> None:
         variants=tuple(args.variants),
         evaluation_sweeps=args.evaluation_sweeps,
         threads=args.threads,
+        log=lambda line: print(line, flush=True),  # rounds show as they finish
     )
 
 
