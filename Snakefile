@@ -2,6 +2,7 @@
 
     config -> sample (per system) -> viterate (per system) -> represent (system x representation)
            -> evaluate (system x representation x method)
+           -> gain (system with an LQR anchor x representation)
            -> stats (per run) -> report (reports/<run>/report.html)
 
 `snakemake --cores 2` is the full reproduction (workflow/config/default.yaml);
@@ -42,6 +43,14 @@ EVALUATIONS = [
     for m in pdtorch.config.representation_methods(config, s, r)
 ]
 REPRESENTATIONS = sorted({r for _, r, _ in EVALUATIONS} - {"multilinear"})
+# (system, representation) of every gain job: evaluated systems with an LQR anchor at the goal
+import pdtorch.gain  # noqa: E402
+
+GAINS = [
+    (s, r)
+    for s in pdtorch.gain.gain_systems(config)
+    for r in config["systems"][s]["representations"]
+]
 GYM = bool(config.get("gym_eval"))
 
 
@@ -65,6 +74,7 @@ include: "workflow/rules/sample.smk"
 include: "workflow/rules/viterate.smk"
 include: "workflow/rules/represent.smk"
 include: "workflow/rules/evaluate.smk"
+include: "workflow/rules/gain.smk"
 include: "workflow/rules/stats.smk"
 # Gymnasium hook: rule gym_eval -> results/<run>/gym_eval.csv; rule all and the report take
 # it only when the config has a gym_eval block.

@@ -182,6 +182,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 COMMAND_MODULES = {
     "represent": "pdtorch.representations.cli",
     "evaluate": "pdtorch.evaluation",
+    "gain": "pdtorch.gain",
     "stats": "pdtorch.stats",
     "report": "pdtorch.report",
     "gym-eval": "pdtorch.gym",

@@ -326,6 +326,9 @@ def check(config: dict[str, Any]) -> None:
         system = build_system(config, name)
         build_partition(config, name, system)
         build_actions(config, name, system)
+        from .gain import check_gain_config  # the gain block's ball needs the state dimension
+
+        check_gain_config(config, name, system)
     evaluated = [s for s, c in config["systems"].items() if c.get("evaluation")]
     for name in evaluated:
         # the report's tables, figures and claims are about the paper's V-function

@@ -150,6 +150,7 @@ class GainFit:
     offset: np.ndarray
     states: int
     residual: float  # RMS of the fit's residual actions
+    kept: np.ndarray | None = None  # (B,) bool: the unsaturated states the fit used
 
 
 def fit_gain(
@@ -182,6 +183,7 @@ def fit_gain(
         offset=coef[n].copy(),
         states=int(keep.sum()),
         residual=float(np.sqrt((residual**2).mean())),
+        kept=keep.numpy(),
     )
 
 

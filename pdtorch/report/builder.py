@@ -32,6 +32,7 @@ from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from . import claims as claims_mod
 from . import figures
+from . import local_optimality as lqr_report
 from .provenance import git_commit, load_benchmarks, package_versions, runtime_tables
 from .tables import (
     TEST_TABLE_COLUMNS,
@@ -85,6 +86,16 @@ class Inputs:
     # fields leave out: they hold multilinear, the paper's V-function, only)
     representation_summary: pd.DataFrame | None = None
     representation_tests: pd.DataFrame | None = None
+    representation_episodes: pd.DataFrame | None = None
+    # per system: representation -> method -> trajectory arrays (multilinear included)
+    representation_trajectories: dict[str, dict[str, dict[str, dict[str, np.ndarray]]]] = (
+        dataclasses.field(default_factory=dict)
+    )
+    # the gain tables (rule gain) of the evaluated systems with an LQR anchor, and the
+    # evaluated systems without one -> why
+    gains: pd.DataFrame | None = None
+    gain_systems: list[str] = dataclasses.field(default_factory=list)
+    gain_skipped: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
 # ---------------------------------------------------------------------------- loading
@@ -107,6 +118,7 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     )
     rep_summary, rep_tests = summary[~reference], tests[~reference_tests]
     summary, tests = summary[reference], tests[reference_tests]
+    rep_episodes = episodes[episodes["vfunction"] != "multilinear"]
     episodes = episodes[episodes["vfunction"] == "multilinear"]
     systems = list(config["systems"])
     eval_systems = [s for s in systems if config["systems"][s].get("evaluation")]
@@ -130,6 +142,27 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
                 raise ArtifactError(f"report input {path} does not exist (run `pdtorch evaluate`)")
             with np.load(path) as data:
                 trajectories[system][method] = {k: data[k] for k in data.files}
+    rep_trajectories: dict[str, dict[str, dict[str, dict[str, np.ndarray]]]] = {}
+    for system in eval_systems:
+        rep_trajectories[system] = {"multilinear": trajectories[system]}
+        for rep in config["systems"][system]["representations"]:
+            if rep == "multilinear":
+                continue
+            rep_trajectories[system][rep] = {}
+            for method in cfg.representation_methods(config, system, rep):
+                path = results / system / "eval" / rep / f"{method}.npz"
+                if not path.exists():
+                    raise ArtifactError(
+                        f"report input {path} does not exist (run `pdtorch evaluate`)"
+                    )
+                with np.load(path) as data:
+                    rep_trajectories[system][rep][method] = {k: data[k] for k in data.files}
+    from ..gain import gain_systems, skipped_systems
+
+    anchored = gain_systems(config)
+    gains = lqr_report.load_gains(
+        results, [(s, r) for s in anchored for r in config["systems"][s]["representations"]]
+    )
     gym_path = results / "gym_eval.csv"
     gym = pd.read_csv(gym_path) if config.get("gym_eval") and gym_path.exists() else None
     return Inputs(
@@ -146,6 +179,11 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         trajectories=trajectories,
         representation_summary=rep_summary,
         representation_tests=rep_tests,
+        representation_episodes=rep_episodes,
+        representation_trajectories=rep_trajectories,
+        gains=gains,
+        gain_systems=anchored,
+        gain_skipped=skipped_systems(config),
         gym=gym,
         benchmarks=load_benchmarks(results / "benchmarks"),
     )
@@ -189,6 +227,41 @@ def fig2(inputs: Inputs, colors, figures_dir: Path | None) -> Figure | None:
     return _embed(fig, "fig2_objective", caption, figures_dir, "Fig. 2: G over the action box")
 
 
+def _trajectory_figure(
+    inputs: Inputs, system: str, rep: str, arrays_by_method, colors, figures_dir: Path | None
+) -> Figure | None:
+    """States and actions from the canonical start on one representation (multilinear keeps
+    the paper's figure name and title)."""
+    runs = {}
+    for method, arrays in arrays_by_method.items():
+        rows = np.flatnonzero(arrays["initial_state"] == 0)
+        if rows.size:
+            runs[method] = {
+                "states": arrays["states"][rows[0]],
+                "actions": arrays["actions"][rows[0]],
+            }
+    if not runs:
+        return None
+    s = inputs.vfunctions[system].system
+    start = ", ".join(
+        f"{figures._label(n)} = {v:.3g}"
+        for n, v in zip(s.state_names, s.canonical_start().tolist(), strict=True)
+    )
+    fig = figures.trajectories(
+        system, s.state_names, s.periodic, s.action_names, s.dt, runs, colors
+    )
+    reference = rep == "multilinear"
+    on = "" if reference else f" on the {rep} V̂"
+    return _embed(
+        fig,
+        f"trajectories_{system}" + ("" if reference else f"_{rep}"),
+        f"{system}{on}: states and actions from the canonical start ({start}) under every "
+        f"method{' evaluated on it' if not reference else ''}.",
+        figures_dir,
+        system if reference else f"{system} on {rep}",
+    )
+
+
 def all_figures(inputs: Inputs, figures_dir: Path | None) -> dict[str, Any]:
     """Every figure of the report, keyed by section."""
     colors = figures.palette(inputs.methods)
@@ -198,34 +271,13 @@ def all_figures(inputs: Inputs, figures_dir: Path | None) -> dict[str, Any]:
         "slices": [],
     }
     for system in inputs.eval_systems:
-        vf = inputs.vfunctions[system]
-        runs = {}
-        for method, arrays in inputs.trajectories[system].items():
-            rows = np.flatnonzero(arrays["initial_state"] == 0)
-            if rows.size:
-                runs[method] = {
-                    "states": arrays["states"][rows[0]],
-                    "actions": arrays["actions"][rows[0]],
-                }
-        if runs:
-            s = vf.system
-            start = ", ".join(
-                f"{figures._label(n)} = {v:.3g}"
-                for n, v in zip(s.state_names, s.canonical_start().tolist(), strict=True)
-            )
-            fig = figures.trajectories(
-                system, s.state_names, s.periodic, s.action_names, s.dt, runs, colors
-            )
-            out["trajectories"].append(
-                _embed(
-                    fig,
-                    f"trajectories_{system}",
-                    f"{system}: states and actions from the canonical start ({start}) under "
-                    f"every method.",
-                    figures_dir,
-                    system,
-                )
-            )
+        per_rep = inputs.representation_trajectories.get(system) or {
+            "multilinear": inputs.trajectories[system]
+        }
+        for rep, arrays_by_method in per_rep.items():
+            fig = _trajectory_figure(inputs, system, rep, arrays_by_method, colors, figures_dir)
+            if fig is not None:
+                out["trajectories"].append(fig)
     for system in inputs.systems:
         vf = inputs.vfunctions[system]
         d0, d1 = figures.slice_dims(vf)
@@ -261,6 +313,17 @@ def all_figures(inputs: Inputs, figures_dir: Path | None) -> dict[str, Any]:
             "Mean average reward (bars: 95 % bootstrap CI) against model evaluations of G per "
             "decision (log scale): up and to the left is better.",
             figures_dir,
+        )
+    if inputs.gains is not None and not inputs.gains.empty:
+        out["gains"] = _embed(
+            lqr_report.gain_figure(inputs.gains, inputs.gain_systems, colors),
+            "lqr_gain_error",
+            "Gain error ‖K̂ − K*‖/‖K*‖ of every method's local gain (least squares on the "
+            "unsaturated ball states) against the discounted LQR gain K*, per representation "
+            "(log scale; bars: bootstrap CI over resamples of the ball states; dashed: "
+            f"{lqr_report.GAIN_TOLERANCE:g}, claim 5's bound).",
+            figures_dir,
+            "LQR gain error",
         )
     return out
 
@@ -312,6 +375,31 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         margin=margin,
         confidence=confidence,
     )
+    representation_claims = []
+    rep_summary = inputs.representation_summary
+    for rep in dict.fromkeys(rep_summary["vfunction"]) if rep_summary is not None else []:
+        rep_systems = [
+            s for s in inputs.eval_systems if rep in inputs.config["systems"][s]["representations"]
+        ]
+        representation_claims.append(
+            {
+                "vfunction": rep,
+                "systems": rep_systems,
+                "claims": claims_mod.check_claims(
+                    rep_summary,
+                    inputs.representation_tests,
+                    inputs.representation_episodes,
+                    rep_systems,
+                    margin=margin,
+                    confidence=confidence,
+                    vfunction=rep,
+                ),
+            }
+        )
+    lqr_claim = lqr_report.lqr_claim(inputs.gains, inputs.gain_systems, inputs.gain_skipped)
+    lqr_section = lqr_report.section(
+        inputs.gains, inputs.gain_systems, inputs.gain_skipped, inputs.vfunctions
+    )
     system_info = []
     for system in inputs.systems:
         vf = inputs.vfunctions[system]
@@ -350,6 +438,10 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         fewer=claims_mod.FEWER_FACTOR,
         figs=figs,
         claims=claim_list,
+        representation_claims=representation_claims,
+        lqr_claim=lqr_claim,
+        lqr=lqr_section,
+        gain_tolerance=lqr_report.GAIN_TOLERANCE,
         alpha=claims_mod.ALPHA,
         gym=_gym_section(inputs),
         config_text=inputs.config_text,

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from ..stats import BASELINES, find_test, tost_paired
+from ..stats import BASELINES, REFERENCE, find_test, tost_paired
 
 ALPHA = 0.05
 PAPER_METHODS = ("fine_grid", "chebyshev")
@@ -48,6 +48,7 @@ class Claim:
     rows: list[dict] = dataclasses.field(default_factory=list)
     columns: list[tuple[str, str]] = dataclasses.field(default_factory=list)
     untestable: list[str] = dataclasses.field(default_factory=list)
+    missing: dict[str, list[str]] = dataclasses.field(default_factory=dict)
     note: str = ""
 
     @property
@@ -68,14 +69,23 @@ def verdict(per_system: dict[str, bool | None]) -> str:
     return f"partly reproduced ({k} of {n} systems)"
 
 
-def _lookup(summary: pd.DataFrame, system: str, method: str) -> pd.Series | None:
-    row = summary[(summary["system"] == system) & (summary["method"] == method)]
+def _lookup(
+    summary: pd.DataFrame, system: str, method: str, vfunction: str = REFERENCE
+) -> pd.Series | None:
+    sel = (summary["system"] == system) & (summary["method"] == method)
+    if "vfunction" in summary:
+        sel &= summary["vfunction"] == vfunction
+    row = summary[sel]
     return None if row.empty else row.iloc[0]
 
 
-def _paired(episodes: pd.DataFrame, system: str, a: str, b: str, column: str):
+def _paired(
+    episodes: pd.DataFrame, system: str, a: str, b: str, column: str, vfunction: str = REFERENCE
+):
     """Paired values of ``column`` of methods ``a`` and ``b`` on ``system`` (by initial state)."""
     sel = episodes[episodes["system"] == system]
+    if "vfunction" in sel:
+        sel = sel[sel["vfunction"] == vfunction]
     x = sel[sel["method"] == a].set_index("initial_state")[column]
     y = sel[sel["method"] == b].set_index("initial_state")[column]
     both = pd.concat([x.rename("x"), y.rename("y")], axis=1, join="inner").sort_index()
@@ -90,13 +100,15 @@ def _directional(
     outcome: str,
     summary_column: str,
     sign: float,
+    vfunction: str = REFERENCE,
 ) -> dict[str, list[bool]]:
     """Rows for (system, method, baseline, decides): holds when ``sign * hl_shift > 0`` and the
     Holm-corrected p < ALPHA (``sign`` = +1: higher is better, -1: lower is better)."""
     per_system: dict[str, list[bool]] = {}
     for system, method, baseline, decides in pairs:
-        t = find_test(tests, system, method, baseline, outcome)
-        m, b = _lookup(summary, system, method), _lookup(summary, system, baseline)
+        t = find_test(tests, system, method, baseline, outcome, vfunction)
+        m = _lookup(summary, system, method, vfunction)
+        b = _lookup(summary, system, baseline, vfunction)
         nan = float("nan")
         hl = float(t["hl_shift"]) if t else nan
         ph = float(t["p_holm"]) if t else nan
@@ -139,13 +151,19 @@ def check_claims(
     *,
     margin: float,
     confidence: float,
+    vfunction: str = REFERENCE,
 ) -> list[Claim]:
     """The four claims of the paper, each with its verdict and the numbers behind it.
 
     ``margin``: claim 4's equivalence margin as a fraction of |fine_grid's mean average reward|;
     ``confidence``: the level of the bootstrap CIs in ``tests.csv`` (for the labels). Both
     come from the run config's ``stats`` block (``equivalence_margin``, ``confidence``).
+    ``vfunction``: the representation the claims are checked on (its rows of the tables, its
+    own test families); a system where a method a claim needs is missing is listed in the
+    claim's ``missing`` (system -> those methods).
     """
+    if "vfunction" in summary:
+        summary = summary[summary["vfunction"] == vfunction]
     present = {s: set(summary.loc[summary["system"] == s, "method"]) for s in systems}
     order = {s: list(summary.loc[summary["system"] == s, "method"]) for s in systems}
     ci = f"{confidence * 100:g} %"
@@ -159,10 +177,11 @@ def check_claims(
             if not needed <= present[s]:
                 per_system[s] = None
                 claim.untestable.append(s)
+                claim.missing[s] = sorted(needed - present[s])
                 continue
             pairs += [(s, m, "discrete", m in PAPER_METHODS) for m in order[s] if m != "discrete"]
         claim.columns = [(label, "value"), ("discrete", "baseline_value"), *_EFFECT_COLUMNS]
-        res = _directional(claim, tests, summary, pairs, outcome, column, sign)
+        res = _directional(claim, tests, summary, pairs, outcome, column, sign, vfunction)
         for s, holds in res.items():
             per_system[s] = all(holds)
         return verdict({s: per_system[s] for s in systems})
@@ -208,10 +227,11 @@ def check_claims(
         if not {"chebyshev", *BASELINES} <= present[s]:
             per3[s] = None
             c3.untestable.append(s)
+            c3.missing[s] = sorted({"chebyshev", *BASELINES} - present[s])
             continue
         pairs += [(s, "chebyshev", b, True) for b in BASELINES]
     for s, holds in _directional(
-        c3, tests, summary, pairs, "chattering", "mean_chattering", -1.0
+        c3, tests, summary, pairs, "chattering", "mean_chattering", -1.0, vfunction
     ).items():
         per3[s] = all(holds)
     c3.verdict = verdict({s: per3[s] for s in systems})
@@ -244,10 +264,12 @@ def check_claims(
         if not {"chebyshev", "fine_grid"} <= present[system]:
             per4[system] = None
             c4.untestable.append(system)
+            c4.missing[system] = sorted({"chebyshev", "fine_grid"} - present[system])
             continue
-        ch, fg = _lookup(summary, system, "chebyshev"), _lookup(summary, system, "fine_grid")
-        t = find_test(tests, system, "chebyshev", "fine_grid", "avg_reward")
-        x, y = _paired(episodes, system, "chebyshev", "fine_grid", "avg_reward")
+        ch = _lookup(summary, system, "chebyshev", vfunction)
+        fg = _lookup(summary, system, "fine_grid", vfunction)
+        t = find_test(tests, system, "chebyshev", "fine_grid", "avg_reward", vfunction)
+        x, y = _paired(episodes, system, "chebyshev", "fine_grid", "avg_reward", vfunction)
         delta = margin * abs(float(fg["mean_avg_reward"]))
         if delta > 0 and len(x):
             p_low, p_high, p_tost = tost_paired(x - y, delta)
@@ -259,7 +281,7 @@ def check_claims(
         # not a criterion)
         control = "–"
         if "discrete" in present[system] and delta > 0:
-            xd, yd = _paired(episodes, system, "discrete", "fine_grid", "avg_reward")
+            xd, yd = _paired(episodes, system, "discrete", "fine_grid", "avg_reward", vfunction)
             control = "yes" if significant(tost_paired(xd - yd, delta)[2]) else "no"
             if control == "yes":
                 uninformative.append(system)

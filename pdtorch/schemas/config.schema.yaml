@@ -211,6 +211,37 @@ $defs:
         default: {multilinear: {}}
         propertyNames: {$ref: "#/$defs/identifier"}
         additionalProperties: {$ref: "#/$defs/representation"}
+      gain:
+        description: >-
+          The local-optimality stage (pdtorch gain, results/<run>/<system>/gain/<rep>.csv),
+          run on evaluated systems whose goal has an LQR anchor: the seeded ball of states
+          around the goal on which every method's local gain is fitted against the LQR gain K*.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          ball:
+            description: >-
+              Half-axes of the ball, one per state dimension (angles in rad); null - the grid's
+              core spacing at the goal, scaled so that the LQR action reaches action_fraction
+              of the action bound on the ball.
+            type: [array, "null"]
+            items: {type: number, exclusiveMinimum: 0}
+            minItems: 1
+            default: null
+          states:
+            description: Seeded states drawn uniformly in the ball (the run's seed).
+            type: integer
+            minimum: 10
+            default: 200
+          action_fraction:
+            description: >-
+              With ball null, the largest LQR action on the ball as a fraction of the action
+              bound (below 1: the optimal policy is unsaturated there).
+            type: number
+            exclusiveMinimum: 0
+            maximum: 1
+            default: 0.5
       evaluation:
         description: >-
           Closed-loop evaluation settings; a system without this block is only sampled

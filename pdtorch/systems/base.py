@@ -115,6 +115,17 @@ class System(abc.ABC):
     ) -> torch.Tensor:
         """Reward ``(B,)`` of the transition from ``x`` under ``u`` (to ``x_next``)."""
 
+    def lqr_anchor(self) -> str | None:
+        """``None`` when the discounted LQR at the goal is the task's local optimum, else why not.
+
+        It is when the goal is an equilibrium under ``u = 0`` and the reward is smooth there
+        (quadratic to second order: :func:`pdtorch.lqr.reward_weights` is exact enough). The
+        local-optimality stage (``pdtorch gain``) runs only on systems where this is ``None``;
+        the report prints the reason for the others. A system says so itself: autograd cannot
+        tell a kink (``|x|`` has derivative 0 at 0 in torch) from a smooth optimum.
+        """
+        return f"{self.name} declares no LQR anchor at its goal"
+
     def terminal(self, x: torch.Tensor) -> torch.Tensor:
         """Which states ``(B,)`` are absorbing: reaching one ends the episode, no future value.
 

@@ -125,6 +125,9 @@ class DoublePendulum(System):
         if not (math.isfinite(self.action_cost) and self.action_cost >= 0):
             raise ValueError(f"action_cost must be finite and >= 0, got {self.action_cost}")
 
+    def lqr_anchor(self) -> str | None:
+        return None  # both links upright: an equilibrium at u = 0, the reward quadratic
+
     def reward(self, x, u, x_next=None):
         th1, th2 = wrap_angle(x[:, 0]), wrap_angle(x[:, 2])
         cost = th1**2 + 0.05 * x[:, 1] ** 2 + th2**2 + 0.05 * x[:, 3] ** 2

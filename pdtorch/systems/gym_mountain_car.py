@@ -90,6 +90,9 @@ class GymMountainCar(System):
     def terminal(self, x):
         return (x[:, 0] >= self.goal_position) & (x[:, 1] >= self.goal_velocity)
 
+    def lqr_anchor(self) -> str | None:
+        return "its goal is a terminal region with a bonus: no equilibrium to linearise about"
+
     def reward(self, x, u, x_next=None):
         if x_next is None:
             x_next = self.step(x, u)

@@ -77,6 +77,9 @@ class GymPendulum(System):
         theta = theta + omega * self.dt
         return torch.stack([wrap_angle(theta), omega], dim=1)
 
+    def lqr_anchor(self) -> str | None:
+        return None  # upright: an equilibrium at u = 0, the reward quadratic near it
+
     def reward(self, x, u, x_next=None):
         u = self.clip_action(u)
         return -(wrap_angle(x[:, 0]) ** 2 + 0.1 * x[:, 1] ** 2 + 0.001 * u[:, 0] ** 2)

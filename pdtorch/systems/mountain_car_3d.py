@@ -86,6 +86,17 @@ class MountainCar3D(System):
         vel = torch.where(hit, torch.zeros_like(vel), vel)
         return torch.cat([pos, vel], dim=1)
 
+    def lqr_anchor(self) -> str | None:
+        if self.distance == "l1":
+            return (
+                "its reward -(|x - g| + |y - g|) has a kink at the goal: no quadratic expansion, "
+                "so no LQR optimum to compare with"
+            )
+        return (
+            "its goal lies on a slope: not an equilibrium at u = 0 (holding it takes a steady "
+            "thrust), so no LQR about (goal, u = 0)"
+        )
+
     def reward(self, x, u, x_next=None):
         dx, dy = x[:, 0] - self.goal_position, x[:, 1] - self.goal_position
         if self.distance == "quadratic":

@@ -88,6 +88,9 @@ class Pendulum(System):
             [wrap_angle(x[:, 0]), x[:, 1].clamp(-self.max_speed, self.max_speed)], dim=1
         )
 
+    def lqr_anchor(self) -> str | None:
+        return None  # upright is an equilibrium at u = 0 and the reward is quadratic
+
     def reward(self, x, u, x_next=None):
         u = self.clip_action(u)
         return -(5.0 * wrap_angle(x[:, 0]) ** 2 + 0.1 * x[:, 1] ** 2 + u[:, 0] ** 2)

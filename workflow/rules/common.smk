@@ -108,6 +108,11 @@ def evaluation_outputs(ext: str) -> list[Path]:
     ]
 
 
+def gain_outputs() -> list[Path]:
+    """The table of every gain job (rule gain)."""
+    return [RESULTS / s / "gain" / f"{r}.csv" for s, r in GAINS]
+
+
 def alternation(names) -> str:
     return "|".join(re.escape(n) for n in names) or "(?!)"
 

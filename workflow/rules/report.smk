@@ -9,6 +9,7 @@ rule report:
         vfunctions=expand(rules.viterate.output.vfunction, system=SYSTEMS),
         viteration=expand(rules.viterate.output.summary, system=SYSTEMS),
         trajectories=evaluation_outputs("npz"),
+        gains=gain_outputs(),
         gym=rules.gym_eval.output.table if GYM else [],
     output:
         html=in_report(REPORTS / "report.html", "report"),
