@@ -36,8 +36,12 @@ class _Collector(HTMLParser):
         self.attrs: list[tuple[str, dict]] = []
         self.numbers: list[dict] = []
         self.verdicts: dict[int, str] = {}
+        self.rep_verdicts: dict[tuple[str, int], str] = {}  # (representation, claim number)
+        self.gains: list[dict] = []  # the gain tables' rows: system, vfunction, method, text
+        self._gain: dict | None = None
         self._table = self._system = self._method = self._baseline = self._outcome = None
         self._span: dict | None = None
+        self._row: dict = {}
         self._claim: int | None = None
         self._verdict: str | None = None
 
@@ -47,6 +51,10 @@ class _Collector(HTMLParser):
         classes = (a.get("class") or "").split()
         if tag == "div" and "claim" in classes and (a.get("id") or "").startswith("claim"):
             self._claim = int(a["id"][5:])
+        elif tag == "div" and "claim" in classes and a.get("data-vfunction"):
+            self._claim = (a["data-vfunction"], int(a["data-number"]))
+        elif tag == "td" and self._table == "gains" and a.get("data-key") == "gain_error":
+            self._gain = {"system": self._system, "text": "", **self._row}
         elif tag == "span" and "verdict" in classes and self._claim is not None:
             self._verdict = ""
         elif tag == "table":
@@ -55,6 +63,7 @@ class _Collector(HTMLParser):
             self._table = (a.get("class") or "").split()[0] if a.get("class") else None
         elif tag == "tr":
             self._method = a.get("data-method")
+            self._row = {"vfunction": a.get("data-vfunction"), "method": a.get("data-method")}
             self._outcome = a.get("data-outcome")
             self._baseline = a.get("data-baseline")
         elif tag == "td" and self._table == "results":
@@ -76,14 +85,20 @@ class _Collector(HTMLParser):
             self._span["text"] += data
         if self._verdict is not None:
             self._verdict += data
+        if self._gain is not None:
+            self._gain["text"] += data
 
     def handle_endtag(self, tag):
         if tag == "span" and self._span is not None:
             self.numbers.append(self._span)
             self._span = None
         elif tag == "span" and self._verdict is not None:
-            self.verdicts[self._claim] = self._verdict.strip()
+            target = self.rep_verdicts if isinstance(self._claim, tuple) else self.verdicts
+            target[self._claim] = self._verdict.strip()
             self._verdict = self._claim = None
+        elif tag == "td" and self._gain is not None:
+            self.gains.append(self._gain)
+            self._gain = None
         elif tag == "table":
             self._system = self._table = None
 
@@ -205,7 +220,41 @@ def _expected_verdicts(quick_run) -> dict[int, str]:
         margin=conf["stats"]["equivalence_margin"],
         confidence=conf["stats"]["confidence"],
     )
-    return {c.number: c.verdict for c in result}
+    out = {c.number: c.verdict for c in result}
+    from pdtorch.gain import gain_systems, skipped_systems
+    from pdtorch.report import local_optimality as lo
+
+    anchored = gain_systems(conf)
+    pairs = [(s, r) for s in anchored for r in conf["systems"][s]["representations"]]
+    gains = lo.load_gains(quick_run.results, pairs)
+    out[lo.NUMBER] = lo.lqr_claim(gains, anchored, skipped_systems(conf)).verdict
+    return out
+
+
+def _expected_representation_verdicts(quick_run) -> dict[tuple[str, int], str]:
+    """The claims on every representation other than multilinear, from the CSVs."""
+    from pdtorch import config as cfg
+
+    conf = cfg.load(quick_run.results / "config.yaml")
+    summary = pd.read_csv(quick_run.results / "summary.csv")
+    out = {}
+    for rep in dict.fromkeys(summary.loc[summary["vfunction"] != "multilinear", "vfunction"]):
+        systems = [
+            s
+            for s, c in conf["systems"].items()
+            if c.get("evaluation") and rep in c["representations"]
+        ]
+        result = claims.check_claims(
+            summary,
+            pd.read_csv(quick_run.results / "tests.csv"),
+            pd.read_csv(quick_run.results / "episodes.csv"),
+            systems,
+            margin=conf["stats"]["equivalence_margin"],
+            confidence=conf["stats"]["confidence"],
+            vfunction=rep,
+        )
+        out |= {(rep, c.number): c.verdict for c in result}
+    return out
 
 
 @pytest.mark.slow
@@ -216,9 +265,14 @@ def test_results_table_numbers_equal_the_csvs(quick_run):
 @pytest.mark.slow
 def test_report_states_every_claim(quick_run):
     html = quick_run.report.read_text()
-    verdicts = parse(html).verdicts
-    assert sorted(verdicts) == [1, 2, 3, 4]
+    parsed = parse(html)
+    verdicts = parsed.verdicts
+    assert sorted(verdicts) == [1, 2, 3, 4, 5]
     assert verdicts == _expected_verdicts(quick_run)
+    assert parsed.rep_verdicts == _expected_representation_verdicts(quick_run)
+    assert ("pchip", 1) in parsed.rep_verdicts  # quick.yaml evaluates pchip on the pendulum
+    for v in parsed.rep_verdicts.values():
+        assert v.startswith(claims.VERDICTS)
     for v in verdicts.values():
         assert v.startswith(claims.VERDICTS)
     conf = yaml.safe_load((quick_run.results / "config.yaml").read_text())
@@ -294,6 +348,39 @@ def test_report_renders_in_headless_chromium(quick_run, tmp_path):
     rendered = parse(dom)
     assert rendered.verdicts == _expected_verdicts(quick_run)
     _check_numbers(dom, quick_run)
+    _check_gains(dom, quick_run)
+
+
+def _check_gains(html: str, quick_run) -> None:
+    """Every row of every gain table is in the report, its gain error equal to the CSV's."""
+    import glob
+
+    gains = pd.concat(
+        pd.read_csv(f) for f in sorted(glob.glob(str(quick_run.results / "*/gain/*.csv")))
+    )
+    shown = {(g["system"], g["vfunction"], g["method"]): g["text"] for g in parse(html).gains}
+    assert len(shown) == len(gains) > 0
+    for _, r in gains.iterrows():
+        text = shown[(r["system"], r["vfunction"], r["method"])].replace("−", "-")
+        expected = float(r["gain_error"])
+        assert (text == "–" and math.isnan(expected)) or math.isclose(
+            float(text), expected, rel_tol=5e-4
+        ), (r["system"], r["vfunction"], r["method"], text, expected)
+
+
+@pytest.mark.slow
+def test_report_has_the_local_optimality_section(quick_run):
+    """The gain tables of the anchored systems, the skip reason of the mountain car, K*,
+    the V_hat comparison, the figure, and one trajectories figure per representation."""
+    html = quick_run.report.read_text()
+    _check_gains(html, quick_run)
+    assert 'id="lqr"' in html and "Local optimality (LQR)" in html
+    assert "mountain_car_3d — its reward" in html  # skipped, with the reason
+    assert 'class="lqr-values" data-system="pendulum"' in html
+    assert 'alt="LQR gain error"' in html
+    assert 'alt="trajectories pendulum on pchip"' in html
+    assert 'alt="trajectories pendulum"' in html  # multilinear keeps the paper's figure
+    assert not (quick_run.results / "mountain_car_3d" / "gain").exists()
 
 
 # ---------------------------------------------------------------------------- claims, fast
@@ -464,3 +551,41 @@ def test_claim_4_says_when_the_margin_accepts_discrete_too():
     assert "accepts discrete as equivalent" in claim_4.note
     tight = claims.check_claims(summary, tests, episodes, ["a"], margin=0.001, confidence=0.95)[3]
     assert tight.rows[0]["control_equivalent"] == "no" and "accepts discrete" not in tight.note
+
+
+def _with_representation(spec, rep_spec, rep="pchip"):
+    """Synthetic tables of two representations: multilinear from ``spec``, ``rep`` from
+    ``rep_spec`` (on the same initial states), summarised and tested together."""
+    from pdtorch.stats import compare, summarize
+
+    _, _, ml = _tables(spec)
+    _, _, other = _tables(rep_spec, seed=1)
+    other["vfunction"] = rep
+    episodes = pd.concat([ml, other], ignore_index=True)
+    return (
+        summarize(episodes, seed=0, n_resamples=999),
+        compare(episodes, seed=0, n_resamples=999),
+        episodes,
+    )
+
+
+def test_claims_on_multilinear_do_not_change_with_other_representations():
+    alone = _tables({"a": {}, "b": {}})
+    mixed = _with_representation({"a": {}, "b": {}}, {"a": {"chebyshev": (-0.6, 0.6, 0.5, 10.0)}})
+    before = claims.check_claims(*alone, ["a", "b"], **CLAIM_SETTINGS)
+    after = claims.check_claims(*mixed, ["a", "b"], **CLAIM_SETTINGS)
+    assert [c.verdict for c in after] == [c.verdict for c in before] == ["reproduced"] * 4
+    for b, a in zip(before, after, strict=True):
+        assert pd.DataFrame(a.rows).equals(pd.DataFrame(b.rows))
+        assert a.note == b.note and a.columns == b.columns
+    # on pchip (only system a, chebyshev worse than discrete): its own verdicts
+    on_rep = claims.check_claims(*mixed, ["a"], **CLAIM_SETTINGS, vfunction="pchip")
+    assert [c.verdict for c in on_rep] == ["not reproduced"] * 4
+    assert all(r["system"] == "a" for c in on_rep for r in c.rows)
+
+
+def test_claims_on_a_representation_without_a_needed_method_are_not_testable():
+    mixed = _with_representation({"a": {}}, {"a": {"discrete": None}})
+    on_rep = claims.check_claims(*mixed, ["a"], **CLAIM_SETTINGS, vfunction="pchip")
+    assert [c.verdict for c in on_rep] == ["not testable"] * 3 + ["reproduced"]
+    assert all(c.missing == {"a": ["discrete"]} for c in on_rep[:3]) and on_rep[3].missing == {}

@@ -149,6 +149,9 @@ def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_p
     on_others = [e for e in evaluations(cfg) if e[1] != "multilinear" and e[2] == method]
     if on_others:
         expected["evaluate_representation"] = len(on_others)
+    gains = [(s, r) for s, r, m in evaluations(cfg) if m == method and s in gain_systems(cfg)]
+    if gains:  # the gain tables of the representations that run the method
+        expected["gain"] = len(gains)
     if cfg.get("gym_eval"):  # the Gymnasium stage re-runs iff the method's gym settings changed
         from pdtorch.config import gym_eval_key, validate
 
@@ -158,6 +161,35 @@ def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_p
     evaluated = set(re.findall(r"wildcards: system=\w+, method=(\w+)", out))
     assert evaluated == {method}
     assert "rule sample:" not in out and "rule viterate:" not in out
+
+
+def gain_systems(config: dict) -> list[str]:
+    from pdtorch.config import validate
+    from pdtorch.gain import gain_systems as anchored
+
+    return anchored(validate(config))
+
+
+def test_gain_settings_and_representation_changes_rerun_only_their_gain_jobs(quick_run, tmp_path):
+    """systems.<s>.gain re-runs that system's gain jobs and the report; a representation's
+    parameter re-runs its own represent, evaluate and gain jobs - nothing of multilinear."""
+    original = yaml.safe_load(QUICK.read_text())
+    cfg = copy.deepcopy(original)
+    cfg["systems"]["pendulum"]["gain"] = {"states": 150}
+    edited = tmp_path / "gain.yaml"
+    edited.write_text(yaml.safe_dump(cfg))
+    out = snakemake(quick_run.workdir, "-n", "--cores", "2", configfile=edited).stdout
+    reps = list(cfg["systems"]["pendulum"]["representations"])
+    assert job_counts(out) == {"gain": len(reps), "report": 1, "all": 1}, out[-3000:]
+    assert set(re.findall(r"wildcards: system=(\w+), vfunction=\w+", out)) == {"pendulum"}
+    cfg = copy.deepcopy(original)
+    cfg["systems"]["pendulum"]["representations"]["pchip"]["chunk_size"] = 4096
+    edited.write_text(yaml.safe_dump(cfg))
+    out = snakemake(quick_run.workdir, "-n", "--cores", "2", configfile=edited).stdout
+    n_pchip = len([e for e in evaluations(cfg) if e[:2] == ("pendulum", "pchip")])
+    expected = {"represent": 1, "evaluate_representation": n_pchip, "gain": 1}
+    assert job_counts(out) == {**expected, "stats": 1, "report": 1, "all": 1}, out[-3000:]
+    assert "wildcards: system=pendulum, vfunction=pchip" in out
 
 
 def test_snakemake_report(quick_run):

@@ -269,6 +269,7 @@ def all_figures(inputs: Inputs, figures_dir: Path | None) -> dict[str, Any]:
         "fig2": fig2(inputs, colors, figures_dir),
         "trajectories": [],
         "slices": [],
+        "gains": None,
     }
     for system in inputs.eval_systems:
         per_rep = inputs.representation_trajectories.get(system) or {
@@ -349,11 +350,8 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
-    """The report's HTML."""
-    start = time.perf_counter()
-    if figures_dir is not None:
-        figures_dir.mkdir(parents=True, exist_ok=True)
+def environment() -> jinja2.Environment:
+    """The jinja2 environment of the report's templates (``templates/``)."""
     env = jinja2.Environment(
         loader=jinja2.PackageLoader("pdtorch.report", "templates"),
         autoescape=jinja2.select_autoescape(["html"]),
@@ -362,6 +360,15 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         lstrip_blocks=True,
     )
     env.filters["fmt"] = _fmt
+    return env
+
+
+def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
+    """The report's HTML."""
+    start = time.perf_counter()
+    if figures_dir is not None:
+        figures_dir.mkdir(parents=True, exist_ok=True)
+    env = environment()
     figs = all_figures(inputs, figures_dir)
     per_rule, per_job = runtime_tables(inputs.benchmarks)
     settings = inputs.config["stats"]
