@@ -170,9 +170,9 @@ def gain_systems(config: dict) -> list[str]:
     return anchored(validate(config))
 
 
-def test_gain_settings_and_representation_changes_rerun_only_their_gain_jobs(quick_run, tmp_path):
-    """systems.<s>.gain re-runs that system's gain jobs and the report; a representation's
-    parameter re-runs its own represent, evaluate and gain jobs - nothing of multilinear."""
+def test_gain_and_representation_changes_rerun_only_their_gain_jobs(quick_run, tmp_path):
+    """systems.<s>.gain re-runs that system's gain jobs and the report; a method added to a
+    representation re-runs its evaluation and that representation's gain job only."""
     original = yaml.safe_load(QUICK.read_text())
     cfg = copy.deepcopy(original)
     cfg["systems"]["pendulum"]["gain"] = {"states": 150}
@@ -183,11 +183,12 @@ def test_gain_settings_and_representation_changes_rerun_only_their_gain_jobs(qui
     assert job_counts(out) == {"gain": len(reps), "report": 1, "all": 1}, out[-3000:]
     assert set(re.findall(r"wildcards: system=(\w+), vfunction=\w+", out)) == {"pendulum"}
     cfg = copy.deepcopy(original)
-    cfg["systems"]["pendulum"]["representations"]["pchip"]["chunk_size"] = 4096
+    pchip = cfg["systems"]["pendulum"]["representations"]["pchip"]
+    new = next(m for m in cfg["methods"] if m not in pchip["methods"])
+    pchip["methods"] = [*pchip["methods"], new]
     edited.write_text(yaml.safe_dump(cfg))
     out = snakemake(quick_run.workdir, "-n", "--cores", "2", configfile=edited).stdout
-    n_pchip = len([e for e in evaluations(cfg) if e[:2] == ("pendulum", "pchip")])
-    expected = {"represent": 1, "evaluate_representation": n_pchip, "gain": 1}
+    expected = {"evaluate_representation": 1, "gain": 1}
     assert job_counts(out) == {**expected, "stats": 1, "report": 1, "all": 1}, out[-3000:]
     assert "wildcards: system=pendulum, vfunction=pchip" in out
 
