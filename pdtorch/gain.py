@@ -259,7 +259,6 @@ def gain_table(
 def cmd_gain(args: argparse.Namespace) -> None:
     from . import config as cfg
     from .errors import ConfigError
-    from .evaluation import build_method
     from .io import atomic_write
     from .representations.cli import load_value_function
 
@@ -270,7 +269,7 @@ def cmd_gain(args: argparse.Namespace) -> None:
         raise ConfigError(f"systems.{args.system}: no LQR anchor at the goal ({reason})")
     settings = config["systems"][args.system]["gain"]
     names = cfg.representation_methods(config, args.system, args.representation)
-    methods = {m: build_method(config, m) for m in names}
+    methods = {m: cfg.build_method(config, m) for m in names}
     vf = load_value_function(config, args.system, args.representation, args.vfunction)
     partition = cfg.build_partition(config, args.system, system)
     table = gain_table(

@@ -371,3 +371,31 @@ def test_local_optimality_and_claim_5_render(tmp_path):
     )
     assert 'id="claim5"' in html and "not reproduced" in html
     assert "mountain_car_3d: a kink at the goal" in html
+
+
+def test_a_system_entry_of_another_name_has_its_models_anchor():
+    """``double_pendulum_action_cost: {model: double_pendulum, ...}`` has the double pendulum's
+    anchor; its K* has the action cost (no cheap-control limit) and its rows its own name."""
+    raw = yaml.safe_load(QUICK.read_text())
+    variant = {**raw["systems"]["double_pendulum"], "model": "double_pendulum"}
+    variant["params"] = {"action_cost": 0.05}
+    raw["systems"]["double_pendulum_action_cost"] = variant
+    conf = cfg.validate(raw)
+    assert gain.gain_systems(conf) == ["pendulum", "double_pendulum", "double_pendulum_action_cost"]
+    model = cfg.build_system(conf, "double_pendulum_action_cost")
+    table = gain.gain_table(
+        FixedValue(model),
+        {"zero": Linear(k=((0.0,) * 4,) * 2, c=(0, 0))},
+        system_label="double_pendulum_action_cost",
+        representation="multilinear",
+        ball=(0.02, 0.05, 0.02, 0.05),
+        states=20,
+        resamples=100,
+    )
+    assert table["system"].iloc[0] == "double_pendulum_action_cost"
+    assert np.isnan(table["lqr_r"].iloc[0])  # R = 0.05 I: no limit needed
+    paper = lqr.system_lqr(systems.make("double_pendulum"))[0].K
+    k = np.array(
+        [[table[f"kstar_{a}_{s}"].iloc[0] for s in model.state_names] for a in model.action_names]
+    )
+    assert lqr.gain_error(k, paper) > 0.05  # the action cost lowers the gain
