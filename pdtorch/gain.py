@@ -119,18 +119,35 @@ def choose_ball(
 
 
 # ---------------------------------------------------------------------------- the table
+def resample_counts(rows: int, resamples: int, seed: int) -> np.ndarray:
+    """``(resamples, rows)``: how often each row is drawn in each bootstrap resample (seeded)."""
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, rows, (resamples, rows)) + rows * np.arange(resamples)[:, None]
+    counts = np.bincount(picks.ravel(), minlength=resamples * rows)
+    return counts.reshape(resamples, rows).astype(float)
+
+
 def _bootstrap_gain_errors(
     dx: np.ndarray, u: np.ndarray, k_star: np.ndarray, resamples: int, seed: int
 ) -> np.ndarray:
     """Gain errors of the least-squares fit ``u ~ -K dx + c`` refitted on ``resamples``
     resamples (with replacement) of the rows: weighted normal equations, batched."""
-    n = dx.shape[1]
-    design = np.hstack([-dx, np.ones((dx.shape[0], 1))])
-    rng = np.random.default_rng(seed)
-    counts = rng.multinomial(dx.shape[0], np.full(dx.shape[0], 1.0 / dx.shape[0]), resamples)
-    gram = np.einsum("bk,ki,kj->bij", counts, design, design)
-    rhs = np.einsum("bk,ki,km->bim", counts, design, u)
-    coef = np.linalg.pinv(gram) @ rhs  # (B, n + 1, m); pinv: a resample may be degenerate
+    rows, n = dx.shape
+    m = u.shape[1]
+    design = np.hstack([-dx, np.ones((rows, 1))])
+    p = n + 1
+    counts = resample_counts(rows, resamples, seed)
+    # one matrix product each: sum_k c_bk x_k x_k^T and sum_k c_bk x_k u_k^T
+    gram = (counts @ (design[:, :, None] * design[:, None, :]).reshape(rows, p * p)).reshape(
+        resamples, p, p
+    )
+    rhs = (counts @ (design[:, :, None] * u[:, None, :]).reshape(rows, p * m)).reshape(
+        resamples, p, m
+    )
+    try:
+        coef = np.linalg.solve(gram, rhs)  # (B, n + 1, m)
+    except np.linalg.LinAlgError:  # a degenerate resample (few states): least norm
+        coef = np.linalg.pinv(gram) @ rhs
     k = np.swapaxes(coef[:, :n, :], 1, 2)
     return np.linalg.norm(k - k_star, axis=(1, 2)) / np.linalg.norm(k_star)
 

@@ -210,6 +210,14 @@ def test_bootstrap_ci_brackets_a_noisy_fit_and_is_seeded():
     point = lqr.gain_error(k_true, k_star.K)
     assert np.quantile(boot, 0.025) < point < np.quantile(boot, 0.975)
     assert np.array_equal(boot, gain._bootstrap_gain_errors(dx, u, k_star.K, 999, seed=1))
+    # the batched weighted normal equations = lstsq on each resample's repeated rows
+    counts = gain.resample_counts(200, 999, seed=1)
+    assert (counts.sum(axis=1) == 200).all()
+    for b in (0, 1, 500, 998):
+        rows = np.repeat(np.arange(200), counts[b].astype(int))
+        design = np.hstack([-dx[rows], np.ones((200, 1))])
+        coef = np.linalg.lstsq(design, u[rows], rcond=None)[0]
+        assert boot[b] == pytest.approx(lqr.gain_error(coef[:2].T, k_star.K), rel=1e-9)
 
 
 # ---------------------------------------------------------------------------- systems, config
