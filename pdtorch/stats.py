@@ -125,7 +125,9 @@ def load_tables(
         frame = pd.read_csv(path)
         if list(frame.columns) != TABLE_COLUMNS:
             raise InputError(
-                f"{path}: columns {list(frame.columns)} are not the episode table's {TABLE_COLUMNS}"
+                f"{path}: columns {list(frame.columns)} are not the episode table's "
+                f"{TABLE_COLUMNS} (written by another pdtorch version? remake it: snakemake "
+                f"--forcerun {path})"
             )
         frames.append(frame)
     return sort_episodes(pd.concat(frames, ignore_index=True), system_order, method_order)

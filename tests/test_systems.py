@@ -411,7 +411,20 @@ def test_default_reward_forms_are_the_papers_bit_for_bit():
     assert torch.equal(mc.reward(p, u), l1)
     quad = systems.make("mountain_car_3d", distance="quadratic").reward(p, u)
     assert torch.allclose(quad, -((p[:, 0] - 0.5) ** 2 + (p[:, 1] - 0.5) ** 2), atol=0)
-    with pytest.raises(ValueError, match="distance must be one of 'l1', 'quadratic'"):
+    huber = systems.make("mountain_car_3d", distance="huber", huber_width=0.1)
+    d = (p[:, :2] - 0.5).numpy()
+    expected = -(np.sqrt(d**2 + 0.01) - 0.1).sum(axis=1)  # numpy, independently
+    np.testing.assert_allclose(huber.reward(p, u).numpy(), expected, rtol=0, atol=1e-15)
+    # smooth at the goal (zero slope, curvature 1/w per axis), the L1 slope far from it
+    at_goal = torch.tensor([[0.5, 0.5, 0.0, 0.0]], dtype=torch.float64, requires_grad=True)
+    (grad,) = torch.autograd.grad(huber.reward(at_goal, u[:1]).sum(), at_goal)
+    assert torch.equal(grad[0, :2], torch.zeros(2, dtype=torch.float64))
+    far = torch.tensor([[-1.0, 0.5, 0.0, 0.0]], dtype=torch.float64, requires_grad=True)
+    (grad,) = torch.autograd.grad(huber.reward(far, u[:1]).sum(), far)
+    assert 0.99 < float(grad[0, 0]) < 1.0  # reward rises toward the goal at L1's rate 1
+    with pytest.raises(ValueError, match="distance must be one of 'l1', 'quadratic', 'huber'"):
         systems.make("mountain_car_3d", distance="l2")
+    with pytest.raises(ValueError, match="huber_width must be finite and > 0"):
+        systems.make("mountain_car_3d", distance="huber", huber_width=0.0)
     with pytest.raises(ValueError, match="action_cost must be finite and >= 0"):
         systems.make("double_pendulum", action_cost=-1.0)

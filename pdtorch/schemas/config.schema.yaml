@@ -133,7 +133,7 @@ $defs:
         default: {}
         propertyNames: {$ref: "#/$defs/identifier"}
         additionalProperties:
-          type: [number, integer, boolean]
+          type: [number, integer, boolean, string]
         properties:
           gamma:
             description: Discount factor; V-iteration is a contraction only for 0 < gamma < 1.

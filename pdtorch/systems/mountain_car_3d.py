@@ -9,7 +9,7 @@ import torch
 
 from .base import System, as_tensor
 
-DISTANCES = ("l1", "quadratic")
+DISTANCES = ("l1", "quadratic", "huber")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -23,7 +23,10 @@ class MountainCar3D(System):
       and a coordinate that hits a position bound while moving outward stops.
     - Reward ``-(|x - g| + |y - g|)`` of the current state, ``g = goal_position = 0.5``
       (``distance = "l1"``, the paper's), or ``-((x - g)^2 + (y - g)^2)``
-      (``distance = "quadratic"``: smooth at the goal).
+      (``distance = "quadratic"``: smooth at the goal, steeper far from it), or the
+      pseudo-Huber ``-sum_i (sqrt(d_i^2 + w^2) - w)`` over ``d = (x - g, y - g)``,
+      ``w = huber_width`` (``distance = "huber"``: smooth at the goal, the L1 reward's slope
+      far from it, so that only the kink at the goal differs from the paper's).
     - Start: at rest at the bottom ``x = y = -pi/6``. Holding the goal on its slope
       takes a steady thrust of ``0.0025 cos(1.5) / 0.001 = 0.177``, which no action of
       the coarse set {-1, 0, 1}^2 gives.
@@ -45,13 +48,16 @@ class MountainCar3D(System):
     max_position: float = 0.6
     max_speed: float = 0.07
     goal_position: float = 0.5  # x and y of the goal corner
-    distance: str = "l1"  # reward form: "l1" or "quadratic" distance to the goal position
+    distance: str = "l1"  # reward form: "l1", "quadratic" or "huber" distance to the goal
+    huber_width: float = 0.05  # the "huber" reward is quadratic within about this of the goal
 
     def __post_init__(self):
         if self.distance not in DISTANCES:
             raise ValueError(
                 f"distance must be one of {', '.join(map(repr, DISTANCES))}, got {self.distance!r}"
             )
+        if not (math.isfinite(self.huber_width) and self.huber_width > 0):
+            raise ValueError(f"huber_width must be finite and > 0, got {self.huber_width}")
 
     @property
     def goal(self) -> tuple[float, ...]:
@@ -101,4 +107,7 @@ class MountainCar3D(System):
         dx, dy = x[:, 0] - self.goal_position, x[:, 1] - self.goal_position
         if self.distance == "quadratic":
             return -(dx**2 + dy**2)
+        if self.distance == "huber":
+            w = self.huber_width
+            return -((dx**2 + w**2).sqrt() + (dy**2 + w**2).sqrt() - 2 * w)
         return -(dx.abs() + dy.abs())

@@ -15,8 +15,8 @@ systems:
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
     representations:                # multilinear: the paper's V (the claims are about it)
       multilinear: {}
-      pchip: {methods: [discrete, fine_grid, chebyshev, gradient]}    # shape-preserving C1
-      bspline: {methods: [discrete, fine_grid, chebyshev, gradient]}  # cubic, fitted to V = TV
+      pchip: {methods: &smooth [discrete, fine_grid, chebyshev, chebyshev_refined, gradient]}
+      bspline: {methods: *smooth}   # pchip: shape-preserving C1; bspline: cubic, V = TV
   double_pendulum:
     params: {}
     grid:
@@ -37,6 +37,34 @@ systems:
     actions: null                   # {-1, 0, 1}^2
     viteration: {epsilon: 1.0e-5, max_iterations: 10000}
     evaluation: {horizon: 400, initial_states: 100, trajectories: 3}
+  # The reward-smoothness ablation: the paper's double pendulum has no action cost and its
+  # 3-D mountain car an L1 distance (a kink at the goal by design); these variants make the
+  # reward smooth at the goal, so that representation x reward form tells where chattering
+  # comes from. Same grids, actions and initial states as the paper's entries.
+  double_pendulum_action_cost:
+    model: double_pendulum
+    params: {action_cost: 0.05}     # - 0.05 (tau1^2 + tau2^2) in the reward
+    grid:
+      - {count: 28, exponent: 1.3}
+      - {count: 21, exponent: 1.5}
+      - {count: 28, exponent: 1.3}
+      - {count: 21, exponent: 1.5}
+    actions: null
+    viteration: {epsilon: 1.0e-5, max_iterations: 10000}
+    evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
+    representations: {multilinear: {}, pchip: {methods: *smooth}}
+  mountain_car_3d_quadratic:
+    model: mountain_car_3d
+    params: {distance: quadratic}   # -((x - g)^2 + (y - g)^2): smooth at the goal
+    grid:
+      - {count: 25, exponent: 1.5}
+      - {count: 25, exponent: 1.5}
+      - {count: 21, exponent: 2}
+      - {count: 21, exponent: 2}
+    actions: null
+    viteration: {epsilon: 1.0e-5, max_iterations: 10000}
+    evaluation: {horizon: 400, initial_states: 100, trajectories: 3}
+    representations: {multilinear: {}, pchip: {methods: *smooth}}
   # Mirrors of Gymnasium's Pendulum-v1 and MountainCarContinuous-v0, for gym_eval only (no
   # evaluation block: sampled and V-iterated). Gymnasium's returns are undiscounted, so
   # gamma is close to 1 (on the mountain car the cheap way up is slow: 0.999 loses ~3.5).
@@ -58,6 +86,8 @@ methods:
   discrete: {}
   fine_grid: {points: 31}
   chebyshev: {degree: 8, grid: 0, starts: 4, newton_steps: 25}
+  chebyshev_refined:                # + 10 projected autograd steps on G itself
+    {method: chebyshev, degree: 8, grid: 0, starts: 4, newton_steps: 25, refine_steps: 10}
   chebyshev_separable: {degree: 8, sweeps: 2, safeguard: true, newton_steps: 25, start: discrete}
   gradient: {steps: 10, radius: 0.25, expand: 1.5}
   monte_carlo: {samples: 100, seed: 0}
