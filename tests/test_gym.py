@@ -279,7 +279,8 @@ def test_time_limits_are_the_system_horizons():
     config = yaml.safe_load((ROOT / "workflow/config/default.yaml").read_text())
     for name, sc in config["systems"].items():
         if sc.get("evaluation"):
-            assert sc["evaluation"]["horizon"] == systems.REGISTRY[name].horizon, name
+            model = sc.get("model", name)
+            assert sc["evaluation"]["horizon"] == systems.REGISTRY[model].horizon, name
 
 
 def test_env_reset_rejects_a_non_finite_state():
