@@ -27,6 +27,7 @@ systems:
     actions: null                   # {-3, 0, 3} x {-1, 0, 1} N m
     viteration: {epsilon: 1.0e-5, max_iterations: 10000}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
+    representations: {multilinear: {}, pchip: {methods: *smooth}}
   mountain_car_3d:
     params: {}
     grid:
@@ -40,7 +41,11 @@ systems:
   # The reward-smoothness ablation: the paper's double pendulum has no action cost and its
   # 3-D mountain car an L1 distance (a kink at the goal by design); these variants make the
   # reward smooth at the goal, so that representation x reward form tells where chattering
-  # comes from. Same grids, actions and initial states as the paper's entries.
+  # comes from. Same grids, actions and initial states as the paper's entries. The mountain
+  # car's variant is the pseudo-Huber distance: smooth at the goal and L1 far from it, so
+  # only the kink differs. (A quadratic distance, distance: quadratic, also changes the far
+  # field: on this grid its greedy policy never leaves the valley, 0 % success for every
+  # method, while the L1 V-function's policy earns more of the quadratic reward.)
   double_pendulum_action_cost:
     model: double_pendulum
     params: {action_cost: 0.05}     # - 0.05 (tau1^2 + tau2^2) in the reward
@@ -53,9 +58,9 @@ systems:
     viteration: {epsilon: 1.0e-5, max_iterations: 10000}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
     representations: {multilinear: {}, pchip: {methods: *smooth}}
-  mountain_car_3d_quadratic:
+  mountain_car_3d_huber:
     model: mountain_car_3d
-    params: {distance: quadratic}   # -((x - g)^2 + (y - g)^2): smooth at the goal
+    params: {distance: huber, huber_width: 0.05}  # quadratic within ~0.05 of the goal
     grid:
       - {count: 25, exponent: 1.5}
       - {count: 25, exponent: 1.5}
