@@ -10,6 +10,7 @@ import argparse
 import importlib
 import json
 import logging
+import subprocess
 import sys
 import time
 
@@ -138,6 +139,21 @@ def cmd_check(args: argparse.Namespace) -> None:
     )
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    """Validate the config, then run Snakemake on it: ``snakemake ... --configfile FILE``.
+
+    Snakemake reads ``--configfile`` itself before the workflow's own validation runs, so a
+    missing file or a YAML syntax error there is a Snakemake traceback; through this
+    command it is the same one line as from every other command. Returns Snakemake's exit
+    status.
+    """
+    config = cfg.load(args.config)
+    log.info("%s: a valid config (run %s); starting snakemake", args.config, config["run"])
+    # targets and options first: --configfile takes every value that follows it
+    cmd = [sys.executable, "-m", "snakemake", *args.snakemake_args, "--configfile", args.config]
+    return subprocess.call(cmd)
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser; with ``command``, only that subcommand's module is imported (fast start)."""
     parser = argparse.ArgumentParser(prog="pdtorch", description=__doc__.splitlines()[0])
@@ -163,6 +179,17 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     )
     p.add_argument("--config", required=True, help="run config (YAML)")
     p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser(
+        "run",
+        help="validate a config, then run the workflow on it (snakemake --configfile FILE)",
+        description="validate a config as `pdtorch check` does (one line for a missing file "
+        "or a YAML syntax error, which Snakemake itself reports as a traceback), then run "
+        "snakemake with every other argument and --configfile FILE; exits with Snakemake's "
+        "status. Example: pdtorch run --config workflow/config/quick.yaml --cores 2",
+    )
+    p.add_argument("--config", required=True, help="run config (YAML)")
+    p.set_defaults(func=cmd_run, snakemake_args=[])
 
     p = stage("sample", cmd_sample, "sample transitions on the fuzzy grid for the discrete actions")
     p.add_argument("--system", required=True)
@@ -202,7 +229,11 @@ def _extra_commands(command: str | None = None):
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     command = next((a for a in argv if not a.startswith("-")), None)
-    args = build_parser(command).parse_args(argv)
+    parser = build_parser(command)
+    if command == "run":  # every argument pdtorch does not know goes to snakemake
+        args, args.snakemake_args = parser.parse_known_args(argv)
+    else:
+        args = parser.parse_args(argv)
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
@@ -211,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     if hasattr(args, "threads"):
         _set_threads(args.threads)
     try:
-        args.func(args)
+        status = args.func(args)
     except (UserError, OSError) as exc:
         # what the user can fix: one line, exit 2 (with -v, the traceback too); anything
         # else is a bug and keeps its traceback
@@ -219,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
             raise  # not about a file the user named
         log.error("%s", one_line(exc), exc_info=args.verbose)
         return 2
-    return 0
+    return status or 0
 
 
 def one_line(exc: BaseException) -> str:
