@@ -152,7 +152,7 @@ def viter_benchmark(
     counts: list[int] | None = None,
     rounds: int = 3,
     variants: tuple[str, ...] = VARIANTS,
-    evaluation_sweeps: int = 20,
+    evaluation_sweeps: int = 40,
     threads: int | None = None,
     log: Callable[[str], None] = print,
 ) -> dict[str, dict[str, float]]:
@@ -273,7 +273,7 @@ def add_viter_arguments(p: argparse.ArgumentParser) -> None:
         help=f"what to run, some of {' '.join(VARIANTS)}; an mpi variant may name its sweeps "
         "per backup, e.g. mpi-csr/50 (default: --evaluation-sweeps); the first is the reference",
     )
-    p.add_argument("--evaluation-sweeps", type=int, default=20, help="mpi sweeps per backup")
+    p.add_argument("--evaluation-sweeps", type=int, default=40, help="mpi sweeps per backup")
 
 
 def cmd_bench_derive(args: argparse.Namespace) -> None:

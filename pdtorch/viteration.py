@@ -326,7 +326,7 @@ def fuzzy_v_iteration(
     initial: torch.Tensor | None = None,
     progress: bool = False,
     algorithm: str = "plain",
-    evaluation_sweeps: int = 20,
+    evaluation_sweeps: int = 40,
     layout: str = "csr",
 ) -> VIResult:
     """Iterate to ``||T V - V||_inf <= epsilon`` (or ``max_iterations`` full backups).

@@ -184,7 +184,7 @@ def test_load_fills_every_default_the_commands_read(tmp_path):
         "epsilon": 1e-6,
         "max_iterations": 10000,
         "algorithm": "plain",
-        "evaluation_sweeps": 20,
+        "evaluation_sweeps": 40,
         "layout": "csr",
         "require_convergence": False,
     }

@@ -203,10 +203,13 @@ $defs:
             enum: [plain, mpi]
             default: plain
           evaluation_sweeps:
-            description: mpi only - single-action evaluation sweeps after each full backup.
+            description: >-
+              mpi only - single-action evaluation sweeps after each full backup (40: the
+              fastest of 20 / 40 / 80 to epsilon on the full double pendulum and 3-D mountain
+              car grids, pdtorch bench viter).
             type: integer
             minimum: 0
-            default: 20
+            default: 40
           layout:
             description: >-
               The sweep kernel. csr - the lean transitions are expanded to a CSR matrix of

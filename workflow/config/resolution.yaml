@@ -4,6 +4,8 @@
 # the report's convergence section plots every metric against the cores and reads the
 # claims on each level. Every level is an ordinary system entry (`model:` names the
 # registry system), so Snakemake caches each one: adding a level runs only that level.
+# V-iteration: mpi with 20 evaluation sweeps per backup, as in the measured run (the
+# default is 40 since, a little faster on the full grids; the same V within the bound).
 run: resolution
 seed: 2016
 systems:
@@ -14,7 +16,7 @@ systems:
       - {count: 50}
       - {count: 51, exponent: 1.5}
     actions: null
-    viteration: {epsilon: 1.0e-6, max_iterations: 10000, algorithm: mpi}
+    viteration: {epsilon: 1.0e-6, max_iterations: 10000, algorithm: mpi, evaluation_sweeps: 20}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
     representations: &pendulum_representations
       multilinear: {}
@@ -27,7 +29,7 @@ systems:
       - {count: 100}
       - {count: 101, exponent: 1.5}
     actions: null
-    viteration: {epsilon: 1.0e-6, max_iterations: 10000, algorithm: mpi}
+    viteration: {epsilon: 1.0e-6, max_iterations: 10000, algorithm: mpi, evaluation_sweeps: 20}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
     representations: *pendulum_representations
   pendulum_l3:
@@ -37,7 +39,7 @@ systems:
       - {count: 200}
       - {count: 201, exponent: 1.5}
     actions: null
-    viteration: {epsilon: 1.0e-6, max_iterations: 10000, algorithm: mpi}
+    viteration: {epsilon: 1.0e-6, max_iterations: 10000, algorithm: mpi, evaluation_sweeps: 20}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
     representations: *pendulum_representations
   # The double pendulum: 90,000, 345,744 (default.yaml) and 1,089,936 cores. bspline is
@@ -55,7 +57,7 @@ systems:
       - {count: 20, exponent: 1.3}
       - {count: 15, exponent: 1.5}
     actions: null
-    viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi}
+    viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi, evaluation_sweeps: 20}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
     representations: &dp_representations
       multilinear: {}
@@ -69,7 +71,7 @@ systems:
       - {count: 28, exponent: 1.3}
       - {count: 21, exponent: 1.5}
     actions: null
-    viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi}
+    viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi, evaluation_sweeps: 20}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
     representations: *dp_representations
   double_pendulum_l3:
@@ -81,7 +83,7 @@ systems:
       - {count: 36, exponent: 1.3}
       - {count: 29, exponent: 1.5}
     actions: null
-    viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi}
+    viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi, evaluation_sweeps: 20}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
     representations: *dp_representations
 methods:
