@@ -17,6 +17,9 @@ systems:
       multilinear: {}
       pchip: {methods: &smooth [discrete, fine_grid, chebyshev, chebyshev_refined, gradient]}
       bspline: {methods: *smooth}   # pchip: shape-preserving C1; bspline: cubic, V = TV
+      # (on the 4-D systems below, for the run's time budget: pchip with discrete and the
+      # two chebyshevs; fine_grid's 961 evaluations of the 4-D PCHIP per decision took 5 min
+      # of the run per system)
   double_pendulum:
     params: {}
     grid:
@@ -27,7 +30,9 @@ systems:
     actions: null                   # {-3, 0, 3} x {-1, 0, 1} N m
     viteration: {epsilon: 1.0e-5, max_iterations: 10000}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
-    representations: {multilinear: {}, pchip: {methods: *smooth}}
+    representations:
+      multilinear: {}
+      pchip: {methods: &smooth4d [discrete, chebyshev, chebyshev_refined]}
   mountain_car_3d:
     params: {}
     grid:
@@ -41,7 +46,9 @@ systems:
   # The reward-smoothness ablation: the paper's double pendulum has no action cost and its
   # 3-D mountain car an L1 distance (a kink at the goal by design); these variants make the
   # reward smooth at the goal, so that representation x reward form tells where chattering
-  # comes from. Same grids, actions and initial states as the paper's entries. The mountain
+  # comes from. Same grids and actions as the paper's entries, and the first 50 of their
+  # seeded initial states (for the run's time budget); V-iteration by mpi (the same fixed
+  # point within the bound, 3x faster: these need not match the paper's V bit for bit). The mountain
   # car's variant is the pseudo-Huber distance: smooth at the goal and L1 far from it, so
   # only the kink differs. (A quadratic distance, distance: quadratic, also changes the far
   # field: on this grid its greedy policy never leaves the valley, 0 % success for every
@@ -55,9 +62,9 @@ systems:
       - {count: 28, exponent: 1.3}
       - {count: 21, exponent: 1.5}
     actions: null
-    viteration: {epsilon: 1.0e-5, max_iterations: 10000}
-    evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
-    representations: {multilinear: {}, pchip: {methods: *smooth}}
+    viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi}
+    evaluation: {horizon: 200, initial_states: 50, trajectories: 3}
+    representations: {multilinear: {}, pchip: {methods: *smooth4d}}
   mountain_car_3d_huber:
     model: mountain_car_3d
     params: {distance: huber, huber_width: 0.05}  # quadratic within ~0.05 of the goal
@@ -67,9 +74,9 @@ systems:
       - {count: 21, exponent: 2}
       - {count: 21, exponent: 2}
     actions: null
-    viteration: {epsilon: 1.0e-5, max_iterations: 10000}
-    evaluation: {horizon: 400, initial_states: 100, trajectories: 3}
-    representations: {multilinear: {}, pchip: {methods: *smooth}}
+    viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi}
+    evaluation: {horizon: 400, initial_states: 50, trajectories: 3}
+    representations: {multilinear: {}, pchip: {methods: *smooth4d}}
   # Mirrors of Gymnasium's Pendulum-v1 and MountainCarContinuous-v0, for gym_eval only (no
   # evaluation block: sampled and V-iterated). Gymnasium's returns are undiscounted, so
   # gamma is close to 1 (on the mountain car the cheap way up is slow: 0.999 loses ~3.5).

@@ -49,6 +49,7 @@ rule evaluate_representation:
         RESULTS / "logs/evaluate/{system}/{representation}/{method}.log",
     benchmark:
         RESULTS / "benchmarks/evaluate/{system}/{representation}/{method}.tsv"
+    priority: 1
     threads: 1
     resources:
         mem_mb=4000,

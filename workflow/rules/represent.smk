@@ -19,6 +19,9 @@ rule represent:
         RESULTS / "logs/represent/{system}/{representation}.log",
     benchmark:
         RESULTS / "benchmarks/represent/{system}/{representation}.tsv"
+    # its evaluations are the run's longest jobs (PCHIP and B-spline V-functions are dearer to
+    # evaluate): started early, they overlap the rest instead of trailing the run
+    priority: 2
     threads: 2
     resources:
         mem_mb=4000,
