@@ -18,7 +18,8 @@ from pdtorch import derivation, gain, lqr, systems
 from pdtorch.cli import main
 from pdtorch.derivation.base import Derivation, Method
 from pdtorch.report import local_optimality as lo
-from pdtorch.systems.base import DTYPE, System, as_tensor
+from pdtorch.systems.base import DTYPE
+from pdtorch.testing import ScalarLinear
 
 
 class FixedValue:
@@ -83,44 +84,6 @@ def test_gain_table_recovers_a_known_linear_policy_exactly():
     assert table.iloc[1]["gain_error"] == pytest.approx(1.0)  # K_hat = 0
     kstar_cols = [f"kstar_{a}_{x}" for a in s.action_names for x in s.state_names]
     assert np.allclose(r[kstar_cols].to_numpy(float), k_star.K.ravel())
-
-
-@dataclasses.dataclass(frozen=True)
-class ScalarLinear(System):
-    """x' = a x + b u, r = -(q x^2 + rho u^2): a linear system whose LQR is exact."""
-
-    name = "scalar_linear"
-    state_names = ("x",)
-    action_names = ("u",)
-    periodic = (False,)
-    goal = (0.0,)
-    error_dims = (0,)
-    a: float = 1.1
-    b: float = 0.5
-    q: float = 2.0
-    rho: float = 0.3
-    gamma: float = 0.9
-
-    def state_bounds(self):
-        return as_tensor([-10.0]), as_tensor([10.0])
-
-    def action_bounds(self):
-        return as_tensor([-5.0]), as_tensor([5.0])
-
-    def discrete_actions(self):
-        return [[-5.0, 0.0, 5.0]]
-
-    def canonical_start(self):
-        return as_tensor([1.0])
-
-    def step(self, x, u):
-        return self.a * x + self.b * u
-
-    def reward(self, x, u, x_next=None):
-        return -(self.q * x[:, 0] ** 2 + self.rho * u[:, 0] ** 2)
-
-    def lqr_anchor(self):
-        return None
 
 
 def test_on_the_lqr_value_chebyshev_finds_k_star_and_discrete_does_not():

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -10,48 +9,13 @@ import pytest
 import torch
 
 from pdtorch import lqr, systems
-from pdtorch.systems.base import System, as_tensor
+from pdtorch.testing import ScalarLinear
 
 DT = torch.float64
 
 
-@dataclasses.dataclass(frozen=True)
-class Scalar(System):
-    """x' = a x + b u, r = -(q x^2 + rho u^2): the scalar LQR with a closed form."""
-
-    name = "scalar"
-    state_names = ("x",)
-    action_names = ("u",)
-    periodic = (False,)
-    goal = (0.0,)
-    error_dims = (0,)
-    a: float = 1.1
-    b: float = 0.5
-    q: float = 2.0
-    rho: float = 0.3
-    gamma: float = 0.9
-
-    def state_bounds(self):
-        return as_tensor([-10.0]), as_tensor([10.0])
-
-    def action_bounds(self):
-        return as_tensor([-5.0]), as_tensor([5.0])
-
-    def step(self, x, u):
-        return self.a * x + self.b * u
-
-    def reward(self, x, u, x_next=None):
-        return -(self.q * x[:, 0] ** 2 + self.rho * u[:, 0] ** 2)
-
-    def discrete_actions(self):  # not used by the LQR; the model interface requires them
-        return [[-5.0, 0.0, 5.0]]
-
-    def canonical_start(self):
-        return as_tensor([1.0])
-
-
 def test_scalar_discounted_lqr_has_the_closed_form_solution():
-    s = Scalar()
+    s = ScalarLinear()
     sol, history = lqr.system_lqr(s)
     assert history == []
     a, b, q, r, g = s.a, s.b, s.q, s.rho, s.gamma

@@ -5,10 +5,13 @@
   :class:`~pdtorch.testing.landscapes.Landscape`) and the reference maximum of any
   objective (:func:`~pdtorch.testing.landscapes.true_maximum`);
 - :mod:`pdtorch.testing.counting`: :class:`~pdtorch.testing.counting.CountingObjective`,
-  which counts the model evaluations a method really makes.
+  which counts the model evaluations a method really makes;
+- :mod:`pdtorch.testing.systems`: :class:`~pdtorch.testing.systems.ScalarLinear`, a linear
+  system whose discounted LQR has a closed form.
 """
 
 from .counting import CountingObjective
 from .landscapes import BoxObjective, Landscape, true_maximum
+from .systems import ScalarLinear
 
-__all__ = ["BoxObjective", "CountingObjective", "Landscape", "true_maximum"]
+__all__ = ["BoxObjective", "CountingObjective", "Landscape", "ScalarLinear", "true_maximum"]
