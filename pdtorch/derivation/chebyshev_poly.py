@@ -59,14 +59,22 @@ def basis(ubar: torch.Tensor, degree: int, derivative: int = 0) -> torch.Tensor:
     t = [torch.ones_like(ubar), ubar]
     dt = [torch.zeros_like(ubar), torch.ones_like(ubar)]
     ddt = [torch.zeros_like(ubar), torch.zeros_like(ubar)]
+    two_u = 2 * ubar  # exact, and 2 * u * t is evaluated as (2 * u) * t: the same bits, fewer ops
     for n in range(1, degree):  # loop over the degree only
-        t.append(2 * ubar * t[n] - t[n - 1])
+        t.append(two_u * t[n] - t[n - 1])
         if derivative >= 1:
-            dt.append(2 * t[n] + 2 * ubar * dt[n] - dt[n - 1])
+            dt.append(2 * t[n] + two_u * dt[n] - dt[n - 1])
         if derivative == 2:
-            ddt.append(4 * dt[n] + 2 * ubar * ddt[n] - ddt[n - 1])
+            ddt.append(4 * dt[n] + two_u * ddt[n] - ddt[n - 1])
     out = (t, dt, ddt)[derivative]
     return torch.stack(out[: degree + 1], dim=-1)
+
+
+def _per_dimension(ubar: torch.Tensor, degrees: Sequence[int], stacked) -> list[torch.Tensor]:
+    """``stacked(ubar, max degree)`` once for all dimensions (one recurrence on the whole
+    ``(..., m)`` tensor instead of one per dimension), then each dimension's slice."""
+    full = stacked(ubar, max(degrees))  # (..., m, [3,] J_max)
+    return [full.select(ubar.ndim - 1, i)[..., : d + 1] for i, d in enumerate(degrees)]
 
 
 def _apply_along(tensor: torch.Tensor, matrix: torch.Tensor, axis: int) -> torch.Tensor:
@@ -112,10 +120,9 @@ def evaluate(coeffs: torch.Tensor, ubar: torch.Tensor) -> torch.Tensor:
             f"got {tuple(ubar.shape)}"
         )
     # contract one dimension at a time: (B, J1, ..., Jm) -> (B, K, J2, ..., Jm) -> ... -> (B, K)
-    t0 = basis(ubar[..., 0], degrees[0])
-    out = torch.einsum("bj...,bkj->bk...", coeffs, t0)
-    for i in range(1, len(degrees)):
-        ti = basis(ubar[..., i], degrees[i])
+    bases = _per_dimension(ubar, degrees, basis)
+    out = torch.einsum("bj...,bkj->bk...", coeffs, bases[0])
+    for ti in bases[1:]:
         out = torch.einsum("bkj...,bkj->bk...", out, ti)
     return out
 
@@ -125,10 +132,11 @@ def basis_stack(ubar: torch.Tensor, degree: int) -> torch.Tensor:
     t = [torch.ones_like(ubar), ubar]
     dt = [torch.zeros_like(ubar), torch.ones_like(ubar)]
     ddt = [torch.zeros_like(ubar), torch.zeros_like(ubar)]
+    two_u = 2 * ubar  # as in basis(): the same bits, fewer ops
     for n in range(1, degree):  # loop over the degree only
-        t.append(2 * ubar * t[n] - t[n - 1])
-        dt.append(2 * t[n] + 2 * ubar * dt[n] - dt[n - 1])
-        ddt.append(4 * dt[n] + 2 * ubar * ddt[n] - ddt[n - 1])
+        t.append(two_u * t[n] - t[n - 1])
+        dt.append(2 * t[n] + two_u * dt[n] - dt[n - 1])
+        ddt.append(4 * dt[n] + two_u * ddt[n] - ddt[n - 1])
     return torch.stack([torch.stack(a[: degree + 1], dim=-1) for a in (t, dt, ddt)], dim=-2)
 
 
@@ -140,9 +148,10 @@ def derivatives(coeffs: torch.Tensor, ubar: torch.Tensor) -> torch.Tensor:
     per dimension, like :func:`evaluate`.
     """
     degrees = degrees_of(coeffs)
-    out = torch.einsum("bj...,bkoj->bko...", coeffs, basis_stack(ubar[..., 0], degrees[0]))
+    stacks = _per_dimension(ubar, degrees, basis_stack)  # each (B, K, 3, J_i)
+    out = torch.einsum("bj...,bkoj->bko...", coeffs, stacks[0])
     for i in range(1, len(degrees)):
-        bi = basis_stack(ubar[..., i], degrees[i])  # (B, K, 3, J)
+        bi = stacks[i]
         # out: (B, K, 3^i as o..., J_i, ...) -> contract J_i, append a new order axis
         out = out.movedim(2 + i, -1)  # (B, K, o_1..o_i, rest..., J_i)
         out = torch.einsum("bk...j,bkpj->bk...p", out, bi)  # (B, K, o_1..o_i, rest..., p)

@@ -14,7 +14,9 @@ Those slopes keep every cell monotone between its end values, so
 
 Ends: a periodic (angle) dimension wraps (the slope at the first core uses the last);
 a non-periodic one has slope 0 at its end cores and is constant beyond them, like the
-fuzzy partition saturates, so the extension is C1. A point reads 4^n core values.
+fuzzy partition saturates, so the extension is C1. A point reads 2 x 4^(n-1) core values
+and as many slopes: the first stage's (last axis) slopes depend on the data only and are
+computed once per V-function.
 
 Smoothness: C1 across every cell face; inside a cell, the slopes of a later stage
 depend on values interpolated in earlier ones, and where one of those secants crosses 0
@@ -75,6 +77,31 @@ class PchipVFunction(CoreValueFunction):
                 self._ext.append(torch.cat([c[-1:] - TWO_PI, c, c[:2] + TWO_PI]))
             else:
                 self._ext.append(torch.cat([c[:1] - 1.0, c, c[-1:] + 1.0]))
+        self._cell_slopes = self._last_axis_cell_slopes()
+
+    def _last_axis_cell_slopes(self) -> torch.Tensor:
+        """The first (last-axis) stage's end slopes of every cell, ``(num_cores, 2)``.
+
+        Row ``i * K + lo`` holds the slopes at both ends of cell ``lo`` of line ``i``. They
+        depend on the data only, so they are computed once instead of at every point, by
+        the same formula on the same numbers (the cell's own widths): the same bits.
+        """
+        k, ext, per = self.shape[-1], self._ext[-1], self.periodic[-1]
+        v = self.values.view(-1, k)
+        cells = torch.arange(k if per else k - 1)
+        stencil = cells[:, None] + OFFSETS
+        idx = stencil % k if per else stencil.clamp(0, k - 1)
+        pos = ext[stencil + 1]
+        h0, h1, h2 = (pos[:, i + 1] - pos[:, i] for i in range(3))
+        y0, y1, y2, y3 = (v[:, idx[:, i]] for i in range(4))
+        m0, m1, m2 = (y1 - y0) / h0, (y2 - y1) / h1, (y3 - y2) / h2
+        slopes = torch.zeros(v.shape[0], k, 2, dtype=v.dtype)
+        slopes[:, : len(cells), 0] = fritsch_butland(m0, m1, h0, h1)
+        slopes[:, : len(cells), 1] = fritsch_butland(m1, m2, h1, h2)
+        if not per:  # slope 0 at the end cores
+            slopes[:, 0, 0] = 0.0
+            slopes[:, k - 2, 1] = 0.0
+        return slopes.reshape(-1, 2)
 
     def _dim_stencil(self, x: torch.Tensor, d: int):
         """Stencil core indices ``(B, 4)``, widths ``(B, 3)``, end flags, fraction t ``(B,)``."""
@@ -98,17 +125,28 @@ class PchipVFunction(CoreValueFunction):
 
     def _evaluate(self, x: torch.Tensor) -> torch.Tensor:
         b, n = x.shape
-        flat = torch.zeros(b, *([1] * n), dtype=torch.long)
+        k = self.shape[-1]
+        line = torch.zeros(b, *([1] * (n - 1)), dtype=torch.long)  # flat index of the line
         stencils = []
         for d in range(n):
             idx, widths, lo_end, hi_end, t = self._dim_stencil(x[:, d], d)
-            shape = [b] + [1] * n
-            shape[d + 1] = 4
-            flat = flat + (idx * self._strides[d]).view(shape)
-            stencils.append((widths, lo_end, hi_end, t))
-        vals = self.values.to(x.dtype).index_select(0, flat.reshape(-1)).view(flat.shape)
-        for d in range(n - 1, -1, -1):  # reduce the last axis first
-            widths, lo_end, hi_end, t = stencils[d]
+            if d < n - 1:
+                shape = [b] + [1] * (n - 1)
+                shape[d + 1] = 4
+                line = line + (idx * (self._strides[d] // k)).view(shape)
+            stencils.append((idx, widths, lo_end, hi_end, t))
+        # the first stage (last axis): the cell's two end values and its precomputed slopes
+        idx, widths, _, _, t = stencils[-1]
+        bshape = [b] + [1] * (n - 1)
+        row = (line * k).unsqueeze(-1)
+        ends = (row + idx[:, 1:3].view(*bshape, 2)).reshape(-1)
+        y1, y2 = self.values.to(x.dtype).index_select(0, ends).view(*line.shape, 2).unbind(-1)
+        cell = (line * k + idx[:, 1].view(bshape)).reshape(-1)
+        slopes = self._cell_slopes.to(x.dtype).index_select(0, cell)
+        d1, d2 = slopes.view(*line.shape, 2).unbind(-1)
+        vals = hermite(y1, y2, d1, d2, widths[:, 1].view(bshape), t.view(bshape))
+        for d in range(n - 2, -1, -1):  # then the other axes, last first
+            _, widths, lo_end, hi_end, t = stencils[d]
             bshape = [b] + [1] * d  # broadcast per-point quantities over the remaining axes
             h0, h1, h2 = (widths[:, i].view(bshape) for i in range(3))
             y0, y1, y2, y3 = vals.unbind(-1)
