@@ -302,6 +302,11 @@ def representation_params(config: dict[str, Any], name: str, representation: str
     return {k: v for k, v in (reps[representation] or {}).items() if k != "methods"}
 
 
+# The methods every evaluated system runs on its multilinear V-function: the statistics'
+# baselines (pdtorch.stats.BASELINES) and the paper's methods (pdtorch.report.claims).
+MULTILINEAR_METHODS = ("discrete", "fine_grid", "chebyshev")
+
+
 def representation_methods(config: dict[str, Any], name: str, representation: str) -> list[str]:
     """The methods evaluated on ``representation`` of system ``name`` (null: all, config order)."""
     reps = system_config(config, name).get("representations") or {"multilinear": {}}
@@ -376,10 +381,19 @@ def check(config: dict[str, Any]) -> None:
     for name in evaluated:
         # the report's tables, figures and claims are about the paper's V-function
         reps = config["systems"][name].get("representations") or {"multilinear": {}}
-        if "multilinear" not in reps or (reps["multilinear"] or {}).get("methods") is not None:
+        if "multilinear" not in reps:
             raise ConfigError(
                 f"systems.{name}.representations: multilinear (the paper's V-function) must be "
-                f"evaluated with every method (multilinear: {{}}), got {reps!r}"
+                f"one of them, got {', '.join(reps)}"
+            )
+        chosen = representation_methods(config, name, "multilinear")
+        needed = [m for m in MULTILINEAR_METHODS if m in (config.get("methods") or {})]
+        missing = [m for m in needed if m not in chosen]
+        if missing:
+            raise ConfigError(
+                f"systems.{name}.representations.multilinear.methods: needs "
+                f"{', '.join(missing)} (the statistics' baselines and the paper's methods, "
+                f"which the claims compare), got {chosen}"
             )
     for name in config["systems"]:
         for rep in config["systems"][name].get("representations") or {}:

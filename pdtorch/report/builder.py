@@ -135,7 +135,7 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         )
     for system in eval_systems:
         trajectories[system] = {}
-        for method in methods:
+        for method in cfg.representation_methods(config, system, "multilinear"):
             path = results / system / "eval" / f"{method}.npz"
             if not path.exists():
                 raise ArtifactError(f"report input {path} does not exist (run `pdtorch evaluate`)")
@@ -210,7 +210,7 @@ def fig2(inputs: Inputs, colors, figures_dir: Path | None) -> Figure | None:
         description, state = "the canonical start", vf.system.canonical_start().to(DTYPE)
     objective = Objective(vf)
     chosen = {}
-    for method in inputs.methods:
+    for method in cfg.representation_methods(inputs.config, system, "multilinear"):
         m = cfg.build_method(inputs.config, method)
         with torch.enable_grad():
             chosen[method] = m.derive(objective, state.unsqueeze(0)).actions[0].detach().numpy()

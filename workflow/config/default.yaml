@@ -64,7 +64,9 @@ systems:
     actions: null
     viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi}
     evaluation: {horizon: 200, initial_states: 50, trajectories: 3}
-    representations: {multilinear: {}, pchip: {methods: *smooth4d}}
+    representations:  # on multilinear only what the claims and the targets compare (budget)
+      multilinear: {methods: &variant [discrete, fine_grid, chebyshev, chebyshev_refined]}
+      pchip: {methods: *smooth4d}
   mountain_car_3d_huber:
     model: mountain_car_3d
     params: {distance: huber, huber_width: 0.05}  # quadratic within ~0.05 of the goal
@@ -76,7 +78,7 @@ systems:
     actions: null
     viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi}
     evaluation: {horizon: 400, initial_states: 50, trajectories: 3}
-    representations: {multilinear: {}, pchip: {methods: *smooth4d}}
+    representations: {multilinear: {methods: *variant}, pchip: {methods: *smooth4d}}
   # Mirrors of Gymnasium's Pendulum-v1 and MountainCarContinuous-v0, for gym_eval only (no
   # evaluation block: sampled and V-iterated). Gymnasium's returns are undiscounted, so
   # gamma is close to 1 (on the mountain car the cheap way up is slow: 0.999 loses ~3.5).

@@ -25,6 +25,8 @@ rule gym_eval:
         RESULTS / "logs/gym_eval.log",
     benchmark:
         RESULTS / "benchmarks/gym_eval.tsv"
+    # one long job: started with the first evaluations, not left to trail the run
+    priority: 2
     threads: 1
     resources:
         mem_mb=4000,

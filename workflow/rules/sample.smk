@@ -14,6 +14,8 @@ rule sample:
         RESULTS / "logs/sample/{system}.log",
     benchmark:
         RESULTS / "benchmarks/sample/{system}.tsv"
+    # the run's two-thread stages first (nothing else runs beside them), then what they feed
+    priority: 3
     threads: 2
     resources:
         mem_mb=4000,

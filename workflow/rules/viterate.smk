@@ -17,6 +17,8 @@ rule viterate:
         RESULTS / "logs/viterate/{system}.log",
     benchmark:
         RESULTS / "benchmarks/viterate/{system}.tsv"
+    # as sample: first, so that the one-thread jobs fill both cores to the end
+    priority: 3
     threads: 2
     resources:
         mem_mb=8000,
