@@ -383,6 +383,40 @@ def test_report_has_the_local_optimality_section(quick_run):
     assert not (quick_run.results / "mountain_car_3d" / "gain").exists()
 
 
+@pytest.mark.slow
+def test_a_method_subset_on_multilinear_reruns_stats_and_report_only(quick_run, tmp_path):
+    """systems.<s>.representations.multilinear.methods: a system may run fewer methods on the
+    paper's V-function (the smooth-reward variants do, for the budget). Dropping two re-runs
+    only stats and report; the report then shows the system without them and still works."""
+    from conftest import QUICK, snakemake
+
+    work = tmp_path / "work"
+    shutil.copytree(quick_run.workdir, work, symlinks=True)
+    conf = yaml.safe_load(QUICK.read_text())
+    kept = [m for m in conf["methods"] if m not in ("cem", "binary_search")]
+    reps = conf["systems"]["mountain_car_3d"].setdefault("representations", {"multilinear": {}})
+    reps["multilinear"] = {"methods": kept}
+    config = tmp_path / "subset.yaml"
+    config.write_text(yaml.safe_dump(conf, sort_keys=False))
+    dry = snakemake(work, "-n", "--cores", "2", configfile=config).stdout
+    planned = set(re.findall(r"^(?:local)?rule (\w+):", dry, flags=re.M))
+    assert planned == {"stats", "report", "all"}, dry[-2000:]
+    snakemake(work, "--cores", "2", configfile=config)
+    summary = pd.read_csv(work / "results" / conf["run"] / "summary.csv")
+    mc = summary[(summary["system"] == "mountain_car_3d") & (summary["vfunction"] == "multilinear")]
+    assert sorted(mc["method"]) == sorted(kept)
+    other = summary[summary["system"] == "pendulum"]
+    assert {"cem", "binary_search"} <= set(other["method"])
+    html = (work / "reports" / conf["run"] / "report.html").read_text()
+
+    def results_rows(system: str) -> list[str]:
+        table = re.search(rf'<table class="results" data-system="{system}">(.*?)</table>', html, re.S)
+        return re.findall(r'<tr class="[^"]*" data-method="(\w+)"', table.group(1))
+
+    assert sorted(results_rows("mountain_car_3d")) == sorted(kept)
+    assert {"cem", "binary_search"} <= set(results_rows("pendulum"))
+
+
 # ---------------------------------------------------------------------------- claims, fast
 _DEFAULT = {  # per method: avg-reward shift from discrete, ss error, chattering, evals/decision
     "discrete": (0.0, 0.5, 0.4, 9.0),

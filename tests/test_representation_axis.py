@@ -80,12 +80,29 @@ def test_representation_methods_must_be_in_the_methods_block():
     assert "systems.pendulum.representations.pchip.methods" in msg and "newton" in msg
 
 
-def test_multilinear_is_evaluated_with_every_method():
+def test_multilinear_runs_at_least_the_baselines_and_the_papers_methods():
     conf = _quick()
     conf["systems"]["pendulum"]["representations"] = {"pchip": {}}
     assert "systems.pendulum.representations: multilinear" in _invalid(conf)
     conf["systems"]["pendulum"]["representations"] = {"multilinear": {"methods": ["discrete"]}}
-    assert "systems.pendulum.representations: multilinear" in _invalid(conf)
+    msg = _invalid(conf)
+    assert "systems.pendulum.representations.multilinear.methods" in msg
+    assert "needs fine_grid, chebyshev" in msg and "['discrete']" in msg
+    # a subset with the three runs only those on multilinear; the others stay in the block
+    subset = ["discrete", "fine_grid", "chebyshev", "gradient"]
+    conf["systems"]["pendulum"]["representations"] = {"multilinear": {"methods": subset}}
+    conf = cfg.validate(conf)
+    assert cfg.representation_methods(conf, "pendulum", "multilinear") == subset
+    assert cfg.representation_methods(conf, "double_pendulum", "multilinear") == list(
+        conf["methods"]
+    )
+
+
+def test_multilinear_methods_are_what_stats_and_claims_compare():
+    from pdtorch.report.claims import PAPER_METHODS
+    from pdtorch.stats import BASELINES
+
+    assert set(cfg.MULTILINEAR_METHODS) == set(BASELINES) | set(PAPER_METHODS)
 
 
 def test_representation_hash_covers_the_vfunction_and_the_parameters():

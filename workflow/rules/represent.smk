@@ -20,9 +20,11 @@ rule represent:
     benchmark:
         RESULTS / "benchmarks/represent/{system}/{representation}.tsv"
     # its evaluations are the run's longest jobs (PCHIP and B-spline V-functions are dearer to
-    # evaluate): started early, they overlap the rest instead of trailing the run
+    # evaluate): started early, they overlap the rest instead of trailing the run. One thread
+    # (a 1-2 s job): with two it waited for both cores to be free, which 1-thread jobs never
+    # leave, and its evaluations trailed the run
     priority: 2
-    threads: 2
+    threads: 1
     resources:
         mem_mb=4000,
         runtime=60,

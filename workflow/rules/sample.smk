@@ -14,9 +14,11 @@ rule sample:
         RESULTS / "logs/sample/{system}.log",
     benchmark:
         RESULTS / "benchmarks/sample/{system}.tsv"
-    # the run's two-thread stages first (nothing else runs beside them), then what they feed
+    # first: everything else waits for it. One thread: a second one gained nothing here (the
+    # double pendulum's 7.1 s with two, 6.8 s with one; the same bits), and two samples share
+    # the two cores
     priority: 3
-    threads: 2
+    threads: 1
     resources:
         mem_mb=4000,
         runtime=30,

@@ -17,8 +17,11 @@ rule viterate:
         RESULTS / "logs/viterate/{system}.log",
     benchmark:
         RESULTS / "benchmarks/viterate/{system}.tsv"
-    # as sample: first, so that the one-thread jobs fill both cores to the end
-    priority: 3
+    # Two threads (1.7x faster: the 3-D mountain car 25 s, with one 42 s). The scheduler
+    # maximises the sum of the priorities of the jobs it starts and a two-thread job starts
+    # only when both cores are free: its priority beats any two one-thread jobs', so the
+    # V-iterations run first, back to back, instead of waiting for a gap that never comes.
+    priority: 10
     threads: 2
     resources:
         mem_mb=8000,
