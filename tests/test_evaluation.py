@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 import math
 import types
 from pathlib import Path
@@ -13,6 +14,8 @@ import pandas as pd
 import pytest
 import torch
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pdtorch import cli, derivation, systems
 from pdtorch import config as cfg
@@ -20,8 +23,10 @@ from pdtorch.derivation.base import Derivation, Method, Objective
 from pdtorch.evaluation import (
     TABLE_COLUMNS,
     Rollout,
+    csv_text,
     episode_table,
     evaluate,
+    evaluate_columns,
     initial_states,
     rollout,
 )
@@ -430,3 +435,42 @@ def test_evaluation_settings_defaults_and_validation():
     del unevaluated["systems"]["pendulum"]["evaluation"]  # a system only sampled and iterated
     with pytest.raises(cfg.ConfigError, match="needed to evaluate 'pendulum'"):
         evaluation_settings(unevaluated, "pendulum")
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    floats=st.lists(
+        st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True, width=64),
+        min_size=1,
+        max_size=6,
+    ),
+    flags=st.lists(st.booleans(), min_size=6, max_size=6),
+)
+def test_episode_csv_is_what_pandas_writes(floats, flags):
+    # the evaluate job writes its table without pandas: the bytes must not change
+    n = len(floats)
+    columns = {
+        "system": ["pendulum"] * n,
+        "method": ["fine_grid"] * n,
+        "vfunction": ["pchip"] * n,
+        "initial_state": list(range(n)),
+        "avg_reward": floats,
+        "discounted_return": [-x for x in floats],
+        "ss_error": [abs(x) * 1e-300 for x in floats],
+        "chattering": [0.0, -0.0, 1e-5, 1e16, 0.1 + 0.2, 5e-324][:n],
+        "success": flags[:n],
+        "evals_per_decision": [961] * n,
+        "ms_per_decision": [1e3 * x for x in floats],
+    }
+    assert csv_text(columns) == pd.DataFrame(columns).to_csv(index=False)
+
+
+def test_evaluate_job_table_equals_the_library_table(vfunction):
+    system = vfunction.system
+    x0 = initial_states(system, 5, 2016)
+    method = derivation.make("fine_grid", points=5)
+    table, _ = evaluate(vfunction, method, x0, 12, range(2))
+    columns, _ = evaluate_columns(vfunction, method, x0, 12, range(2))
+    ours = pd.read_csv(io.StringIO(csv_text(columns))).drop(columns="ms_per_decision")
+    pd.testing.assert_frame_equal(ours, table[TABLE_COLUMNS].drop(columns="ms_per_decision"))
+    assert list(columns) == TABLE_COLUMNS

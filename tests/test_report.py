@@ -180,8 +180,10 @@ def _check_numbers(html: str, quick_run) -> None:
         else:
             seen_rep.add((n["system"], n["vfunction"], n["method"], n["data-col"]))
     # every system x method has its row, with every column
+    from pdtorch.config import representation_methods
+
     for s in systems:
-        for m in quick_run.config["methods"]:
+        for m in representation_methods(quick_run.config, s, "multilinear"):
             cols = {c for (s2, m2, c, _) in seen if (s2, m2) == (s, m)}
             assert {
                 "mean_avg_reward",
@@ -386,15 +388,19 @@ def test_report_has_the_local_optimality_section(quick_run):
 @pytest.mark.slow
 def test_a_method_subset_on_multilinear_reruns_stats_and_report_only(quick_run, tmp_path):
     """systems.<s>.representations.multilinear.methods: a system may run fewer methods on the
-    paper's V-function (the smooth-reward variants do, for the budget). Dropping two re-runs
-    only stats and report; the report then shows the system without them and still works."""
+    paper's V-function (the smooth-reward variants and quick.yaml's 4-D systems do). Dropping
+    two more re-runs only stats and report; the report shows the system without them."""
     from conftest import QUICK, snakemake
 
     work = tmp_path / "work"
     shutil.copytree(quick_run.workdir, work, symlinks=True)
+    from pdtorch.config import MULTILINEAR_METHODS, representation_methods
+
     conf = yaml.safe_load(QUICK.read_text())
-    kept = [m for m in conf["methods"] if m not in ("cem", "binary_search")]
-    reps = conf["systems"]["mountain_car_3d"].setdefault("representations", {"multilinear": {}})
+    before = representation_methods(conf, "mountain_car_3d", "multilinear")
+    dropped = [m for m in before if m not in MULTILINEAR_METHODS][-2:]
+    kept = [m for m in before if m not in dropped]
+    reps = conf["systems"]["mountain_car_3d"].setdefault("representations", {})
     reps["multilinear"] = {"methods": kept}
     config = tmp_path / "subset.yaml"
     config.write_text(yaml.safe_dump(conf, sort_keys=False))
@@ -406,15 +412,17 @@ def test_a_method_subset_on_multilinear_reruns_stats_and_report_only(quick_run, 
     mc = summary[(summary["system"] == "mountain_car_3d") & (summary["vfunction"] == "multilinear")]
     assert sorted(mc["method"]) == sorted(kept)
     other = summary[summary["system"] == "pendulum"]
-    assert {"cem", "binary_search"} <= set(other["method"])
+    assert set(dropped) <= set(other["method"])
     html = (work / "reports" / conf["run"] / "report.html").read_text()
 
     def results_rows(system: str) -> list[str]:
-        table = re.search(rf'<table class="results" data-system="{system}">(.*?)</table>', html, re.S)
+        table = re.search(
+            rf'<table class="results" data-system="{system}">(.*?)</table>', html, re.S
+        )
         return re.findall(r'<tr class="[^"]*" data-method="(\w+)"', table.group(1))
 
     assert sorted(results_rows("mountain_car_3d")) == sorted(kept)
-    assert {"cem", "binary_search"} <= set(results_rows("pendulum"))
+    assert set(dropped) <= set(results_rows("pendulum"))
 
 
 # ---------------------------------------------------------------------------- claims, fast

@@ -36,7 +36,9 @@ def _invalid(conf: dict) -> str:
 
 # ------------------------------------------------------------------ config
 def test_representations_default_to_multilinear_with_every_method():
-    conf = cfg.validate(_quick())
+    raw = _quick()
+    del raw["systems"]["double_pendulum"]["representations"]
+    conf = cfg.validate(raw)
     assert conf["systems"]["double_pendulum"]["representations"] == {"multilinear": {}}
     assert cfg.representation_methods(conf, "double_pendulum", "multilinear") == list(
         conf["methods"]
@@ -93,9 +95,14 @@ def test_multilinear_runs_at_least_the_baselines_and_the_papers_methods():
     conf["systems"]["pendulum"]["representations"] = {"multilinear": {"methods": subset}}
     conf = cfg.validate(conf)
     assert cfg.representation_methods(conf, "pendulum", "multilinear") == subset
-    assert cfg.representation_methods(conf, "double_pendulum", "multilinear") == list(
-        conf["methods"]
-    )
+    assert cfg.representation_methods(conf, "mountain_car_3d", "multilinear") == [
+        "discrete",
+        "fine_grid",
+        "chebyshev",
+        "monte_carlo",
+        "binary_search",
+        "cem",
+    ]
 
 
 def test_multilinear_methods_are_what_stats_and_claims_compare():
@@ -189,10 +196,16 @@ def test_dry_run_plans_represent_and_the_pchip_evaluations(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     counts = job_counts(proc.stdout)
     conf = cfg.load(QUICK)
-    n_eval = sum(len(conf["methods"]) for s, c in conf["systems"].items() if c.get("evaluation"))
+    n_eval = sum(
+        len(cfg.representation_methods(conf, s, "multilinear"))
+        for s, c in conf["systems"].items()
+        if c.get("evaluation")
+    )
+    assert n_eval == 8 + 5 + 6  # the pendulum every method, the 4-D systems their lists
     assert counts["represent"] == 1
     assert counts["evaluate_representation"] == 3
-    assert counts["evaluate"] == n_eval  # multilinear: every method, at the paper's paths
+    assert counts["evaluate"] == n_eval  # multilinear, at the paper's paths
+    assert "double_pendulum/eval/cem.csv" not in proc.stdout  # not in its multilinear list
     for method in ("discrete", "fine_grid", "chebyshev"):
         assert f"pendulum/eval/pchip/{method}.csv" in proc.stdout
     assert "pendulum/vfunction.pchip.pt" in proc.stdout

@@ -83,8 +83,10 @@ def test_outputs_exist_with_a_row_per_system_method_state(quick_run):
         assert (res / system / "vfunction.pt").exists()
         assert (res / "logs" / "viterate" / f"{system}.log").exists()
         assert (res / "benchmarks" / "viterate" / f"{system}.tsv").exists()
+    from pdtorch.config import representation_methods
+
     for system in eval_systems(cfg):
-        for method in cfg["methods"]:
+        for method in representation_methods(cfg, system, "multilinear"):
             table = pd.read_csv(res / system / "eval" / f"{method}.csv")
             assert len(table) == cfg["systems"][system]["evaluation"]["initial_states"]
             with np.load(res / system / "eval" / f"{method}.npz") as npz:
@@ -111,12 +113,14 @@ def test_results_content(quick_run):
     assert (summary["mean_avg_reward"] <= summary["mean_ci_high"]).all()
     tests = pd.read_csv(res / "tests.csv")
     assert set(tests["outcome"]) == {"avg_reward", "ss_error", "chattering"}
-    n_methods = len(cfg["methods"])
+    from pdtorch.config import representation_methods
+
     within = tests[
         (tests["vfunction"] == "multilinear") & (tests["baseline_vfunction"] == "multilinear")
     ]
-    per_family = within.groupby(["system", "outcome"]).size()
-    assert (per_family == 2 * n_methods - 3).all()  # each pair once: fine_grid vs discrete once
+    for (system, _), family in within.groupby(["system", "outcome"]):
+        n_methods = len(representation_methods(cfg, system, "multilinear"))
+        assert len(family) == 2 * n_methods - 3  # each pair once: fine_grid vs discrete once
     assert ((tests["p_value"] > 0) & (tests["p_holm"] <= 1)).all()
     assert (tests["p_holm"] >= tests["p_value"]).all()
 

@@ -1,4 +1,5 @@
-# Small grids and few initial states: the whole pipeline in under two minutes (tests, CI).
+# Small grids and few initial states: the whole pipeline in about 90 s (tests, CI). Every method
+# runs on the pendulum, and once on a 2-D action box (double pendulum or mountain car).
 run: quick
 seed: 2016
 systems:
@@ -23,6 +24,8 @@ systems:
     actions: null
     viteration: {epsilon: 1.0e-4, max_iterations: 5000}
     evaluation: {horizon: 100, initial_states: 8, trajectories: 2}
+    representations:  # every method on a 2-D action box once, between the two 4-D systems
+      multilinear: {methods: [discrete, fine_grid, chebyshev, chebyshev_separable, gradient]}
   mountain_car_3d:
     params: {}
     grid:
@@ -33,6 +36,8 @@ systems:
     actions: null
     viteration: {epsilon: 1.0e-4, max_iterations: 5000}
     evaluation: {horizon: 200, initial_states: 8, trajectories: 2}
+    representations:
+      multilinear: {methods: [discrete, fine_grid, chebyshev, monte_carlo, binary_search, cem]}
   gym_pendulum:                     # for gym_eval only (no evaluation block)
     params: {gamma: 0.999}
     grid:
