@@ -113,6 +113,19 @@ def gain_outputs() -> list[Path]:
     return [RESULTS / s / "gain" / f"{r}.csv" for s, r in GAINS]
 
 
+# A V-iteration this large runs with two threads (1.7x faster on the 3-D mountain car's
+# 275,625 cores: 25 s against 42 s); a smaller one is mostly start-up, and with one thread two
+# of them run side by side (the quick run's five take 7 s instead of 13). The same bits either
+# way (each CSR row is summed by one thread).
+TWO_THREAD_CORES = 100_000
+
+
+def viterate_threads(wildcards) -> int:
+    """The threads of the viterate job of ``wildcards.system`` (see TWO_THREAD_CORES)."""
+    partition = pdtorch.config.build_partition(config, wildcards.system)
+    return 2 if partition.num_cores >= TWO_THREAD_CORES else 1
+
+
 def alternation(names) -> str:
     return "|".join(re.escape(n) for n in names) or "(?!)"
 

@@ -17,12 +17,12 @@ rule viterate:
         RESULTS / "logs/viterate/{system}.log",
     benchmark:
         RESULTS / "benchmarks/viterate/{system}.tsv"
-    # Two threads (1.7x faster: the 3-D mountain car 25 s, with one 42 s). The scheduler
-    # maximises the sum of the priorities of the jobs it starts and a two-thread job starts
-    # only when both cores are free: its priority beats any two one-thread jobs', so the
-    # V-iterations run first, back to back, instead of waiting for a gap that never comes.
+    # Two threads on a large grid (viterate_threads). The scheduler maximises the sum of the
+    # priorities of the jobs it starts and a two-thread job starts only when both cores are
+    # free: its priority beats any two one-thread jobs', so the V-iterations run first instead
+    # of waiting for a gap that never comes.
     priority: 10
-    threads: 2
+    threads: viterate_threads
     resources:
         mem_mb=8000,
         runtime=120,
