@@ -126,6 +126,18 @@ def viterate_threads(wildcards) -> int:
     return 2 if partition.num_cores >= TWO_THREAD_CORES else 1
 
 
+def evaluation_priority(base: int):
+    """The priority of an evaluate job: ``base``, plus 1 on a 4-D system, whose evaluations
+    are the run's long ones (20-50 s against at most 25 s on the pendulum): started first,
+    they do not leave one core idle at the end (longest jobs first)."""
+
+    def priority(wildcards) -> int:
+        model = pdtorch.config.build_system(config, wildcards.system)
+        return base + (model.state_dim >= 4)
+
+    return priority
+
+
 def alternation(names) -> str:
     return "|".join(re.escape(n) for n in names) or "(?!)"
 

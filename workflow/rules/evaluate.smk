@@ -20,6 +20,7 @@ rule evaluate:
         RESULTS / "logs/evaluate/{system}/{method}.log",
     benchmark:
         RESULTS / "benchmarks/evaluate/{system}/{method}.tsv"
+    priority: evaluation_priority(0)
     threads: 1
     resources:
         mem_mb=4000,
@@ -49,7 +50,7 @@ rule evaluate_representation:
         RESULTS / "logs/evaluate/{system}/{representation}/{method}.log",
     benchmark:
         RESULTS / "benchmarks/evaluate/{system}/{representation}/{method}.tsv"
-    priority: 1
+    priority: evaluation_priority(1)
     threads: 1
     resources:
         mem_mb=4000,

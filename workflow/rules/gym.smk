@@ -26,7 +26,7 @@ rule gym_eval:
     benchmark:
         RESULTS / "benchmarks/gym_eval.tsv"
     # one long job: started with the first evaluations, not left to trail the run
-    priority: 2
+    priority: 3
     threads: 1
     resources:
         mem_mb=4000,

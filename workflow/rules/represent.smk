@@ -23,7 +23,7 @@ rule represent:
     # evaluate): started early, they overlap the rest instead of trailing the run. One thread
     # (a 1-2 s job): with two it waited for both cores to be free, which 1-thread jobs never
     # leave, and its evaluations trailed the run
-    priority: 2
+    priority: 3
     threads: 1
     resources:
         mem_mb=4000,
