@@ -54,10 +54,12 @@ def test_snakemake_exit_status_is_returned(monkeypatch):
     assert main(["run", "--config", str(QUICK)]) == 3
 
 
-def test_dry_run_through_snakemake(monkeypatch):
-    monkeypatch.chdir(ROOT)
+def test_dry_run_through_snakemake(tmp_path):
+    # in an empty directory, so that results of the checkout (a quick run done by hand)
+    # cannot make it "Nothing to be done"
     out = subprocess.run(
-        ["pdtorch", "run", "--config", str(QUICK), "-n", "--cores", "2"],
+        ["pdtorch", "run", "--config", str(QUICK), "-n", "--cores", "2"]
+        + ["--snakefile", str(ROOT / "Snakefile"), "--directory", str(tmp_path)],
         capture_output=True,
         text=True,
         check=False,
@@ -65,3 +67,4 @@ def test_dry_run_through_snakemake(monkeypatch):
     assert out.returncode == 0, out.stderr[-2000:]
     assert "a valid config (run quick)" in out.stderr
     assert "This was a dry-run" in out.stdout + out.stderr
+    assert "rule sample:" in out.stdout + out.stderr  # it planned the run
