@@ -22,8 +22,9 @@ from pdtorch import representations, systems
 from pdtorch.fuzzy import FuzzyPartition, make_cores
 from pdtorch.io import ArtifactError
 from pdtorch.representations.bspline import BSplinePartition, _extended
-from pdtorch.representations.pchip import PchipVFunction, fritsch_butland, hermite
+from pdtorch.representations.pchip import PchipVFunction
 from pdtorch.sampling import action_grid, sample_dense_transitions, sample_transitions
+from pdtorch.testing.pchip_reference import full_stencil_pchip
 from pdtorch.vfunction import VFunction
 from pdtorch.viteration import bellman_sweep, fuzzy_v_iteration, transition_matrix
 
@@ -227,30 +228,6 @@ def test_pchip_saturates_beyond_the_end_cores_with_zero_slope():
     assert g[:, 1].abs().max() < 1e-4  # slope 0 at the end core: the constant extension is C1
 
 
-def _full_stencil_reference(f: PchipVFunction, x: torch.Tensor) -> torch.Tensor:
-    """The straightforward successive PCHIP: all 4^n stencil values, every stage's slopes."""
-    b, n = x.shape
-    flat = torch.zeros(b, *([1] * n), dtype=torch.long)
-    stencils = []
-    for d in range(n):
-        idx, widths, lo_end, hi_end, t = f._dim_stencil(x[:, d], d)
-        shape = [b] + [1] * n
-        shape[d + 1] = 4
-        flat = flat + (idx * f._strides[d]).view(shape)
-        stencils.append((widths, lo_end, hi_end, t))
-    vals = f.values.index_select(0, flat.reshape(-1)).view(flat.shape)
-    for d in range(n - 1, -1, -1):
-        widths, lo_end, hi_end, t = stencils[d]
-        bshape = [b] + [1] * d
-        h0, h1, h2 = (widths[:, i].view(bshape) for i in range(3))
-        y0, y1, y2, y3 = vals.unbind(-1)
-        m0, m1, m2 = (y1 - y0) / h0, (y2 - y1) / h1, (y3 - y2) / h2
-        d1 = torch.where(lo_end.view(bshape), 0.0, fritsch_butland(m0, m1, h0, h1))
-        d2 = torch.where(hi_end.view(bshape), 0.0, fritsch_butland(m1, m2, h1, h2))
-        vals = hermite(y1, y2, d1, d2, h1, t.view(bshape))
-    return vals
-
-
 @settings(max_examples=30, deadline=None)
 @given(
     periodic=st.sampled_from([2, 4]).flatmap(
@@ -276,7 +253,7 @@ def test_pchip_precomputed_first_stage_slopes_give_the_same_bits(periodic, seed)
     y = f(x)
     (g,) = torch.autograd.grad(y.sum(), x)
     xr = x.detach().clone().requires_grad_(True)
-    yr = _full_stencil_reference(f, xr)
+    yr = full_stencil_pchip(f, xr)
     (gr,) = torch.autograd.grad(yr.sum(), xr)
     assert torch.equal(y, yr)
     assert torch.equal(g, gr)

@@ -347,7 +347,8 @@ def test_cli_stats_deterministic_bytes(tmp_path):
     quick = yaml.safe_load((Path(__file__).parents[1] / "workflow/config/quick.yaml").read_text())
     conf = {"run": "t", "seed": 3, "methods": {"discrete": {}, "fine_grid": {}, "cem": {}}}
     conf["systems"] = {s: quick["systems"][s] for s in ("pendulum", "mountain_car_3d")}
-    conf["systems"]["pendulum"].pop("representations")  # multilinear only
+    for system in conf["systems"].values():  # multilinear only, with every method
+        system.pop("representations", None)
     config = tmp_path / "c.yaml"
     config.write_text(yaml.safe_dump(conf, sort_keys=False))
     episodes = _episodes().replace({"method": {"other": "cem"}})
@@ -421,7 +422,8 @@ def test_cli_stats_reads_the_config_stats_block_seed_and_method_order(tmp_path):
             (Path(__file__).parents[1] / "workflow/config/quick.yaml").read_text()
         )
         systems_block = {s: quick["systems"][s] for s in ("pendulum", "mountain_car_3d")}
-        systems_block["pendulum"].pop("representations")  # multilinear only
+        for system in systems_block.values():  # multilinear only, with every method
+            system.pop("representations", None)
         conf = {"run": "t", "methods": methods, "stats": {"resamples": 999, "confidence": 0.8},
                 "systems": systems_block}  # fmt: skip
         if seed is not None:

@@ -7,7 +7,9 @@
 - :mod:`pdtorch.testing.counting`: :class:`~pdtorch.testing.counting.CountingObjective`,
   which counts the model evaluations a method really makes;
 - :mod:`pdtorch.testing.systems`: :class:`~pdtorch.testing.systems.ScalarLinear`, a linear
-  system whose discounted LQR has a closed form.
+  system whose discounted LQR has a closed form;
+- :mod:`pdtorch.testing.pchip_reference`: the straightforward successive PCHIP
+  (:func:`~pdtorch.testing.pchip_reference.full_stencil_pchip`), the reference of the fast one.
 """
 
 from .counting import CountingObjective

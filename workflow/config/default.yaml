@@ -64,7 +64,7 @@ systems:
     actions: null
     viteration: {epsilon: 1.0e-5, max_iterations: 10000, algorithm: mpi}
     evaluation: {horizon: 200, initial_states: 50, trajectories: 3}
-    representations:  # on multilinear only what the claims and the targets compare (budget)
+    representations:  # on multilinear what the claims and the comparisons with pchip use (budget)
       multilinear: {methods: &variant [discrete, fine_grid, chebyshev, chebyshev_refined]}
       pchip: {methods: *smooth4d}
   mountain_car_3d_huber:

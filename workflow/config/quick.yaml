@@ -1,4 +1,4 @@
-# Small grids and few initial states: the whole pipeline in about 90 s (tests, CI). Every method
+# Small grids and few initial states: the whole pipeline in about 75 s (tests, CI). Every method
 # runs on the pendulum, and once on a 2-D action box (double pendulum or mountain car).
 run: quick
 seed: 2016
