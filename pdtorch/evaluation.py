@@ -254,11 +254,16 @@ def episode_table(
     ``vfunction`` names the V-function representation; ``initial_state`` indexes the rows in
     the run's set of initial states (default 0..B-1).
     """
+    return _frame(episode_columns(system_name, method_name, roll, initial_state, vfunction))
+
+
+def _frame(columns: dict[str, list]) -> pd.DataFrame:
+    """The DataFrame of :func:`episode_columns` (pandas imported only here)."""
     import pandas as pd
 
-    columns = episode_columns(system_name, method_name, roll, initial_state, vfunction)
-    columns["initial_state"] = np.asarray(columns["initial_state"], dtype=np.int64)
-    return pd.DataFrame(columns)
+    return pd.DataFrame(
+        {**columns, "initial_state": np.asarray(columns["initial_state"], dtype=np.int64)}
+    )
 
 
 def csv_text(columns: dict[str, list]) -> str:
@@ -309,32 +314,21 @@ def evaluate(
     x0: torch.Tensor,
     horizon: int,
     trajectory_rows: list[int] | range,
-    *,
-    progress: bool = False,
-    representation: str = "multilinear",
-    system_name: str | None = None,
+    **options,
 ) -> tuple[pd.DataFrame, dict[str, np.ndarray]]:
     """Roll out ``method`` on ``vfunction`` from ``x0``: (episode table, trajectories).
 
-    The table's ``system`` is ``system_name`` (a config entry's name), default the system's.
+    ``options`` are :func:`evaluate_columns`'s: ``progress``, ``representation`` (the table's
+    ``vfunction``) and ``system_name`` (the table's ``system``, a config entry's name; default
+    the system's).
 
     The trajectories of ``trajectory_rows`` are numpy arrays ``states`` ``(K, T+1, n)``,
     ``actions`` ``(K, T, m)``, ``rewards`` ``(K, T)`` and ``initial_state`` ``(K,)``.
     """
-    import pandas as pd
-
     columns, trajectories = evaluate_columns(
-        vfunction,
-        method,
-        x0,
-        horizon,
-        trajectory_rows,
-        progress=progress,
-        representation=representation,
-        system_name=system_name,
+        vfunction, method, x0, horizon, trajectory_rows, **options
     )
-    columns["initial_state"] = np.asarray(columns["initial_state"], dtype=np.int64)
-    return pd.DataFrame(columns), trajectories
+    return _frame(columns), trajectories
 
 
 # ---------------------------------------------------------------------------- CLI
