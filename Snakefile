@@ -10,6 +10,8 @@
 Every rule calls the `pdtorch` command line; the library never imports Snakemake.
 """
 
+import os
+
 from snakemake.utils import min_version
 
 min_version("8.0")
@@ -19,7 +21,8 @@ min_version("8.0")
 # methods or blocks); --config key=value overrides apply on top of whichever file is used.
 if not workflow.overwrite_configfiles:
 
-    configfile: "workflow/config/default.yaml"
+    # beside this Snakefile, also when it runs in another directory (--directory, or a module)
+    configfile: os.path.join(str(workflow.current_basedir), "workflow/config/default.yaml")
 
 
 # Helpers, and the config validated by pdtorch.config.validate (the one owner: the same

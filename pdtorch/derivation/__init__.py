@@ -6,6 +6,7 @@ module with a :class:`Method` subclass plus one line in ``REGISTRY``.
 
 from __future__ import annotations
 
+from ..plugins import Registry
 from ..registry import build
 from .base import ActionObjective, Derivation, Method, Objective
 from .binary_search import BinarySearch
@@ -17,16 +18,21 @@ from .fine_grid import FineGrid
 from .gradient import Gradient
 from .monte_carlo import MonteCarlo
 
-REGISTRY: dict[str, type[Method]] = {
-    "discrete": Discrete,
-    "fine_grid": FineGrid,
-    "chebyshev": Chebyshev,
-    "chebyshev_separable": ChebyshevSeparable,
-    "gradient": Gradient,
-    "monte_carlo": MonteCarlo,
-    "binary_search": BinarySearch,
-    "cem": CEM,
-}
+# the built-ins; installed plugins (entry-point group pdtorch.methods) join on first use
+REGISTRY: Registry = Registry(
+    "derivation method",
+    Method,
+    {
+        "discrete": Discrete,
+        "fine_grid": FineGrid,
+        "chebyshev": Chebyshev,
+        "chebyshev_separable": ChebyshevSeparable,
+        "gradient": Gradient,
+        "monte_carlo": MonteCarlo,
+        "binary_search": BinarySearch,
+        "cem": CEM,
+    },
+)
 
 
 def names() -> list[str]:

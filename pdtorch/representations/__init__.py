@@ -8,17 +8,23 @@ V-function's. A new representation is one module plus one line in ``REGISTRY``.
 
 from __future__ import annotations
 
+from ..plugins import Registry
 from ..registry import build
 from .base import CoreValueFunction, Representation
 from .bspline import BSpline, BSplinePartition, BSplineVFunction
 from .multilinear import Multilinear
 from .pchip import Pchip, PchipVFunction
 
-REGISTRY: dict[str, type[Representation]] = {
-    "multilinear": Multilinear,
-    "pchip": Pchip,
-    "bspline": BSpline,
-}
+# the built-ins; installed plugins (entry-point group pdtorch.representations) join on first use
+REGISTRY: Registry = Registry(
+    "representation",
+    Representation,
+    {
+        "multilinear": Multilinear,
+        "pchip": Pchip,
+        "bspline": BSpline,
+    },
+)
 
 DEFAULT = "multilinear"
 

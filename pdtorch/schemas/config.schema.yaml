@@ -17,6 +17,16 @@ properties:
     description: Run name; outputs go to results/<run>/ and reports/<run>/.
     type: string
     pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+  plugins:
+    description: >-
+      Classes to register besides the built-ins and the installed plugins' entry points, each
+      module.path:Class (a System, derivation Method or Representation subclass, registered
+      under its name attribute); the module is imported from the installed packages or the
+      working directory.
+    type: array
+    items:
+      type: string
+      pattern: "^[A-Za-z_][A-Za-z0-9_.]*:[A-Za-z_][A-Za-z0-9_.]*$"
   seed:
     description: Seed of the evaluation initial states and of the bootstrap.
     type: integer

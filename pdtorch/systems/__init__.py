@@ -6,6 +6,7 @@ A new system is one module with a :class:`System` subclass plus one line in ``RE
 
 from __future__ import annotations
 
+from ..plugins import Registry
 from ..registry import build
 from .base import DTYPE, System, wrap_angle
 from .double_pendulum import DoublePendulum
@@ -14,13 +15,18 @@ from .gym_pendulum import GymPendulum
 from .mountain_car_3d import MountainCar3D
 from .pendulum import Pendulum
 
-REGISTRY: dict[str, type[System]] = {
-    "pendulum": Pendulum,
-    "double_pendulum": DoublePendulum,
-    "mountain_car_3d": MountainCar3D,
-    "gym_pendulum": GymPendulum,
-    "gym_mountain_car": GymMountainCar,
-}
+# the built-ins; installed plugins (entry-point group pdtorch.systems) join on first use
+REGISTRY: Registry = Registry(
+    "system",
+    System,
+    {
+        "pendulum": Pendulum,
+        "double_pendulum": DoublePendulum,
+        "mountain_car_3d": MountainCar3D,
+        "gym_pendulum": GymPendulum,
+        "gym_mountain_car": GymMountainCar,
+    },
+)
 
 
 def names() -> list[str]:

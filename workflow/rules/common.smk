@@ -11,6 +11,11 @@ from pathlib import Path
 import yaml
 from snakemake.exceptions import WorkflowError
 
+# The pdtorch checkout of this workflow: two levels above this file (workflow/rules/), wherever
+# the main Snakefile is (`snakemake -s <checkout>/Snakefile --directory myproject`, or a user's
+# Snakefile that uses this one as a module: then workflow.basedir is the user's directory).
+CHECKOUT = Path(str(workflow.current_basedir)).resolve().parents[1]
+
 
 def use_this_environment() -> None:
     """Make the rules run the `pdtorch` of the environment Snakemake runs in, activated or not."""
@@ -40,12 +45,12 @@ def check_jobs_run_this_checkout() -> None:
         workflow.deployment_settings.deployment_method
     ).lower():
         return  # --sdm conda: the jobs' pdtorch is workflow/envs/pdtorch.yaml's editable install
-    here = (Path(workflow.basedir) / "pdtorch").resolve()
+    here = CHECKOUT / "pdtorch"
     exe = shutil.which("pdtorch")
     if exe is None:
         raise WorkflowError(
             f"no `pdtorch` command on PATH for the jobs to run: install this checkout "
-            f"(pip install -e {workflow.basedir}) in the environment Snakemake runs in"
+            f"(pip install -e {CHECKOUT}) in the environment Snakemake runs in"
         )
     first = Path(exe).read_bytes()[:512].split(b"\n", 1)[0].decode(errors="replace")
     interpreter = first[2:].strip() if first.startswith("#!") else sys.executable
@@ -63,7 +68,7 @@ def check_jobs_run_this_checkout() -> None:
         raise WorkflowError(
             f"the jobs' `pdtorch` ({exe}) runs pdtorch from {there or 'nowhere (not importable)'}, "
             f"but this workflow validates the config with {here}: install this checkout "
-            f"(pip install -e {workflow.basedir}) or run the installed copy's Snakefile"
+            f"(pip install -e {CHECKOUT}) or run the installed copy's Snakefile"
         )
 
 
@@ -160,7 +165,7 @@ def in_report(path, item: str, **kwargs):
 # The config: checked before any rule is defined, by the same function as every command.
 reject_noop_overrides()
 use_this_environment()  # the rules run the `pdtorch` of the environment Snakemake runs in
-sys.path.insert(0, workflow.basedir)  # validate with this checkout's pdtorch ...
+sys.path.insert(0, str(CHECKOUT))  # validate with this checkout's pdtorch ...
 import pdtorch.config  # noqa: E402
 
 check_jobs_run_this_checkout()  # ... which must be the one the jobs run

@@ -1,0 +1,198 @@
+"""Systems, derivation methods and V-function representations from other packages.
+
+pdtorch's three registries (``pdtorch.systems.REGISTRY``, ``pdtorch.derivation.REGISTRY``,
+``pdtorch.representations.REGISTRY``) hold the built-in classes and, on first use, every
+class that an installed distribution declares under the entry-point group of its kind:
+
+======================  ============================================
+group                   the class subclasses
+======================  ============================================
+``pdtorch.systems``     :class:`pdtorch.systems.base.System`
+``pdtorch.methods``     :class:`pdtorch.derivation.base.Method`
+``pdtorch.representations``  :class:`pdtorch.representations.base.Representation`
+======================  ============================================
+
+e.g. in a plugin's ``pyproject.toml``::
+
+    [project.entry-points."pdtorch.systems"]
+    cartpole_swingup = "cartpole_swingup.system:CartPoleSwingUp"
+
+The entry point's name is the registry name and must equal the class's ``name``. A config may
+also name classes itself, ``plugins: [my_module:MyMethod]`` (see :func:`register_config`).
+Every ``pdtorch`` process finds the same entry points, so the Snakefile's validation, every
+job and the report see the same registry. A broken plugin (it does not import, is not a
+subclass of its kind, or its name clashes with a built-in or another plugin) is one line naming
+the entry point and its package.
+"""
+
+from __future__ import annotations
+
+import collections
+import importlib
+import importlib.metadata
+import os
+import sys
+from collections.abc import Iterable
+from typing import Any
+
+from .errors import ConfigError
+
+# registry kind -> entry-point group
+GROUPS = {
+    "system": "pdtorch.systems",
+    "derivation method": "pdtorch.methods",
+    "representation": "pdtorch.representations",
+}
+
+
+class PluginError(ConfigError):
+    """A plugin that cannot be used: it does not load, is of the wrong kind, or clashes."""
+
+    prefix = "plugin error"
+
+
+class Registry(collections.UserDict):
+    """A name -> class mapping: the built-ins, plus the entry points of ``group`` on first use.
+
+    Loading is deferred until the registry is first read, so that ``import pdtorch`` stays cheap
+    and a broken plugin is reported where pdtorch reports user errors (one line), not as an
+    import-time traceback.
+    """
+
+    def __init__(self, kind: str, base: type, builtins: dict[str, type]):
+        self.kind = kind
+        self.base = base
+        self.builtins = dict(builtins)
+        self.origins: dict[str, str] = dict.fromkeys(builtins, "pdtorch (built in)")
+        self._data: dict[str, type] | None = None
+
+    @property
+    def data(self) -> dict[str, type]:  # UserDict's storage, filled on first access
+        if self._data is None:
+            data = dict(self.builtins)
+            self._data = data  # before loading: a plugin that imports pdtorch sees the built-ins
+            try:
+                for ep in entry_points(GROUPS[self.kind]):
+                    self._add_entry_point(data, ep)
+            except BaseException:
+                self._data = None  # report it again on the next access
+                raise
+        return self._data
+
+    @data.setter
+    def data(self, value: dict[str, type]) -> None:  # UserDict.__init__ is not called
+        self._data = dict(value)
+
+    def _add_entry_point(self, data: dict[str, type], ep: importlib.metadata.EntryPoint) -> None:
+        dist = ep.dist
+        package = f"{dist.name} {dist.version}" if dist is not None else "an unknown package"
+        what = f"{self.kind} plugin {ep.name!r} ({ep.value}, entry point {ep.group} of {package})"
+        try:
+            cls = ep.load()
+        except Exception as exc:
+            raise PluginError(f"{what} failed to load: {type(exc).__name__}: {exc}") from exc
+        self._check(cls, ep.name, what)
+        self.add(data, ep.name, cls, package, what)
+
+    def _check(self, cls: Any, name: str, what: str) -> None:
+        if not (isinstance(cls, type) and issubclass(cls, self.base)):
+            raise PluginError(
+                f"{what} is {cls!r}, not a subclass of {self.base.__module__}.{self.base.__name__}"
+            )
+        if getattr(cls, "name", None) != name:
+            raise PluginError(
+                f"{what}: its class {cls.__name__} is named {getattr(cls, 'name', None)!r}; the "
+                f"entry point's name must be the class's name attribute"
+            )
+
+    def add(self, data: dict[str, type], name: str, cls: type, origin: str, what: str) -> None:
+        """Add ``cls`` under ``name`` unless another class has that name already."""
+        if name in data and data[name] is not cls:
+            raise PluginError(
+                f"{what} clashes with the {self.kind} {name!r} of {self.origins.get(name, '?')} "
+                f"({data[name].__module__}.{data[name].__qualname__}); rename one of them"
+            )
+        data[name] = cls
+        self.origins.setdefault(name, origin)
+
+
+def entry_points(group: str) -> list[importlib.metadata.EntryPoint]:
+    """The installed entry points of ``group``, each once (a distribution found twice on
+    ``sys.path``, e.g. an editable install, declares its entry points once)."""
+    seen: dict[tuple[str, str], importlib.metadata.EntryPoint] = {}
+    for ep in importlib.metadata.entry_points(group=group):
+        seen.setdefault((ep.name, ep.value), ep)
+    return sorted(seen.values(), key=lambda ep: ep.name)
+
+
+def registries() -> dict[str, Registry]:
+    """The three registries by kind (importing their packages)."""
+    from . import derivation, representations, systems
+
+    return {
+        "system": systems.REGISTRY,
+        "derivation method": derivation.REGISTRY,
+        "representation": representations.REGISTRY,
+    }
+
+
+def import_class(spec: str) -> type:
+    """The class named ``module.path:Class``. The working directory is searched too (after
+    the installed packages), so a module beside the workflow's config works in every job."""
+    module_name, _, attr = spec.partition(":")
+    if not module_name or not attr:
+        raise PluginError(f"plugins: {spec!r} is not of the form module.path:Class")
+    cwd = os.getcwd()
+    added = cwd not in sys.path
+    if added:
+        sys.path.append(cwd)
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:
+        raise PluginError(f"plugins: {spec} failed to import: {type(exc).__name__}: {exc}") from exc
+    finally:
+        if added:
+            sys.path.remove(cwd)
+    obj = module
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise PluginError(f"plugins: module {module_name} has no {attr!r} (from {spec!r})")
+        obj = getattr(obj, part)
+    return obj
+
+
+def register_config(specs: Iterable[str] | None) -> None:
+    """Register the classes a config names under ``plugins:`` (``module.path:Class``).
+
+    The kind is the class's base (System, Method or Representation), its name its ``name``
+    attribute. Registering the same class again is a no-op, so validating a config twice is.
+    """
+    if not specs:
+        return
+    regs = registries()
+    for spec in specs:
+        cls = import_class(spec)
+        kinds = [
+            kind
+            for kind, reg in regs.items()
+            if isinstance(cls, type) and issubclass(cls, reg.base)
+        ]
+        if not kinds:
+            raise PluginError(
+                f"plugins: {spec} is {cls!r}, not a pdtorch System, derivation Method or "
+                f"Representation subclass"
+            )
+        reg = regs[kinds[0]]
+        name = getattr(cls, "name", None)
+        what = f"{reg.kind} plugin {name!r} ({spec}, from the config's plugins)"
+        reg._check(cls, name, what)
+        reg.add(reg.data, name, cls, f"the config's plugins ({spec})", what)
+
+
+def describe() -> list[str]:
+    """One line per registered class: kind, name, where it comes from (``pdtorch plugins``)."""
+    lines = []
+    for kind, reg in registries().items():
+        for name in sorted(reg):
+            lines.append(f"{kind}\t{name}\t{reg.origins.get(name, '?')}")
+    return lines

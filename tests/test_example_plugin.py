@@ -1,0 +1,134 @@
+"""The example plugin package examples/cartpole_swingup: its system against an independent
+Lagrangian model and at the track ends, its method, and its entry points."""
+
+from __future__ import annotations
+
+import math
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+import torch
+from conftest import ROOT
+
+from pdtorch import derivation
+from pdtorch.derivation import Objective
+from pdtorch.testing import CountingObjective
+
+EXAMPLE = ROOT / "examples" / "cartpole_swingup"
+sys.path.insert(0, str(EXAMPLE))  # the unit tests need no install; the workflow tests do it
+
+from cartpole_swingup.local_grid import LocalGrid  # noqa: E402
+from cartpole_swingup.system import CartPoleSwingUp  # noqa: E402
+
+
+def lagrangian_acceleration(s: CartPoleSwingUp, state, force):
+    """(x_dd, theta_dd) from the cart-pole's Lagrangian, solved as a 2x2 linear system:
+    pole centre of mass at (x + l sin θ, l cos θ), rod inertia m l²/3 about it."""
+    _, _, theta, omega = state
+    m, l, total = s.pole_mass, s.half_length, s.cart_mass + s.pole_mass
+    mass = np.array([[total, m * l * np.cos(theta)], [m * l * np.cos(theta), 4 / 3 * m * l**2]])
+    rhs = np.array([force + m * l * omega**2 * np.sin(theta), m * s.g * l * np.sin(theta)])
+    return np.linalg.solve(mass, rhs)
+
+
+def test_the_standard_constants():
+    s = CartPoleSwingUp()
+    assert (s.g, s.cart_mass, s.pole_mass, s.half_length) == (9.8, 1.0, 0.1, 0.5)
+    assert (s.max_force, s.track) == (10.0, 2.4)
+
+
+def test_dynamics_match_the_lagrangian():
+    s = CartPoleSwingUp()
+    rng = np.random.default_rng(0)
+    states = rng.uniform([-2, -3, -math.pi, -8], [2, 3, math.pi, 8], size=(50, 4))
+    forces = rng.uniform(-10, 10, size=50)
+    got = s.derivative(torch.tensor(states), torch.tensor(forces)[:, None]).numpy()
+    for row, (state, force) in enumerate(zip(states, forces, strict=True)):
+        x_dd, theta_dd = lagrangian_acceleration(s, state, force)
+        np.testing.assert_allclose(got[row], [state[1], x_dd, state[3], theta_dd], rtol=1e-12)
+
+
+def test_energy_is_conserved_without_force_away_from_the_track_ends():
+    s = CartPoleSwingUp()
+    x = torch.tensor([[0.0, 0.0, 0.5, 0.0]], dtype=torch.float64)
+    m, l, total = s.pole_mass, s.half_length, s.cart_mass + s.pole_mass
+
+    def energy(x):
+        _, v, th, om = x[0].tolist()
+        kinetic = (
+            0.5 * total * v**2 + m * l * math.cos(th) * v * om + 0.5 * 4 / 3 * m * l**2 * om**2
+        )
+        return kinetic + m * s.g * l * math.cos(th)
+
+    e0 = energy(x)
+    for _ in range(40):  # 2 s; the cart moves less than a metre
+        x = s.step(x, torch.zeros(1, 1, dtype=torch.float64))
+    assert abs(x[0, 0]) < 2.0
+    assert abs(energy(x) - e0) < 1e-5 * m * s.g * l
+
+
+def test_upright_at_rest_is_an_equilibrium_and_an_lqr_anchor():
+    s = CartPoleSwingUp()
+    x = torch.zeros(1, 4, dtype=torch.float64)
+    assert torch.equal(s.step(x, torch.zeros(1, 1, dtype=torch.float64)), x)
+    assert s.lqr_anchor() is None
+
+
+def test_a_cart_at_the_track_end_is_stopped_not_only_clamped():
+    s = CartPoleSwingUp()
+    x = torch.tensor(
+        [[2.39, 3.0, 0.0, 0.0], [-2.39, -3.0, 0.0, 0.0], [2.4, -1.0, 0.0, 0.0]],
+        dtype=torch.float64,
+    )
+    nxt = s.step(x, torch.zeros(3, 1, dtype=torch.float64))
+    # outward: held at the end with its velocity zeroed
+    assert nxt[0, 0] == 2.4 and nxt[0, 1] == 0.0
+    assert nxt[1, 0] == -2.4 and nxt[1, 1] == 0.0
+    # inward from the end: it moves freely
+    assert nxt[2, 0] < 2.4 and nxt[2, 1] < 0.0
+    # pushed into the end: it stays there at rest
+    held = s.step(torch.tensor([[2.4, 0.0, 0.0, 0.0]], dtype=torch.float64), torch.tensor([[10.0]]))
+    assert held[0, 0] == 2.4 and held[0, 1] == 0.0
+
+
+def test_local_grid_beats_discrete_and_counts_its_evaluations():
+    s = CartPoleSwingUp()
+
+    def value(x):  # a smooth V: the upright cost-to-go's shape
+        return -(
+            x[..., 2] ** 2 + 0.5 * x[..., 0] ** 2 + 0.1 * x[..., 1] ** 2 + 0.1 * x[..., 3] ** 2
+        )
+
+    class V:
+        system, gamma = s, s.gamma
+        actions = torch.tensor([[-10.0], [0.0], [10.0]], dtype=torch.float64)
+
+        def __call__(self, x):
+            return value(x)
+
+    objective = CountingObjective(Objective(V()))
+    x = torch.tensor([[0.0, 0.0, 0.1, 0.0], [0.5, 0.2, -0.2, 0.5]], dtype=torch.float64)
+    method = LocalGrid(points=5, width=0.25)
+    result = method.derive(objective, x)
+    assert result.evaluations == 3 + 5
+    assert objective.total == 8 * x.shape[0]  # counted by the wrapper, not by the method
+    low, high = s.action_bounds()
+    assert ((result.actions >= low) & (result.actions <= high)).all()
+    coarse = derivation.make("discrete").derive(Objective(V()), x).actions
+    g = Objective(V())
+    assert (g(x, result.actions[:, None]) >= g(x, coarse[:, None])).all()
+    with pytest.raises(ValueError, match="points must be at least 2"):
+        LocalGrid(points=1)
+    with pytest.raises(ValueError, match=r"width must lie in \(0, 1\]"):
+        LocalGrid(width=0)
+
+
+def test_the_entry_points_name_the_classes():
+    meta = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]["entry-points"]
+    assert meta["pdtorch.systems"] == {
+        "cartpole_swingup": "cartpole_swingup.system:CartPoleSwingUp"
+    }
+    assert meta["pdtorch.methods"] == {"local_grid": "cartpole_swingup.local_grid:LocalGrid"}
+    assert CartPoleSwingUp.name == "cartpole_swingup" and LocalGrid.name == "local_grid"
