@@ -139,6 +139,15 @@ def cmd_check(args: argparse.Namespace) -> None:
     )
 
 
+def cmd_plugins(args: argparse.Namespace) -> None:
+    from .plugins import describe, register_config
+
+    if args.config:
+        register_config(cfg.load(args.config).get("plugins"))
+    for line in describe():
+        print(line)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Validate the config, then run Snakemake on it: ``snakemake ... --configfile FILE``.
 
@@ -181,6 +190,16 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser(
+        "plugins",
+        help="list every registered system, method and representation and where it comes from",
+        description="list every registered system, derivation method and representation (the "
+        "built-ins, installed plugins' entry points and, with --config, the config's plugins), "
+        "one per line: kind, name, origin",
+    )
+    p.add_argument("--config", help="also register this config's plugins: list")
+    p.set_defaults(func=cmd_plugins)
+
+    p = sub.add_parser(
         "run",
         help="validate a config, then run the workflow on it (snakemake --configfile FILE)",
         description="validate a config as `pdtorch check` does (one line for a missing file "
@@ -220,7 +239,7 @@ COMMAND_MODULES = {
 
 
 def _extra_commands(command: str | None = None):
-    if command in ("check", "sample", "viterate"):
+    if command in ("check", "plugins", "sample", "viterate"):
         return []
     modules = [COMMAND_MODULES[command]] if command in COMMAND_MODULES else COMMAND_MODULES.values()
     return [importlib.import_module(module).register_cli for module in dict.fromkeys(modules)]

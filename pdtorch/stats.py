@@ -377,6 +377,15 @@ def cmd_stats(args: argparse.Namespace) -> None:
         system_order=list(config.get("systems") or {}),
         method_order=list(config.get("methods") or {}),
     )
+    from .coverage import EVERY_TABLE, check_plan
+
+    check_plan(
+        config,
+        episodes,
+        what=f"the {len(args.tables)} --tables",
+        remedy=f"give every table of the run, e.g. --tables {EVERY_TABLE.format(run=config['run'])}"
+        ", or run the workflow (snakemake) to make the missing ones",
+    )
     settings = config["stats"]  # the command line overrides the config's stats block
     ci = {
         "confidence": float(args.confidence or settings["confidence"]),

@@ -511,3 +511,20 @@ def test_config_check_rejects_an_env_without_a_mirror_system():
     config["gym_eval"]["envs"]["CartPole-v1"] = {"system": "gym_pendulum", "episodes": 2}
     with pytest.raises(cfg.ConfigError, match=r"gym_eval\.envs\.CartPole-v1: .*no pdtorch system"):
         cfg.check(config)
+
+
+def test_the_readme_module_id_form_makes_an_env_in_a_fresh_process():
+    """The README's `gymnasium.make("pdtorch.gym.envs:pdtorch/...")` block, run as written in a
+    process that imports nothing of pdtorch itself."""
+    import re
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+    (block,) = [b for b in blocks if 'gymnasium.make("pdtorch.gym.envs:' in b]
+    assert "import pdtorch" not in block
+    code = block + "\nassert env.reset(seed=0)[0].shape == (2,)\n"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr

@@ -29,6 +29,10 @@ ELSEWHERE = {
     "snakemake --profile workflow/profiles/slurm --slurm-status-command squeue "
     "--configfile workflow/config/quick.yaml": "tests/test_slurm.py",
     "tail -f results/quick/logs/viterate/double_pendulum.log": "never ends (follows a log)",
+    "pip install -e examples/cartpole_swingup": ".ci/run (tests/test_user_directory.py puts "
+    "the example on PYTHONPATH instead)",
+    "cd examples/cartpole_swingup && snakemake --cores 2": ".ci/run and "
+    "tests/test_user_directory.py",
 }
 
 

@@ -349,6 +349,7 @@ def test_cli_stats_deterministic_bytes(tmp_path):
     conf["systems"] = {s: quick["systems"][s] for s in ("pendulum", "mountain_car_3d")}
     for system in conf["systems"].values():  # multilinear only, with every method
         system.pop("representations", None)
+        system["evaluation"]["initial_states"] = 14  # _episodes()'s: the tables are the plan
     config = tmp_path / "c.yaml"
     config.write_text(yaml.safe_dump(conf, sort_keys=False))
     episodes = _episodes().replace({"method": {"other": "cem"}})
@@ -424,6 +425,7 @@ def test_cli_stats_reads_the_config_stats_block_seed_and_method_order(tmp_path):
         systems_block = {s: quick["systems"][s] for s in ("pendulum", "mountain_car_3d")}
         for system in systems_block.values():  # multilinear only, with every method
             system.pop("representations", None)
+            system["evaluation"]["initial_states"] = 14  # _episodes()'s
         conf = {"run": "t", "methods": methods, "stats": {"resamples": 999, "confidence": 0.8},
                 "systems": systems_block}  # fmt: skip
         if seed is not None:
@@ -562,3 +564,55 @@ def test_tost_and_load_tables_refuse_bad_input(tmp_path):
     _episodes().to_csv(good, index=False)
     loaded = load_tables([str(good)], method_order=["other", "discrete"])
     assert list(dict.fromkeys(loaded["method"])) == ["other", "discrete", "fine_grid"]
+
+
+def test_cli_stats_refuses_tables_that_are_not_the_plan(tmp_path, caplog):
+    """A glob that misses eval/<rep>/*.csv, a missing method, a truncated table or one of
+    another config: one line naming what is missing, nothing written."""
+    quick = yaml.safe_load((Path(__file__).parents[1] / "workflow/config/quick.yaml").read_text())
+    conf = {"run": "t", "seed": 3, "methods": {"discrete": {}, "fine_grid": {}, "cem": {}}}
+    conf["systems"] = {s: quick["systems"][s] for s in ("pendulum", "mountain_car_3d")}
+    for system in conf["systems"].values():
+        system["representations"] = {"multilinear": {}}
+        system["evaluation"]["initial_states"] = 14
+    conf["systems"]["pendulum"]["representations"]["pchip"] = {"methods": ["discrete"]}
+    config = tmp_path / "c.yaml"
+    config.write_text(yaml.safe_dump(conf, sort_keys=False))
+    episodes = _episodes().replace({"method": {"other": "cem"}})
+    pchip = episodes.query("system == 'pendulum' and method == 'discrete'")
+    pchip = pchip.assign(vfunction="pchip")
+    tables = {}
+    for (system, rep, method), group in pd.concat([episodes, pchip]).groupby(
+        ["system", "vfunction", "method"]
+    ):
+        tables[(system, rep, method)] = path = tmp_path / f"{system}_{rep}_{method}.csv"
+        group.to_csv(path, index=False)
+    out = ["--out-episodes", str(tmp_path / "e.csv"), "--out-summary", str(tmp_path / "s.csv")]
+    out += ["--out-tests", str(tmp_path / "x.csv")]
+
+    def stats(paths) -> str:
+        caplog.clear()
+        args = ["stats", "--config", str(config), "--tables", *map(str, paths), *out]
+        assert cli.main(args) == 2
+        assert not (tmp_path / "e.csv").exists()
+        (line,) = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+        return line
+
+    every = list(tables.values())
+    assert cli.main(["stats", "--config", str(config), "--tables", *map(str, every), *out]) == 0
+    (tmp_path / "e.csv").unlink()
+    # the README's old glob: the pchip table is missing
+    line = stats([p for k, p in tables.items() if k[1] == "multilinear"])
+    assert "1 of the config's 7 evaluations are missing: pendulum/pchip/discrete" in line
+    assert "results/t/pendulum/eval/pchip/discrete.csv" in line
+    assert "results/t/*/eval/*.csv results/t/*/eval/*/*.csv" in line
+    # a table of a method the config does not run
+    extra = episodes.query("method == 'cem'").replace({"method": {"cem": "gradient"}})
+    extra.to_csv(tmp_path / "gradient.csv", index=False)
+    line = stats([*every, tmp_path / "gradient.csv"])
+    assert "not in the config's plan: pendulum/multilinear/gradient" in line
+    # a truncated table: 10 of its 14 episodes
+    key = ("mountain_car_3d", "multilinear", "cem")
+    pd.read_csv(tables[key]).iloc[:10].to_csv(tables[key], index=False)
+    line = stats(every)
+    assert "wrong episode counts: mountain_car_3d/multilinear/cem has 10 of 14" in line

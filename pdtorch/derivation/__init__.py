@@ -2,6 +2,7 @@
 
 ``make(name, **params)`` builds a method; ``names()`` lists them. A new method is one
 module with a :class:`Method` subclass plus one line in ``REGISTRY``.
+Other installed packages add theirs through entry points (:mod:`pdtorch.plugins`).
 """
 
 from __future__ import annotations

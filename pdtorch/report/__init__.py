@@ -16,8 +16,35 @@ log = logging.getLogger("pdtorch.report")
 def cmd_report(args: argparse.Namespace) -> None:
     from .builder import build
 
+    check_episodes_plan(args.config, args.results)
     out = build(args.config, args.results, args.out, args.figures)
     log.info("wrote %s", out)
+
+
+def check_episodes_plan(config_path: str, results: str) -> None:
+    """Refuse an ``episodes.csv`` that is not the config's plan (see :mod:`pdtorch.coverage`);
+    a missing one is left to the builder's own message."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    from .. import config as cfg
+    from ..coverage import check_plan
+
+    path = Path(results) / "episodes.csv"
+    if not path.is_file():
+        return
+    columns = ["system", "vfunction", "method", "initial_state"]
+    try:
+        episodes = pd.read_csv(path, usecols=columns)
+    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        return  # not an episode table at all: the builder names what is wrong with it
+    check_plan(
+        cfg.load(config_path),
+        episodes,
+        what=f"the episodes of {path}",
+        remedy="remake it from every table of the run with rule stats (snakemake --forcerun stats)",
+    )
 
 
 def register_cli(sub, stage) -> None:

@@ -4,6 +4,7 @@
 ``make(name).build(base)`` turns the multilinear V-iteration result ``base`` into that
 representation's value function, whose artifact ``save``/``load`` validate like the
 V-function's. A new representation is one module plus one line in ``REGISTRY``.
+Other installed packages add theirs through entry points (:mod:`pdtorch.plugins`).
 """
 
 from __future__ import annotations

@@ -2,6 +2,7 @@
 
 ``make(name, **overrides)`` builds a system; ``names()`` lists the registered ones.
 A new system is one module with a :class:`System` subclass plus one line in ``REGISTRY``.
+Other installed packages add theirs through entry points (:mod:`pdtorch.plugins`).
 """
 
 from __future__ import annotations
