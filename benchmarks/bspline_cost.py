@@ -18,7 +18,7 @@ import time
 import torch
 
 from pdtorch.representations.bspline import BSplinePartition
-from pdtorch.sampling import sample_transitions
+from pdtorch.sampling import sample_dense_transitions, sample_transitions
 from pdtorch.vfunction import VFunction
 from pdtorch.viteration import bellman_sweep, transition_matrix
 
@@ -43,7 +43,10 @@ def main() -> None:
     mats, rewards = {}, {}
     for name, part in parts.items():
         start = time.perf_counter()
-        tr = sample_transitions(system, part, actions)
+        if name == "multilinear":  # the lean cells, expanded to their 2^n memberships
+            tr = sample_transitions(system, part, actions).dense()
+        else:
+            tr = sample_dense_transitions(system, part, actions)
         sampling = time.perf_counter() - start
         mats[name], rewards[name] = transition_matrix(tr), tr.reward
         print(
