@@ -129,6 +129,8 @@ def cmd_viterate(args: argparse.Namespace) -> None:
 
 
 def cmd_check(args: argparse.Namespace) -> None:
+    from . import memory
+
     config = cfg.load(args.config)
     log.info(
         "%s: a valid config (run %s: %d systems, %d methods)",
@@ -137,6 +139,23 @@ def cmd_check(args: argparse.Namespace) -> None:
         len(config["systems"]),
         len(config["methods"]),
     )
+    try:
+        limit = memory.parse_limit(args.memory_limit) if args.memory_limit else None
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    limit = limit or memory.physical_memory()
+    found = memory.estimates(config)
+    for estimate in found:
+        log.info("peak memory of %s", estimate.line())
+    for estimate in found:
+        if estimate.bytes > limit:
+            log.warning(
+                "%s needs about %s, above the memory limit of %s (--memory-limit%s)",
+                f"{estimate.stage} {estimate.target}",
+                memory.format_bytes(estimate.bytes),
+                memory.format_bytes(limit),
+                "" if args.memory_limit else "; default: this machine's memory",
+            )
 
 
 def cmd_plugins(args: argparse.Namespace) -> None:
@@ -187,6 +206,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         "YAML syntax error",
     )
     p.add_argument("--config", required=True, help="run config (YAML)")
+    p.add_argument(
+        "--memory-limit",
+        help="warn about every stage whose estimated peak memory is above this many GiB "
+        "(default: this machine's physical memory)",
+    )
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser(
@@ -268,6 +292,19 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(exc, OSError) and exc.filename is None:
             raise  # not about a file the user named
         log.error("%s", one_line(exc), exc_info=args.verbose)
+        return 2
+    except (MemoryError, RuntimeError) as exc:
+        from .memory import allocation_failure_line, is_allocation_failure
+
+        if not is_allocation_failure(exc):
+            raise
+        line = allocation_failure_line(
+            args.command,
+            getattr(args, "config", None),
+            getattr(args, "system", None),
+            getattr(args, "representation", None),
+        )
+        log.error("%s", line, exc_info=args.verbose)
         return 2
     return status or 0
 
