@@ -70,7 +70,7 @@ def test_every_readme_command_runs_as_written(quick_run, tmp_path):
     work = tmp_path / "readme"
     shutil.copytree(quick_run.workdir, work, symlinks=True)
     # the checkout as a user has it (the Snakefile checks that its pdtorch is the jobs' one)
-    for name in ("Snakefile", "workflow", "pdtorch"):
+    for name in ("Snakefile", "workflow", "pdtorch", "benchmarks"):
         (work / name).symlink_to(ROOT / name)
     ran = []
     for command in readme_commands():
