@@ -55,6 +55,21 @@ def readme_commands() -> list[str]:
     return commands
 
 
+def inline_commands() -> list[str]:
+    """The commands quoted inline (`...`) in the README's prose, outside the code blocks."""
+    prose = re.sub(r"```.*?```", "", (ROOT / "README.md").read_text(), flags=re.S)
+    spans = re.findall(r"`([^`]+)`", prose)
+    return [s for s in spans if re.match(r"(pdtorch|python|snakemake|nice python) ", s)]
+
+
+def test_inline_commands_carry_no_placeholders_to_copy():
+    """Optional arguments in brackets (`[--system ...]`) and path placeholders
+    (`results/<run>/...`) fail when copied: the runnable form goes in a bash block (run by
+    the test below), the prose names the options."""
+    bad = [c for c in inline_commands() if "[--" in c or re.search(r"results/<\w+>", c)]
+    assert not bad, bad
+
+
 def is_paper_run(command: str) -> bool:
     return command.startswith("snakemake") and "quick.yaml" not in command
 
