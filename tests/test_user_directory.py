@@ -101,3 +101,24 @@ def test_the_module_way_checks_the_included_checkout(tmp_path):
     proc = run([sys.executable, "-m", "snakemake", "-n", "--cores", "2"], project, env)
     assert "evaluate" in proc.stdout and "pip install -e" not in proc.stderr
     assert not (project / "results").exists()  # a dry run writes nothing
+
+
+def test_a_broken_plugin_stops_snakemake_with_its_one_line(tmp_path):
+    site = tmp_path / "site"
+    info = site / "broken_plug-1.0.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: broken-plug\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[pdtorch.methods]\noops = nosuchmodule:Thing\n")
+    env = snakemake_env()
+    env["PYTHONPATH"] = str(site)
+    (tmp_path / "w").mkdir()
+    cmd = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "--directory", "w",
+           "--configfile", str(ROOT / "workflow/config/quick.yaml"), "-n"]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert proc.returncode != 0
+    assert (
+        "plugin error: derivation method plugin 'oops' (nosuchmodule:Thing, entry point "
+        "pdtorch.methods of broken-plug 1.0) failed to load: ModuleNotFoundError"
+        in proc.stdout
+        + proc.stderr
+    ), proc.stdout[-2000:]
