@@ -159,11 +159,12 @@ def cmd_check(args: argparse.Namespace) -> None:
 
 
 def cmd_plugins(args: argparse.Namespace) -> None:
-    from .plugins import describe, register_config
+    from . import derivation, representations, systems
+    from .plugins import describe
 
     if args.config:
-        register_config(cfg.load(args.config).get("plugins"))
-    for line in describe():
+        cfg.load(args.config)  # validation registers the config's plugins
+    for line in describe([systems.REGISTRY, derivation.REGISTRY, representations.REGISTRY]):
         print(line)
 
 

@@ -360,9 +360,13 @@ def gym_eval_key(config: dict[str, Any]) -> dict[str, Any]:
 
 def check(config: dict[str, Any]) -> None:
     """Semantic checks of a (schema-valid) config; raises :class:`ConfigError` naming the key."""
-    from .plugins import register_config  # first: the config's own classes join the registries
+    from . import derivation, representations  # late: they import the heavy parts
+    from .plugins import register_config
 
-    register_config(config.get("plugins"))
+    # first: the config's own classes join the registries
+    register_config(
+        config.get("plugins"), [systems.REGISTRY, derivation.REGISTRY, representations.REGISTRY]
+    )
     if not config.get("systems"):
         raise ConfigError("systems: at least one system is needed")
     for name in config["systems"]:

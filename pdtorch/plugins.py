@@ -125,17 +125,6 @@ def entry_points(group: str) -> list[importlib.metadata.EntryPoint]:
     return sorted(seen.values(), key=lambda ep: ep.name)
 
 
-def registries() -> dict[str, Registry]:
-    """The three registries by kind (importing their packages)."""
-    from . import derivation, representations, systems
-
-    return {
-        "system": systems.REGISTRY,
-        "derivation method": derivation.REGISTRY,
-        "representation": representations.REGISTRY,
-    }
-
-
 def import_class(spec: str) -> type:
     """The class named ``module.path:Class``. The working directory is searched too (after
     the installed packages), so a module beside the workflow's config works in every job."""
@@ -161,38 +150,33 @@ def import_class(spec: str) -> type:
     return obj
 
 
-def register_config(specs: Iterable[str] | None) -> None:
-    """Register the classes a config names under ``plugins:`` (``module.path:Class``).
-
-    The kind is the class's base (System, Method or Representation), its name its ``name``
-    attribute. Registering the same class again is a no-op, so validating a config twice is.
-    """
+def register_config(specs: Iterable[str] | None, registries: Iterable[Registry]) -> None:
+    """Register the classes a config names under ``plugins:`` (``module.path:Class``) in the
+    one of ``registries`` (pdtorch's three) whose base class they subclass, under their
+    ``name`` attribute. Registering the same class again is a no-op, so validating a config
+    twice is."""
     if not specs:
         return
-    regs = registries()
+    registries = list(registries)
     for spec in specs:
         cls = import_class(spec)
-        kinds = [
-            kind
-            for kind, reg in regs.items()
-            if isinstance(cls, type) and issubclass(cls, reg.base)
-        ]
-        if not kinds:
+        fits = [r for r in registries if isinstance(cls, type) and issubclass(cls, r.base)]
+        if not fits:
             raise PluginError(
                 f"plugins: {spec} is {cls!r}, not a pdtorch System, derivation Method or "
                 f"Representation subclass"
             )
-        reg = regs[kinds[0]]
+        reg = fits[0]
         name = getattr(cls, "name", None)
         what = f"{reg.kind} plugin {name!r} ({spec}, from the config's plugins)"
         reg._check(cls, name, what)
         reg.add(reg.data, name, cls, f"the config's plugins ({spec})", what)
 
 
-def describe() -> list[str]:
+def describe(registries: Iterable[Registry]) -> list[str]:
     """One line per registered class: kind, name, where it comes from (``pdtorch plugins``)."""
     lines = []
-    for kind, reg in registries().items():
+    for reg in registries:
         for name in sorted(reg):
-            lines.append(f"{kind}\t{name}\t{reg.origins.get(name, '?')}")
+            lines.append(f"{reg.kind}\t{name}\t{reg.origins.get(name, '?')}")
     return lines

@@ -201,7 +201,7 @@ def test_a_config_names_its_own_classes(plugin_path, restored_registries):
 )
 def test_a_bad_config_plugin_is_one_line(plugin_path, restored_registries, spec, expected):
     with pytest.raises(PluginError) as err:
-        register_config([spec])
+        register_config([spec], [systems.REGISTRY, derivation.REGISTRY, representations.REGISTRY])
     assert expected in err.value.one_line() and "\n" not in err.value.one_line()
 
 
