@@ -27,31 +27,16 @@ if not workflow.overwrite_configfiles:
 include: "workflow/rules/common.smk"
 
 
-RUN = config["run"]
-RESULTS = Path("results") / RUN
-REPORTS = Path("reports") / RUN
-CONFIG = RESULTS / "config.yaml"
-SYSTEMS = list(config["systems"])
-EVAL_SYSTEMS = [s for s in SYSTEMS if config["systems"][s].get("evaluation")]
+# What runs and where it lands: pdtorch.plan is the one owner (nothing is computed here).
+LAYOUT = pdtorch.plan.Layout.of(config)
+CONFIG = LAYOUT.config()
+SYSTEMS = pdtorch.plan.systems(config)
 METHODS = list(config["methods"])
-# (system, representation, method) of every evaluate job; multilinear is the V-iteration
-# artifact itself and keeps the paper's paths (eval/<method>.csv)
-EVALUATIONS = [
-    (s, r, m)
-    for s in EVAL_SYSTEMS
-    for r in config["systems"][s]["representations"]
-    for m in pdtorch.config.representation_methods(config, s, r)
-]
-REPRESENTATIONS = sorted({r for _, r, _ in EVALUATIONS} - {"multilinear"})
-# (system, representation) of every gain job: evaluated systems with an LQR anchor at the goal
-import pdtorch.gain  # noqa: E402
-
-GAINS = [
-    (s, r)
-    for s in pdtorch.gain.gain_systems(config)
-    for r in config["systems"][s]["representations"]
-]
-GYM = bool(config.get("gym_eval"))
+EVALUATIONS = pdtorch.plan.evaluations(config)
+REPRESENTED = pdtorch.plan.represented(config)
+GAINS = pdtorch.plan.gains(config)
+GYM = pdtorch.plan.has_gym(config)
+PRIORITY = pdtorch.plan.PRIORITY
 
 
 onstart:
@@ -61,13 +46,13 @@ onstart:
 
 onsuccess:
     # a job's log is not shown on success: say it here, where the user looks
-    warn_unconverged(RESULTS, SYSTEMS)
+    warn_unconverged()
 
 
 wildcard_constraints:
     system=alternation(SYSTEMS),
     method=alternation(METHODS),
-    representation=alternation(REPRESENTATIONS),
+    representation=alternation(sorted({r for _, r in REPRESENTED})),
 
 
 include: "workflow/rules/sample.smk"
@@ -89,7 +74,7 @@ include: "workflow/rules/report.smk"
 rule all:
     default_target: True
     input:
-        expand(rules.viterate.output.vfunction, system=SYSTEMS),
+        [LAYOUT.vfunction(s) for s in SYSTEMS],
         rules.stats.output.summary,
         rules.stats.output.tests,
         rules.gym_eval.output.table if GYM else [],

@@ -386,17 +386,17 @@ def fuzzy_v_iteration(
     )
 
 
-def unconverged_warnings(results, systems) -> list[str]:
-    """One warning line per system whose ``<results>/<system>/viteration.json`` (the
-    ``viterate`` summary) says it stopped at ``max_iterations`` before reaching epsilon."""
+def unconverged_warnings(summaries) -> list[str]:
+    """One warning line per system of ``summaries`` (system -> the path of its ``viterate``
+    JSON summary, :meth:`pdtorch.plan.Layout.viteration_summary`) that says it stopped at
+    ``max_iterations`` before reaching epsilon; a missing summary says nothing."""
     import json
     from pathlib import Path
 
     lines = []
-    for system in systems:
-        path = Path(results) / system / "viteration.json"
-        if path.exists():
-            info = json.loads(path.read_text())
+    for system, path in summaries.items():
+        if Path(path).exists():
+            info = json.loads(Path(path).read_text())
             if not info.get("converged", True):
                 lines.append(
                     f"WARNING: V-iteration of {system} did not converge: stopped at "

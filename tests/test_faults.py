@@ -291,9 +291,11 @@ def test_snakemake_prints_unconverged_systems_on_the_terminal(tmp_path):
         (results / system).mkdir(parents=True)
         info = {"converged": converged, "iterations": 5000, "final_residual": 3e-3}
         (results / system / "viteration.json").write_text(json.dumps(info))
+    from pdtorch.plan import Layout
     from pdtorch.viteration import unconverged_warnings
 
-    lines = unconverged_warnings(results, ["a", "b", "missing"])
+    layout = Layout.at(results)
+    lines = unconverged_warnings({s: layout.viteration_summary(s) for s in ("a", "b", "missing")})
     smk = (ROOT / "workflow" / "rules" / "common.smk").read_text()
-    assert "unconverged_warnings(results, systems)" in smk  # the onsuccess hook prints these
+    assert "unconverged_warnings(summaries)" in smk  # the onsuccess hook prints these
     assert len(lines) == 1 and "V-iteration of b did not converge" in lines[0], lines

@@ -98,8 +98,9 @@ def test_the_workflow_schedules_the_plans_jobs(name, tmp_path):
     """A dry run's jobs are the plan's: one evaluate job per evaluation, and so on."""
     path = ROOT / "workflow" / "config" / f"{name}.yaml"
     config = cfg.load(path)
+    from test_workflow import job_counts
+
     out = snakemake(tmp_path, "-n", "--cores", "1", "--quiet", "rules", configfile=path).stdout
-    counts = dict(re.findall(r"^(\w+)\s+(\d+)$", out, flags=re.M))
     expected = {
         "sample": len(plan.systems(config)),
         "viterate": len(plan.systems(config)),
@@ -111,4 +112,15 @@ def test_the_workflow_schedules_the_plans_jobs(name, tmp_path):
         "report": 1,
         "all": 1,
     }
-    assert {k: int(v) for k, v in counts.items()} == {k: v for k, v in expected.items() if v}
+    assert job_counts(out) == {k: v for k, v in expected.items() if v}
+
+
+def test_profiles_tune_only_rules_and_slurm_covers_every_rule():
+    import yaml
+
+    profiles = ROOT / "workflow" / "profiles"
+    slurm = yaml.safe_load((profiles / "slurm" / "config.yaml").read_text())
+    assert set(slurm["set-threads"]) == set(plan.RULES)
+    assert set(slurm["set-resources"]) == set(plan.RULES)
+    local = yaml.safe_load((profiles / "default" / "config.yaml").read_text())
+    assert set(local["set-threads"]) <= set(plan.RULES)

@@ -203,8 +203,7 @@ def test_dry_run_plans_represent_and_the_pchip_evaluations(tmp_path):
     )
     assert n_eval == 8 + 5 + 6  # the pendulum every method, the 4-D systems their lists
     assert counts["represent"] == 1
-    assert counts["evaluate_representation"] == 3
-    assert counts["evaluate"] == n_eval  # multilinear, at the paper's paths
+    assert counts["evaluate"] == n_eval + 3  # multilinear (at the paper's paths), then pchip
     assert "double_pendulum/eval/cem.csv" not in proc.stdout  # not in its multilinear list
     for method in ("discrete", "fine_grid", "chebyshev"):
         assert f"pendulum/eval/pchip/{method}.csv" in proc.stdout

@@ -149,10 +149,9 @@ def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_p
     proc = snakemake(quick_run.workdir, "-n", "--cores", "2", configfile=edited)
     out = proc.stdout + proc.stderr
     counts = job_counts(out)
-    expected = {"evaluate": len(eval_systems(cfg)), "stats": 1, "report": 1, "all": 1}
-    on_others = [e for e in evaluations(cfg) if e[1] != "multilinear" and e[2] == method]
-    if on_others:
-        expected["evaluate_representation"] = len(on_others)
+    # one evaluate job per representation that runs the method (the paper's paths included)
+    on_any = [e for e in evaluations(cfg) if e[2] == method]
+    expected = {"evaluate": len(on_any), "stats": 1, "report": 1, "all": 1}
     gains = [(s, r) for s, r, m in evaluations(cfg) if m == method and s in gain_systems(cfg)]
     if gains:  # the gain tables of the representations that run the method
         expected["gain"] = len(gains)
@@ -162,7 +161,7 @@ def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_p
         if gym_eval_key(validate(cfg)) != gym_eval_key(validate(original)):
             expected["gym_eval"] = 1
     assert counts == expected, out[-4000:]
-    evaluated = set(re.findall(r"wildcards: system=\w+, method=(\w+)", out))
+    evaluated = set(re.findall(r"wildcards: system=\w+, evaluation=(?:\w+/)?(\w+)", out))
     assert evaluated == {method}
     assert "rule sample:" not in out and "rule viterate:" not in out
 
@@ -192,7 +191,7 @@ def test_gain_and_representation_changes_rerun_only_their_gain_jobs(quick_run, t
     pchip["methods"] = [*pchip["methods"], new]
     edited.write_text(yaml.safe_dump(cfg))
     out = snakemake(quick_run.workdir, "-n", "--cores", "2", configfile=edited).stdout
-    expected = {"evaluate_representation": 1, "gain": 1}
+    expected = {"evaluate": 1, "gain": 1}
     assert job_counts(out) == {**expected, "stats": 1, "report": 1, "all": 1}, out[-3000:]
     assert "wildcards: system=pendulum, vfunction=pchip" in out
 

@@ -101,41 +101,19 @@ def as_key(obj) -> str:
 
 
 def evaluation_outputs(ext: str) -> list[Path]:
-    """The ``.csv`` or ``.npz`` of every evaluate job (rules evaluate, evaluate_representation)."""
-    return [
-        RESULTS / s / "eval" / (f"{m}.{ext}" if r == "multilinear" else f"{r}/{m}.{ext}")
-        for s, r, m in EVALUATIONS
-    ]
+    """The ``.csv`` or ``.npz`` of every evaluate job."""
+    return [LAYOUT.evaluation(s, r, m, ext) for s, r, m in EVALUATIONS]
 
 
 def gain_outputs() -> list[Path]:
     """The table of every gain job (rule gain)."""
-    return [RESULTS / s / "gain" / f"{r}.csv" for s, r in GAINS]
+    return [LAYOUT.gain(s, r) for s, r in GAINS]
 
 
-# A V-iteration this large runs with two threads (1.7x faster on the 3-D mountain car's
-# 275,625 cores: 25 s against 42 s); a smaller one is mostly start-up, and with one thread two
-# of them run side by side (the quick run's five take 7 s instead of 13). The same bits either
-# way (each CSR row is summed by one thread).
-TWO_THREAD_CORES = 100_000
-
-
-def viterate_threads(wildcards) -> int:
-    """The threads of the viterate job of ``wildcards.system`` (see TWO_THREAD_CORES)."""
-    partition = pdtorch.config.build_partition(config, wildcards.system)
-    return 2 if partition.num_cores >= TWO_THREAD_CORES else 1
-
-
-def evaluation_priority(base: int):
-    """The priority of an evaluate job: ``base``, plus 1 on a 4-D system, whose evaluations
-    are the run's long ones (20-50 s against at most 25 s on the pendulum): started first,
-    they do not leave one core idle at the end (longest jobs first)."""
-
-    def priority(wildcards) -> int:
-        model = pdtorch.config.build_system(config, wildcards.system)
-        return base + (model.state_dim >= 4)
-
-    return priority
+def evaluation_priority(wildcards) -> int:
+    """The priority of an evaluate job (pdtorch.plan.evaluation_priority)."""
+    representation, _ = pdtorch.plan.parse_evaluation(wildcards.evaluation)
+    return pdtorch.plan.evaluation_priority(config, wildcards.system, representation)
 
 
 def alternation(names) -> str:
@@ -162,6 +140,8 @@ reject_noop_overrides()
 use_this_environment()  # the rules run the `pdtorch` of the environment Snakemake runs in
 sys.path.insert(0, workflow.basedir)  # validate with this checkout's pdtorch ...
 import pdtorch.config  # noqa: E402
+import pdtorch.gain  # noqa: E402
+import pdtorch.plan  # noqa: E402
 
 check_jobs_run_this_checkout()  # ... which must be the one the jobs run
 _config = validated(config)
@@ -169,9 +149,10 @@ config.clear()
 config.update(_config)
 
 
-def warn_unconverged(results: Path, systems) -> None:
+def warn_unconverged() -> None:
     """On the terminal: every system whose V-iteration stopped at max_iterations."""
     from pdtorch.viteration import unconverged_warnings
 
-    for line in unconverged_warnings(results, systems):
+    summaries = {s: LAYOUT.viteration_summary(s) for s in SYSTEMS}
+    for line in unconverged_warnings(summaries):
         print(line, file=sys.stderr)

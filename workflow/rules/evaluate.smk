@@ -1,63 +1,46 @@
-# Stage 3: derive + closed-loop evaluation, per system (with an evaluation block) x method, on
-# the multilinear V-function (eval/<method>.*) and on every other representation of the system
-# (eval/<representation>/<method>.*).
+# Stage 3: derive + closed-loop evaluation, per system (with an evaluation block) x
+# representation x method. The wildcard `evaluation` is pdtorch.plan.evaluation_name: the
+# method on the default representation (eval/<method>.*, the paper's paths), and
+# <representation>/<method> on the others (eval/<representation>/<method>.*).
+
+
+def evaluation_part(index: int):
+    """The representation (0) or the method (1) of an evaluate job's wildcards."""
+    return lambda wc: pdtorch.plan.parse_evaluation(wc.evaluation)[index]
 
 
 rule evaluate:
     input:
-        vfunction=rules.viterate.output.vfunction,
+        # the artifact's own key is the input's business (rule viterate's or represent's params)
+        vfunction=lambda wc: LAYOUT.vfunction(wc.system, evaluation_part(0)(wc)),
     output:
-        table=RESULTS / "{system}/eval/{method}.csv",
-        trajectories=RESULTS / "{system}/eval/{method}.npz",
+        table=LAYOUT.evaluation_dir("{system}") / "{evaluation}.csv",
+        trajectories=LAYOUT.evaluation_dir("{system}") / "{evaluation}.npz",
     params:
-        method=lambda wc: as_key(config["methods"][wc.method]),
+        representation=evaluation_part(0),
+        method=evaluation_part(1),
+        method_key=lambda wc: as_key(config["methods"][evaluation_part(1)(wc)]),
         evaluation=lambda wc: as_key(config["systems"][wc.system]["evaluation"]),
         seed=config["seed"],
         config=CONFIG,
+    wildcard_constraints:
+        evaluation=alternation(
+            sorted({pdtorch.plan.evaluation_name(r, m) for _, r, m in EVALUATIONS})
+        ),
     conda:
         "../envs/pdtorch.yaml"
     log:
-        RESULTS / "logs/evaluate/{system}/{method}.log",
+        LAYOUT.log("evaluate", "{system}", "{evaluation}"),
     benchmark:
-        RESULTS / "benchmarks/evaluate/{system}/{method}.tsv"
-    priority: evaluation_priority(0)
+        LAYOUT.benchmark("evaluate", "{system}", "{evaluation}")
+    priority: evaluation_priority
     threads: 1
     resources:
         mem_mb=4000,
         runtime=120,
     shell:
         "pdtorch evaluate --config {params.config} --system {wildcards.system}"
-        " --method {wildcards.method} --vfunction {input.vfunction}"
-        " --out-table {output.table} --out-trajectories {output.trajectories}"
-        " --threads {threads} --progress > {log} 2>&1"
-
-
-rule evaluate_representation:
-    input:
-        vfunction=rules.represent.output.vfunction,
-    output:
-        table=RESULTS / "{system}/eval/{representation}/{method}.csv",
-        trajectories=RESULTS / "{system}/eval/{representation}/{method}.npz",
-    params:
-        method=lambda wc: as_key(config["methods"][wc.method]),
-        evaluation=lambda wc: as_key(config["systems"][wc.system]["evaluation"]),
-        # the artifact's own key is the input's business (rule represent's params)
-        seed=config["seed"],
-        config=CONFIG,
-    conda:
-        "../envs/pdtorch.yaml"
-    log:
-        RESULTS / "logs/evaluate/{system}/{representation}/{method}.log",
-    benchmark:
-        RESULTS / "benchmarks/evaluate/{system}/{representation}/{method}.tsv"
-    priority: evaluation_priority(1)
-    threads: 1
-    resources:
-        mem_mb=4000,
-        runtime=120,
-    shell:
-        "pdtorch evaluate --config {params.config} --system {wildcards.system}"
-        " --representation {wildcards.representation} --method {wildcards.method}"
+        " --representation {params.representation} --method {params.method}"
         " --vfunction {input.vfunction}"
         " --out-table {output.table} --out-trajectories {output.trajectories}"
         " --threads {threads} --progress > {log} 2>&1"

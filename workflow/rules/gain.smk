@@ -6,24 +6,23 @@
 
 rule gain:
     input:
-        vfunction=lambda wc: RESULTS
-        / wc.system
-        / ("vfunction.pt" if wc.vfunction == "multilinear" else f"vfunction.{wc.vfunction}.pt"),
+        vfunction=lambda wc: LAYOUT.vfunction(wc.system, wc.vfunction),
     output:
-        table=RESULTS / "{system}/gain/{vfunction}.csv",
+        table=LAYOUT.gain("{system}", "{vfunction}"),
     params:
         # the gain block, the methods on this representation, seed and bootstrap settings; the
         # V-function's own key is the input's business
         key=lambda wc: as_key(pdtorch.gain.gain_key(config, wc.system, wc.vfunction)),
         config=CONFIG,
     wildcard_constraints:
-        vfunction=alternation(["multilinear", *REPRESENTATIONS]),
+        vfunction=alternation(sorted({r for _, r in GAINS})),
     conda:
         "../envs/pdtorch.yaml"
     log:
-        RESULTS / "logs/gain/{system}/{vfunction}.log",
+        LAYOUT.log("gain", "{system}", "{vfunction}"),
     benchmark:
-        RESULTS / "benchmarks/gain/{system}/{vfunction}.tsv"
+        LAYOUT.benchmark("gain", "{system}", "{vfunction}")
+    priority: PRIORITY["gain"]
     threads: 1
     resources:
         mem_mb=2000,

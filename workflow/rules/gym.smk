@@ -5,15 +5,14 @@
 # pdtorch.gym.catalog) and its gym_eval block defaulted by pdtorch.config.validate.
 
 GYM_KEY = pdtorch.config.gym_eval_key(config)
-GYM_SYSTEMS = sorted({env["system"] for env in GYM_KEY["envs"].values()})
 
 
 rule gym_eval:
     input:
-        vfunctions=expand(rules.viterate.output.vfunction, system=GYM_SYSTEMS),
+        vfunctions=[LAYOUT.vfunction(s) for s in pdtorch.plan.gym_systems(config)],
     output:
-        table=RESULTS / "gym_eval.csv",
-        episodes=RESULTS / "gym_eval_episodes.csv",
+        table=LAYOUT.gym_table(),
+        episodes=LAYOUT.gym_episodes(),
     params:
         # the resolved gym_eval block (envs, episodes, methods with parameters, seed): a
         # change there re-runs this rule only; the V-functions are inputs
@@ -22,11 +21,11 @@ rule gym_eval:
     conda:
         "../envs/pdtorch.yaml"
     log:
-        RESULTS / "logs/gym_eval.log",
+        LAYOUT.log("gym_eval"),
     benchmark:
-        RESULTS / "benchmarks/gym_eval.tsv"
+        LAYOUT.benchmark("gym_eval")
     # one long job: started with the first evaluations, not left to trail the run
-    priority: 3
+    priority: PRIORITY["gym_eval"]
     threads: 1
     resources:
         mem_mb=4000,

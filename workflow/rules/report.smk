@@ -6,25 +6,26 @@ rule report:
         summary=rules.stats.output.summary,
         tests=rules.stats.output.tests,
         episodes=rules.stats.output.episodes,
-        vfunctions=expand(rules.viterate.output.vfunction, system=SYSTEMS),
-        viteration=expand(rules.viterate.output.summary, system=SYSTEMS),
+        vfunctions=[LAYOUT.vfunction(s) for s in SYSTEMS],
+        viteration=[LAYOUT.viteration_summary(s) for s in SYSTEMS],
         trajectories=evaluation_outputs("npz"),
         gains=gain_outputs(),
         gym=rules.gym_eval.output.table if GYM else [],
     output:
-        html=in_report(REPORTS / "report.html", "report"),
-        figures=in_report(directory(REPORTS / "figures"), "figures", patterns=["{name}.png"]),
+        html=in_report(LAYOUT.report(), "report"),
+        figures=in_report(directory(LAYOUT.figures()), "figures", patterns=["{name}.png"]),
     params:
         # the report shows the whole config (provenance), so any config change re-renders it
         config_key=as_key(config),
         config=CONFIG,
-        results=RESULTS,
+        results=LAYOUT.results,
     conda:
         "../envs/pdtorch.yaml"
     log:
-        RESULTS / "logs/report.log",
+        LAYOUT.log("report"),
     benchmark:
-        RESULTS / "benchmarks/report.tsv"
+        LAYOUT.benchmark("report")
+    priority: PRIORITY["report"]
     threads: 1
     resources:
         mem_mb=4000,

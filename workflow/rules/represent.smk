@@ -1,12 +1,12 @@
-# Stage 2b: V-function representations other than multilinear (the V-iteration artifact itself),
-# per system x representation of systems.<system>.representations.
+# Stage 2b: V-function representations other than the default (the V-iteration artifact
+# itself), per system x representation of systems.<system>.representations.
 
 
 rule represent:
     input:
         vfunction=rules.viterate.output.vfunction,
     output:
-        vfunction=RESULTS / "{system}/vfunction.{representation}.pt",
+        vfunction=LAYOUT.vfunction("{system}", "{representation}"),
     params:
         # the V-function's key + this representation's parameters: a change re-runs its jobs only
         key=lambda wc: as_key(
@@ -16,14 +16,14 @@ rule represent:
     conda:
         "../envs/pdtorch.yaml"
     log:
-        RESULTS / "logs/represent/{system}/{representation}.log",
+        LAYOUT.log("represent", "{system}", "{representation}"),
     benchmark:
-        RESULTS / "benchmarks/represent/{system}/{representation}.tsv"
+        LAYOUT.benchmark("represent", "{system}", "{representation}")
     # its evaluations are the run's longest jobs (PCHIP and B-spline V-functions are dearer to
     # evaluate): started early, they overlap the rest instead of trailing the run. One thread
     # (a 1-2 s job): with two it waited for both cores to be free, which 1-thread jobs never
     # leave, and its evaluations trailed the run
-    priority: 3
+    priority: PRIORITY["represent"]
     threads: 1
     resources:
         mem_mb=4000,

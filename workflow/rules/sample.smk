@@ -3,7 +3,7 @@
 
 rule sample:
     output:
-        transitions=RESULTS / "{system}/transitions.pt",
+        transitions=LAYOUT.transitions("{system}"),
     params:
         # what the transition artifact depends on (params, grid, actions): nothing else re-runs it
         key=lambda wc: as_key(pdtorch.config.sampling_key(config, wc.system)),
@@ -11,13 +11,13 @@ rule sample:
     conda:
         "../envs/pdtorch.yaml"
     log:
-        RESULTS / "logs/sample/{system}.log",
+        LAYOUT.log("sample", "{system}"),
     benchmark:
-        RESULTS / "benchmarks/sample/{system}.tsv"
+        LAYOUT.benchmark("sample", "{system}")
     # first: everything else waits for it. One thread: a second one gained nothing here (the
     # double pendulum's 7.1 s with two, 6.8 s with one; the same bits), and two samples share
     # the two cores
-    priority: 3
+    priority: PRIORITY["sample"]
     threads: 1
     resources:
         mem_mb=4000,

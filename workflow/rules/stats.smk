@@ -5,9 +5,9 @@ rule stats:
     input:
         tables=evaluation_outputs("csv"),
     output:
-        episodes=RESULTS / "episodes.csv",
-        summary=in_report(RESULTS / "summary.csv", "summary"),
-        tests=in_report(RESULTS / "tests.csv", "tests"),
+        episodes=LAYOUT.episodes(),
+        summary=in_report(LAYOUT.summary(), "summary"),
+        tests=in_report(LAYOUT.tests(), "tests"),
     params:
         seed=config["seed"],
         resamples=config["stats"]["resamples"],
@@ -16,9 +16,10 @@ rule stats:
     conda:
         "../envs/pdtorch.yaml"
     log:
-        RESULTS / "logs/stats.log",
+        LAYOUT.log("stats"),
     benchmark:
-        RESULTS / "benchmarks/stats.tsv"
+        LAYOUT.benchmark("stats")
+    priority: PRIORITY["stats"]
     threads: 1
     resources:
         mem_mb=2000,

@@ -5,8 +5,8 @@ rule viterate:
     input:
         transitions=rules.sample.output.transitions,
     output:
-        vfunction=RESULTS / "{system}/vfunction.pt",
-        summary=RESULTS / "{system}/viteration.json",
+        vfunction=LAYOUT.vfunction("{system}"),
+        summary=LAYOUT.viteration_summary("{system}"),
     params:
         # sampling key + the viteration block (epsilon, max_iterations)
         key=lambda wc: as_key(pdtorch.config.viteration_key(config, wc.system)),
@@ -14,15 +14,15 @@ rule viterate:
     conda:
         "../envs/pdtorch.yaml"
     log:
-        RESULTS / "logs/viterate/{system}.log",
+        LAYOUT.log("viterate", "{system}"),
     benchmark:
-        RESULTS / "benchmarks/viterate/{system}.tsv"
-    # Two threads on a large grid (viterate_threads). The scheduler maximises the sum of the
-    # priorities of the jobs it starts and a two-thread job starts only when both cores are
-    # free: its priority beats any two one-thread jobs', so the V-iterations run first instead
-    # of waiting for a gap that never comes.
-    priority: 10
-    threads: viterate_threads
+        LAYOUT.benchmark("viterate", "{system}")
+    # One thread here; the profiles set its threads (set-threads). The scheduler maximises
+    # the sum of the priorities of the jobs it starts and a two-thread job starts only when
+    # both cores are free: its priority beats any two one-thread jobs', so the V-iterations
+    # run first instead of waiting for a gap that never comes.
+    priority: PRIORITY["viterate"]
+    threads: 1
     resources:
         mem_mb=8000,
         runtime=120,

@@ -17,12 +17,15 @@ default-resources:
   runtime: 60                # minutes
   cpus_per_task: 1
 
-# Per-rule resources for the full reproduction (workflow/config/default.yaml); the rules'
-# own `resources:` are the fallback. V-iteration of the 4-D systems dominates.
+# Per-rule threads and resources for the full reproduction (workflow/config/default.yaml),
+# one entry for every rule (pdtorch.plan.RULES); the rules' own `resources:` are the fallback.
+# V-iteration of the 4-D systems dominates.
 set-threads:
   sample: 4
   viterate: 8
+  represent: 1
   evaluate: 2
+  gain: 1
   gym_eval: 2
   stats: 1
   report: 1
@@ -35,10 +38,18 @@ set-resources:
     mem_mb: 16000
     runtime: 240
     cpus_per_task: 8
+  represent:
+    mem_mb: 4000
+    runtime: 60
+    cpus_per_task: 1
   evaluate:
     mem_mb: 4000
     runtime: 180
     cpus_per_task: 2
+  gain:
+    mem_mb: 2000
+    runtime: 30
+    cpus_per_task: 1
   gym_eval:
     mem_mb: 4000
     runtime: 120
@@ -46,6 +57,8 @@ set-resources:
   stats:
     mem_mb: 2000
     runtime: 30
+    cpus_per_task: 1
   report:
     mem_mb: 4000
     runtime: 30
+    cpus_per_task: 1
