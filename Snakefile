@@ -61,6 +61,8 @@ include: "workflow/rules/represent.smk"
 include: "workflow/rules/evaluate.smk"
 include: "workflow/rules/gain.smk"
 include: "workflow/rules/stats.smk"
+
+
 # Gymnasium hook: rule gym_eval -> results/<run>/gym_eval.csv; rule all and the report take
 # it only when the config has a gym_eval block.
 if GYM:

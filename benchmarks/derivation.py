@@ -3,12 +3,12 @@
     python benchmarks/derivation.py --out results/bench/derivation.csv \
         [--vfunction results/quick/pendulum/vfunction.pt ...] [--states 100] [--repeats 3]
 
-Same as ``pdtorch bench derive``; see pdtorch/derivation/benchmark.py.
+Same as ``pdtorch bench derive``; see pdtorch/testing/derivation_benchmark.py.
 """
 
 import sys
 
-from pdtorch.derivation.benchmark import main
+from pdtorch.testing.derivation_benchmark import main
 
 if __name__ == "__main__":
     sys.exit(main())

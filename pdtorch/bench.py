@@ -277,7 +277,7 @@ def add_viter_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_bench_derive(args: argparse.Namespace) -> None:
-    from .derivation.benchmark import run
+    from .testing.derivation_benchmark import run
 
     run(args)
 
@@ -293,7 +293,7 @@ def register_cli(sub, stage) -> None:
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     p.set_defaults(func=cmd_bench_viter)
     try:
-        from .derivation.benchmark import add_arguments
+        from .testing.derivation_benchmark import add_arguments
     except ImportError:
         return
     p = kinds.add_parser("derive", help="derivation methods: evaluations, time and gap to the max")

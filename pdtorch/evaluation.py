@@ -43,6 +43,7 @@ import torch
 
 from .derivation.base import Method, Objective
 from .progress import bar as tqdm
+from .representations import DEFAULT
 from .systems.base import DTYPE, System
 from .vfunction import ValueFunction
 
@@ -221,7 +222,7 @@ def episode_columns(
     method_name: str,
     roll: Rollout,
     initial_state: list[int] | None = None,
-    vfunction: str = "multilinear",
+    vfunction: str = DEFAULT,
 ) -> dict[str, list]:
     """The episode table as plain columns (Python values), keyed and ordered by
     :data:`TABLE_COLUMNS`; :func:`episode_table` makes a DataFrame of them."""
@@ -247,7 +248,7 @@ def episode_table(
     method_name: str,
     roll: Rollout,
     initial_state: list[int] | None = None,
-    vfunction: str = "multilinear",
+    vfunction: str = DEFAULT,
 ) -> pd.DataFrame:
     """One row per initial state, columns :data:`TABLE_COLUMNS`.
 
@@ -286,7 +287,7 @@ def evaluate_columns(
     trajectory_rows: list[int] | range,
     *,
     progress: bool = False,
-    representation: str = "multilinear",
+    representation: str = DEFAULT,
     system_name: str | None = None,
 ) -> tuple[dict[str, list], dict[str, np.ndarray]]:
     """:func:`evaluate` with the episode table as plain columns (:func:`episode_columns`)."""
@@ -398,8 +399,8 @@ def register_cli(sub, stage) -> None:
     p.add_argument("--method", required=True, help="a method of the config's `methods` block")
     p.add_argument(
         "--representation",
-        default="multilinear",
-        help="V-function representation of --vfunction (default: multilinear)",
+        default=DEFAULT,
+        help=f"V-function representation of --vfunction (default: {DEFAULT})",
     )
     p.add_argument(
         "--vfunction",

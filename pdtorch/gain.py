@@ -15,8 +15,8 @@ grid's core spacing at the goal (the same number of cells along every state dime
 scaled so that the LQR action reaches at most ``action_fraction`` of the action bound on it
 (there the optimal policy is linear and unsaturated); ``ball`` gives the half-axes instead.
 
-This module is imported by the Snakefile (:func:`gain_systems`): the heavy parts are
-imported inside the functions.
+Which systems and representations run this stage is :mod:`pdtorch.plan`'s answer
+(:func:`pdtorch.plan.gains`); the heavy parts are imported inside the functions.
 """
 
 from __future__ import annotations
@@ -29,6 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from . import config as cfg
+from . import plan
+
 log = logging.getLogger("pdtorch.gain")
 
 # Radii (fractions of the ball's half-axes) at which V_hat is compared with the LQR value.
@@ -36,60 +39,12 @@ RADII = (0.25, 0.5, 1.0)
 CHUNK = 64  # ball states per derive call
 
 
-# ---------------------------------------------------------------------------- which systems
-def anchor_reason(config: dict[str, Any], name: str) -> str | None:
-    """Why system entry ``name`` has no LQR anchor, or ``None`` when it has one."""
-    from . import config as cfg
-
-    return cfg.build_system(config, name).lqr_anchor()
-
-
-def gain_systems(config: dict[str, Any]) -> list[str]:
-    """The evaluated system entries of a validated config that have an LQR anchor."""
-    return [
-        s
-        for s, c in config["systems"].items()
-        if c.get("evaluation") and anchor_reason(config, s) is None
-    ]
-
-
-def skipped_systems(config: dict[str, Any]) -> dict[str, str]:
-    """Evaluated system entries without an LQR anchor -> the reason (stated in the report)."""
-    out = {}
-    for s, c in config["systems"].items():
-        if c.get("evaluation"):
-            reason = anchor_reason(config, s)
-            if reason is not None:
-                out[s] = reason
-    return out
-
-
-def check_gain_config(config: dict[str, Any], name: str, system) -> None:
-    """``systems.<name>.gain.ball``: one positive half-axis per state dimension (or null)."""
-    from .errors import ConfigError
-
-    ball = (config["systems"][name].get("gain") or {}).get("ball")
-    if ball is not None and (len(ball) != system.state_dim or min(ball) <= 0):
-        raise ConfigError(
-            f"systems.{name}.gain.ball: needs {system.state_dim} positive half-axes "
-            f"({', '.join(system.state_names)}), got {ball!r}"
-        )
-
-
-def gain_key(config: dict[str, Any], name: str, representation: str) -> dict[str, Any]:
-    """What the gain table of (``name``, ``representation``) depends on besides its V-function."""
-    from . import config as cfg
-
-    methods = config.get("methods") or {}
-    return {
-        "gain": config["systems"][name].get("gain"),
-        "methods": {
-            m: methods.get(m) for m in cfg.representation_methods(config, name, representation)
-        },
-        "seed": config["seed"],
-        "resamples": config["stats"]["resamples"],
-        "confidence": config["stats"]["confidence"],
-    }
+# Which systems run this stage, and the key of its tables, are the plan's and the config's
+# (pdtorch.plan.gain_systems, gain_skipped and gains; pdtorch.config.gain_key); the names
+# below are theirs, kept for the report.
+gain_systems = plan.gain_systems
+skipped_systems = plan.gain_skipped
+gain_key = cfg.gain_key
 
 
 # ---------------------------------------------------------------------------- the ball
@@ -274,7 +229,6 @@ def gain_table(
 
 # ---------------------------------------------------------------------------- CLI
 def cmd_gain(args: argparse.Namespace) -> None:
-    from . import config as cfg
     from .errors import ConfigError
     from .io import atomic_write
     from .representations.cli import load_value_function
@@ -285,7 +239,7 @@ def cmd_gain(args: argparse.Namespace) -> None:
     if reason is not None:
         raise ConfigError(f"systems.{args.system}: no LQR anchor at the goal ({reason})")
     settings = config["systems"][args.system]["gain"]
-    names = cfg.representation_methods(config, args.system, args.representation)
+    names = plan.methods(config, args.system, args.representation)
     methods = {m: cfg.build_method(config, m) for m in names}
     vf = load_value_function(config, args.system, args.representation, args.vfunction)
     partition = cfg.build_partition(config, args.system, system)
@@ -327,7 +281,7 @@ def register_cli(sub, stage) -> None:
     )
     p.add_argument("--system", required=True)
     p.add_argument(
-        "--representation", default="multilinear", help="the representation of --vfunction"
+        "--representation", default=plan.DEFAULT, help="the representation of --vfunction"
     )
     p.add_argument("--vfunction", required=True, help="its V-function artifact")
     p.add_argument("--out", required=True, help="gain table (.csv) to write")

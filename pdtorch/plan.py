@@ -42,9 +42,9 @@ Where results live: :class:`Layout` (``Layout.of(config)`` is ``results/<run>`` 
 :func:`evaluation_name` is the part of an evaluation's path that names it (``<method>`` on
 ``DEFAULT``, ``<rep>/<method>`` otherwise; :func:`parse_evaluation` inverts it).
 
-Scheduling: :data:`RULES` is every rule in pipeline order, :data:`PRIORITY` their Snakemake
-priorities, :func:`evaluation_priority` an evaluate job's. Priorities change the order of
-jobs only, never a result.
+Scheduling: :data:`PRIORITY` is every rule in pipeline order with its Snakemake priority,
+:data:`RULES` their names, :func:`evaluation_priority` an evaluate job's. Priorities change
+the order of jobs only, never a result.
 """
 
 from __future__ import annotations
@@ -259,14 +259,12 @@ class Layout:
 
 
 # ---------------------------------------------------------------------------- scheduling
-# Every rule, in pipeline order (the report's runtime table shows them so).
-RULES = ("sample", "viterate", "represent", "evaluate", "gain", "gym_eval", "stats", "report")
-
-# Snakemake priorities. The scheduler starts the set of ready jobs with the largest sum of
-# priorities that fits the free cores: viterate (two threads with the default profile) beats
-# any two one-thread jobs, so the V-iterations run first instead of waiting for a gap that
-# never comes; sample goes first, then represent and gym_eval (long jobs started early), then
-# the evaluations (evaluation_priority), longest first.
+# Every rule, in pipeline order (the report's runtime table shows them so), with its Snakemake
+# priority: a new rule is one line here. The scheduler starts the set of ready jobs with the
+# largest sum of priorities that fits the free cores: viterate (two threads with the default
+# profile) beats any two one-thread jobs, so the V-iterations run first instead of waiting for
+# a gap that never comes; sample goes first, then represent and gym_eval (long jobs started
+# early), then the evaluations (evaluation_priority), longest first.
 PRIORITY = {
     "sample": 3,
     "viterate": 10,
@@ -277,6 +275,7 @@ PRIORITY = {
     "stats": 0,
     "report": 0,
 }
+RULES = tuple(PRIORITY)
 
 
 def evaluation_priority(config: dict[str, Any], system: str, representation: str) -> int:

@@ -56,6 +56,7 @@ from .estimators import (  # noqa: F401 - part of this module's API
     wilcoxon_paired,
 )
 from .evaluation import TABLE_COLUMNS
+from .representations import DEFAULT
 
 log = logging.getLogger("pdtorch.stats")
 
@@ -106,7 +107,7 @@ def _ordered(found: Iterable[str], preferred: Sequence[str] | None) -> list[str]
     return first + sorted(found - set(first))
 
 
-REFERENCE = "multilinear"  # the paper's V-function: the other representations are compared to it
+REFERENCE = DEFAULT  # the paper's V-function: the other representations are compared to it
 
 
 def load_tables(

@@ -14,7 +14,7 @@ import yaml
 from conftest import QUICK
 
 from pdtorch import config as cfg
-from pdtorch import derivation, gain, lqr, systems
+from pdtorch import derivation, gain, lqr, plan, systems
 from pdtorch.cli import main
 from pdtorch.derivation.base import Derivation, Method
 from pdtorch.report import local_optimality as lo
@@ -190,8 +190,8 @@ def test_systems_declare_their_lqr_anchor():
     assert "kink" in systems.make("mountain_car_3d").lqr_anchor()
     assert "slope" in systems.make("mountain_car_3d", distance="quadratic").lqr_anchor()
     conf = cfg.validate(yaml.safe_load(QUICK.read_text()))
-    assert gain.gain_systems(conf) == ["pendulum", "double_pendulum"]
-    assert list(gain.skipped_systems(conf)) == ["mountain_car_3d"]
+    assert plan.gain_systems(conf) == ["pendulum", "double_pendulum"]
+    assert list(plan.gain_skipped(conf)) == ["mountain_car_3d"]
 
 
 def test_gain_config_defaults_and_errors():
@@ -352,7 +352,7 @@ def test_a_system_entry_of_another_name_has_its_models_anchor():
     variant["params"] = {"action_cost": 0.05}
     raw["systems"]["double_pendulum_action_cost"] = variant
     conf = cfg.validate(raw)
-    assert gain.gain_systems(conf) == ["pendulum", "double_pendulum", "double_pendulum_action_cost"]
+    assert plan.gain_systems(conf) == ["pendulum", "double_pendulum", "double_pendulum_action_cost"]
     model = cfg.build_system(conf, "double_pendulum_action_cost")
     table = gain.gain_table(
         FixedValue(model),

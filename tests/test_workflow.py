@@ -168,7 +168,7 @@ def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_p
 
 def gain_systems(config: dict) -> list[str]:
     from pdtorch.config import validate
-    from pdtorch.gain import gain_systems as anchored
+    from pdtorch.plan import gain_systems as anchored
 
     return anchored(validate(config))
 
@@ -217,8 +217,9 @@ def test_planning_does_not_import_gymnasium(tmp_path):
     assert "gym_eval" in proc.stdout  # the config has a gym_eval block: the rule is planned
     imported = {line.split("|")[-1].strip() for line in proc.stderr.splitlines() if "|" in line}
     assert "pdtorch.config" in imported
-    # the env-id check reads pdtorch.gym.catalog (plain records), nothing that needs gymnasium
-    light = {"pdtorch.gym", "pdtorch.gym.catalog"}
+    # the env-id check reads pdtorch.systems.gym_catalog (plain records), nothing that needs
+    # gymnasium
+    light = {"pdtorch.gym"}
     heavy = {
         m
         for m in imported

@@ -1,7 +1,8 @@
 """Gymnasium bridge: pdtorch systems as environments, a V-function agent, an external referee.
 
-- :mod:`~pdtorch.gym.catalog`: one :class:`GymSystem` record per system (its Gymnasium id,
-  the Gymnasium environment it mirrors, the observation map); :func:`lookup_env`,
+- :mod:`~pdtorch.systems.gym_catalog` (with the systems, below the config, which checks env
+  ids with it): one :class:`GymSystem` record per system (its Gymnasium id, the Gymnasium
+  environment it mirrors, the observation map); :func:`lookup_env`,
   :func:`reference_returns` (published returns for comparison).
 - :mod:`~pdtorch.gym.envs`: the environments (``pdtorch/PendulumSwingUp-v0`` ...), registered
   by :func:`register_envs` (idempotent; importing ``pdtorch.gym.envs`` runs it).
@@ -18,7 +19,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from .catalog import (
+from ..systems.gym_catalog import (
     RECORDS,
     GymSystem,
     identity_observation,

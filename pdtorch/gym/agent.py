@@ -11,7 +11,7 @@ from pdtorch.derivation.base import Method, Objective
 from pdtorch.systems.base import DTYPE
 from pdtorch.vfunction import VFunction
 
-from .catalog import identity_observation, lookup_env
+from ..systems.gym_catalog import identity_observation, lookup_env
 
 
 class Agent:

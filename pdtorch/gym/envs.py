@@ -22,7 +22,7 @@ from gymnasium import spaces
 from pdtorch import systems
 from pdtorch.systems.base import DTYPE, System
 
-from .catalog import GymSystem, records
+from ..systems.gym_catalog import GymSystem, records
 
 
 def _box(low: torch.Tensor, high: torch.Tensor) -> spaces.Box:

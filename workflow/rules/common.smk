@@ -36,9 +36,10 @@ def check_jobs_run_this_checkout() -> None:
     `pdtorch` command on PATH. A non-editable install of another clone would accept a
     config here (say, with a newly added method) and then fail in every job.
     """
-    if workflow.deployment_settings and "conda" in str(
-        workflow.deployment_settings.deployment_method
-    ).lower():
+    if (
+        workflow.deployment_settings
+        and "conda" in str(workflow.deployment_settings.deployment_method).lower()
+    ):
         return  # --sdm conda: the jobs' pdtorch is workflow/envs/pdtorch.yaml's editable install
     here = (Path(workflow.basedir) / "pdtorch").resolve()
     exe = shutil.which("pdtorch")
@@ -110,6 +111,11 @@ def gain_outputs() -> list[Path]:
     return [LAYOUT.gain(s, r) for s, r in GAINS]
 
 
+def evaluation_part(index: int):
+    """The representation (0) or the method (1) of an evaluate job's wildcards."""
+    return lambda wc: pdtorch.plan.parse_evaluation(wc.evaluation)[index]
+
+
 def evaluation_priority(wildcards) -> int:
     """The priority of an evaluate job (pdtorch.plan.evaluation_priority)."""
     representation, _ = pdtorch.plan.parse_evaluation(wildcards.evaluation)
@@ -140,7 +146,6 @@ reject_noop_overrides()
 use_this_environment()  # the rules run the `pdtorch` of the environment Snakemake runs in
 sys.path.insert(0, workflow.basedir)  # validate with this checkout's pdtorch ...
 import pdtorch.config  # noqa: E402
-import pdtorch.gain  # noqa: E402
 import pdtorch.plan  # noqa: E402
 
 check_jobs_run_this_checkout()  # ... which must be the one the jobs run

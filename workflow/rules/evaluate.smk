@@ -4,11 +4,6 @@
 # <representation>/<method> on the others (eval/<representation>/<method>.*).
 
 
-def evaluation_part(index: int):
-    """The representation (0) or the method (1) of an evaluate job's wildcards."""
-    return lambda wc: pdtorch.plan.parse_evaluation(wc.evaluation)[index]
-
-
 rule evaluate:
     input:
         # the artifact's own key is the input's business (rule viterate's or represent's params)
@@ -16,6 +11,21 @@ rule evaluate:
     output:
         table=LAYOUT.evaluation_dir("{system}") / "{evaluation}.csv",
         trajectories=LAYOUT.evaluation_dir("{system}") / "{evaluation}.npz",
+    log:
+        LAYOUT.log("evaluate", "{system}", "{evaluation}"),
+    benchmark:
+        LAYOUT.benchmark("evaluate", "{system}", "{evaluation}")
+    wildcard_constraints:
+        evaluation=alternation(
+            sorted({pdtorch.plan.evaluation_name(r, m) for _, r, m in EVALUATIONS})
+        ),
+    priority: evaluation_priority
+    conda:
+        "../envs/pdtorch.yaml"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=120,
     params:
         representation=evaluation_part(0),
         method=evaluation_part(1),
@@ -23,21 +33,6 @@ rule evaluate:
         evaluation=lambda wc: as_key(config["systems"][wc.system]["evaluation"]),
         seed=config["seed"],
         config=CONFIG,
-    wildcard_constraints:
-        evaluation=alternation(
-            sorted({pdtorch.plan.evaluation_name(r, m) for _, r, m in EVALUATIONS})
-        ),
-    conda:
-        "../envs/pdtorch.yaml"
-    log:
-        LAYOUT.log("evaluate", "{system}", "{evaluation}"),
-    benchmark:
-        LAYOUT.benchmark("evaluate", "{system}", "{evaluation}")
-    priority: evaluation_priority
-    threads: 1
-    resources:
-        mem_mb=4000,
-        runtime=120,
     shell:
         "pdtorch evaluate --config {params.config} --system {wildcards.system}"
         " --representation {params.representation} --method {params.method}"

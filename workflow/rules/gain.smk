@@ -9,24 +9,24 @@ rule gain:
         vfunction=lambda wc: LAYOUT.vfunction(wc.system, wc.vfunction),
     output:
         table=LAYOUT.gain("{system}", "{vfunction}"),
-    params:
-        # the gain block, the methods on this representation, seed and bootstrap settings; the
-        # V-function's own key is the input's business
-        key=lambda wc: as_key(pdtorch.gain.gain_key(config, wc.system, wc.vfunction)),
-        config=CONFIG,
-    wildcard_constraints:
-        vfunction=alternation(sorted({r for _, r in GAINS})),
-    conda:
-        "../envs/pdtorch.yaml"
     log:
         LAYOUT.log("gain", "{system}", "{vfunction}"),
     benchmark:
         LAYOUT.benchmark("gain", "{system}", "{vfunction}")
+    wildcard_constraints:
+        vfunction=alternation(sorted({r for _, r in GAINS})),
     priority: PRIORITY["gain"]
+    conda:
+        "../envs/pdtorch.yaml"
     threads: 1
     resources:
         mem_mb=2000,
         runtime=30,
+    params:
+        # the gain block, the methods on this representation, seed and bootstrap settings; the
+        # V-function's own key is the input's business
+        key=lambda wc: as_key(pdtorch.config.gain_key(config, wc.system, wc.vfunction)),
+        config=CONFIG,
     shell:
         "pdtorch gain --config {params.config} --system {wildcards.system}"
         " --representation {wildcards.vfunction} --vfunction {input.vfunction}"

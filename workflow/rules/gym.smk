@@ -13,23 +13,23 @@ rule gym_eval:
     output:
         table=LAYOUT.gym_table(),
         episodes=LAYOUT.gym_episodes(),
-    params:
-        # the resolved gym_eval block (envs, episodes, methods with parameters, seed): a
-        # change there re-runs this rule only; the V-functions are inputs
-        key=as_key(GYM_KEY),
-        config=CONFIG,
-    conda:
-        "../envs/pdtorch.yaml"
     log:
         LAYOUT.log("gym_eval"),
     benchmark:
         LAYOUT.benchmark("gym_eval")
     # one long job: started with the first evaluations, not left to trail the run
     priority: PRIORITY["gym_eval"]
+    conda:
+        "../envs/pdtorch.yaml"
     threads: 1
     resources:
         mem_mb=4000,
         runtime=60,
+    params:
+        # the resolved gym_eval block (envs, episodes, methods with parameters, seed): a
+        # change there re-runs this rule only; the V-functions are inputs
+        key=as_key(GYM_KEY),
+        config=CONFIG,
     shell:
         "pdtorch gym-eval --config {params.config} --vfunctions {input.vfunctions}"
         " --out {output.table} --out-episodes {output.episodes}"

@@ -14,22 +14,22 @@ rule report:
     output:
         html=in_report(LAYOUT.report(), "report"),
         figures=in_report(directory(LAYOUT.figures()), "figures", patterns=["{name}.png"]),
-    params:
-        # the report shows the whole config (provenance), so any config change re-renders it
-        config_key=as_key(config),
-        config=CONFIG,
-        results=LAYOUT.results,
-    conda:
-        "../envs/pdtorch.yaml"
     log:
         LAYOUT.log("report"),
     benchmark:
         LAYOUT.benchmark("report")
     priority: PRIORITY["report"]
+    conda:
+        "../envs/pdtorch.yaml"
     threads: 1
     resources:
         mem_mb=4000,
         runtime=30,
+    params:
+        # the report shows the whole config (provenance), so any config change re-renders it
+        config_key=as_key(config),
+        config=CONFIG,
+        results=LAYOUT.results,
     shell:
         "pdtorch report --config {params.config} --results {params.results}"
         " --out {output.html} --figures {output.figures} --threads {threads} > {log} 2>&1"

@@ -7,14 +7,6 @@ rule represent:
         vfunction=rules.viterate.output.vfunction,
     output:
         vfunction=LAYOUT.vfunction("{system}", "{representation}"),
-    params:
-        # the V-function's key + this representation's parameters: a change re-runs its jobs only
-        key=lambda wc: as_key(
-            pdtorch.config.representation_key(config, wc.system, wc.representation)
-        ),
-        config=CONFIG,
-    conda:
-        "../envs/pdtorch.yaml"
     log:
         LAYOUT.log("represent", "{system}", "{representation}"),
     benchmark:
@@ -24,10 +16,18 @@ rule represent:
     # (a 1-2 s job): with two it waited for both cores to be free, which 1-thread jobs never
     # leave, and its evaluations trailed the run
     priority: PRIORITY["represent"]
+    conda:
+        "../envs/pdtorch.yaml"
     threads: 1
     resources:
         mem_mb=4000,
         runtime=60,
+    params:
+        # the V-function's key + this representation's parameters: a change re-runs its jobs only
+        key=lambda wc: as_key(
+            pdtorch.config.representation_key(config, wc.system, wc.representation)
+        ),
+        config=CONFIG,
     shell:
         "pdtorch represent --config {params.config} --system {wildcards.system}"
         " --representation {wildcards.representation} --vfunction {input.vfunction}"

@@ -4,12 +4,6 @@
 rule sample:
     output:
         transitions=LAYOUT.transitions("{system}"),
-    params:
-        # what the transition artifact depends on (params, grid, actions): nothing else re-runs it
-        key=lambda wc: as_key(pdtorch.config.sampling_key(config, wc.system)),
-        config=CONFIG,
-    conda:
-        "../envs/pdtorch.yaml"
     log:
         LAYOUT.log("sample", "{system}"),
     benchmark:
@@ -18,10 +12,16 @@ rule sample:
     # double pendulum's 7.1 s with two, 6.8 s with one; the same bits), and two samples share
     # the two cores
     priority: PRIORITY["sample"]
+    conda:
+        "../envs/pdtorch.yaml"
     threads: 1
     resources:
         mem_mb=4000,
         runtime=30,
+    params:
+        # what the transition artifact depends on (params, grid, actions): nothing else re-runs it
+        key=lambda wc: as_key(pdtorch.config.sampling_key(config, wc.system)),
+        config=CONFIG,
     shell:
         "pdtorch sample --config {params.config} --system {wildcards.system} --out {output.transitions}"
         " --threads {threads} --progress > {log} 2>&1"

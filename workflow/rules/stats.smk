@@ -8,22 +8,22 @@ rule stats:
         episodes=LAYOUT.episodes(),
         summary=in_report(LAYOUT.summary(), "summary"),
         tests=in_report(LAYOUT.tests(), "tests"),
-    params:
-        seed=config["seed"],
-        resamples=config["stats"]["resamples"],
-        confidence=config["stats"]["confidence"],
-        config=CONFIG,
-    conda:
-        "../envs/pdtorch.yaml"
     log:
         LAYOUT.log("stats"),
     benchmark:
         LAYOUT.benchmark("stats")
     priority: PRIORITY["stats"]
+    conda:
+        "../envs/pdtorch.yaml"
     threads: 1
     resources:
         mem_mb=2000,
         runtime=30,
+    params:
+        seed=config["seed"],
+        resamples=config["stats"]["resamples"],
+        confidence=config["stats"]["confidence"],
+        config=CONFIG,
     shell:
         "pdtorch stats --config {params.config} --tables {input.tables}"
         " --out-episodes {output.episodes} --out-summary {output.summary}"

@@ -7,12 +7,6 @@ rule viterate:
     output:
         vfunction=LAYOUT.vfunction("{system}"),
         summary=LAYOUT.viteration_summary("{system}"),
-    params:
-        # sampling key + the viteration block (epsilon, max_iterations)
-        key=lambda wc: as_key(pdtorch.config.viteration_key(config, wc.system)),
-        config=CONFIG,
-    conda:
-        "../envs/pdtorch.yaml"
     log:
         LAYOUT.log("viterate", "{system}"),
     benchmark:
@@ -22,10 +16,16 @@ rule viterate:
     # both cores are free: its priority beats any two one-thread jobs', so the V-iterations
     # run first instead of waiting for a gap that never comes.
     priority: PRIORITY["viterate"]
+    conda:
+        "../envs/pdtorch.yaml"
     threads: 1
     resources:
         mem_mb=8000,
         runtime=120,
+    params:
+        # sampling key + the viteration block (epsilon, max_iterations)
+        key=lambda wc: as_key(pdtorch.config.viteration_key(config, wc.system)),
+        config=CONFIG,
     shell:
         "pdtorch viterate --config {params.config} --system {wildcards.system}"
         " --transitions {input.transitions} --out {output.vfunction} --summary {output.summary}"

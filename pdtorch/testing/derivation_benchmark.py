@@ -18,8 +18,8 @@ from pathlib import Path
 import pandas as pd
 import torch
 
-from ..testing import CountingObjective, Landscape, true_maximum
-from . import make
+from ..derivation import make
+from . import CountingObjective, Landscape, true_maximum
 
 COLUMNS = [
     "problem",

@@ -3,7 +3,8 @@
 A record names the system's own Gymnasium id (and so its environment class in
 :mod:`pdtorch.gym.envs`) and, for the mirrors of Gymnasium's environments, the environment
 it copies and how that environment's observations map to the system's state. This module
-does not import gymnasium: config checks look environments up here.
+does not import gymnasium, and sits with the systems (below the config): config checks look
+environments up here. :mod:`pdtorch.gym` re-exports its names.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from pdtorch import systems
+from .. import systems
 
 
 def identity_observation(obs: np.ndarray) -> np.ndarray:

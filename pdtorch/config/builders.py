@@ -1,0 +1,131 @@
+"""Builders: the system, method, fuzzy partition and action set a config entry names."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from .. import systems
+from ..errors import ConfigError
+from ..fuzzy import FuzzyPartition, make_cores
+from ..sampling import action_grid
+from ..systems.base import DTYPE, System
+from .params import check_method
+
+
+def system_config(config: dict[str, Any], name: str) -> dict[str, Any]:
+    """The block ``systems.<name>`` of a config (one line naming the entries if missing)."""
+    try:
+        return config["systems"][name]
+    except KeyError:
+        valid = ", ".join(sorted(config.get("systems", {})))
+        raise ConfigError(f"systems.{name}: not in this config; it has: {valid}") from None
+
+
+def model_name(config: dict[str, Any], name: str) -> str:
+    """The registered system that config entry ``name`` runs: ``systems.<name>.model``.
+
+    Default: the entry's own name. An entry with another name runs a variant of a registered
+    system (other constants, grid or reward) side by side with it, e.g.
+    ``double_pendulum_action_cost: {model: double_pendulum, params: {action_cost: 0.05}}``.
+    """
+    return system_config(config, name).get("model") or name
+
+
+def build_system(config: dict[str, Any], name: str) -> System:
+    """The system of entry ``name``: its model with ``systems.<name>.params``."""
+    params = system_config(config, name).get("params") or {}  # outside the try: its own key
+    try:
+        return systems.make(model_name(config, name), **params)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"systems.{name}.params: {exc}") from exc
+
+
+def method_spec(config: dict[str, Any], name: str) -> tuple[str, dict[str, Any]]:
+    """The registered method and its parameters of ``methods.<name>``.
+
+    ``methods.<name>.method`` names the registered method (default: ``name`` itself), so that
+    one method can run under several names with other parameters, e.g.
+    ``chebyshev_refined: {method: chebyshev, refine_steps: 10}`` beside ``chebyshev``.
+    """
+    methods = config.get("methods") or {}
+    if name not in methods:
+        raise ConfigError(
+            f"methods.{name}: not in this config; it has: {', '.join(methods) or '(none)'}"
+        )
+    return split_method(name, methods[name])
+
+
+def split_method(name: str, params: dict[str, Any] | None) -> tuple[str, dict[str, Any]]:
+    """``(registered method, parameters)`` of a method entry ``name: params``."""
+    params = dict(params or {})
+    return params.pop("method", None) or name, params
+
+
+def build_method(config: dict[str, Any], name: str):
+    """The method of ``methods.<name>`` (see :func:`method_spec`), named ``name``."""
+    registered, params = method_spec(config, name)
+    return check_method(f"methods.{name}", registered, params, label=name)
+
+
+def build_partition(
+    config: dict[str, Any], name: str, system: System | None = None
+) -> FuzzyPartition:
+    """The fuzzy partition of ``systems.<name>.grid``, centred on the system's goal."""
+    system = system or build_system(config, name)
+    grid = system_config(config, name).get("grid")
+    if grid is None or len(grid) != system.state_dim:
+        raise ConfigError(
+            f"systems.{name}.grid: needs one entry per state dimension "
+            f"({', '.join(system.state_names)}), got {grid!r}"
+        )
+    low, high = system.state_bounds()
+    cores = []
+    for d, spec in enumerate(grid):
+        key = f"systems.{name}.grid[{d}] ({system.state_names[d]})"
+        if "cores" in spec:
+            cores.append(torch.tensor(spec["cores"], dtype=DTYPE))
+            continue
+        periodic = system.periodic[d]
+        exponent = float(spec.get("exponent", 1.0))
+        center = spec.get("center", system.goal[d])
+        if not periodic and exponent == 1.0 and "center" not in spec:
+            center = None  # plain linspace
+        try:
+            cores.append(
+                make_cores(
+                    float(low[d]),
+                    float(high[d]),
+                    int(spec["count"]),
+                    center=center,
+                    exponent=exponent,
+                    periodic=periodic,
+                )
+            )
+        except (ValueError, KeyError) as exc:
+            raise ConfigError(f"{key}: {exc}") from exc
+    try:
+        return FuzzyPartition(cores, system.periodic)
+    except ValueError as exc:
+        raise ConfigError(f"systems.{name}.grid: {exc}") from exc
+
+
+def build_actions(config: dict[str, Any], name: str, system: System | None = None) -> torch.Tensor:
+    """The discrete action set U ``(M, m)`` of ``systems.<name>.actions`` (default: system's)."""
+    system = system or build_system(config, name)
+    values = system_config(config, name).get("actions") or system.discrete_actions()
+    if len(values) != system.action_dim:
+        raise ConfigError(
+            f"systems.{name}.actions: needs one list per action dimension "
+            f"({', '.join(system.action_names)}), got {values!r}"
+        )
+    low, high = system.action_bounds()
+    for d, vals in enumerate(values):
+        bad = [v for v in vals if not float(low[d]) <= v <= float(high[d])]
+        if bad:
+            raise ConfigError(
+                f"systems.{name}.actions[{d}]: {bad} outside the bounds "
+                f"[{float(low[d])}, {float(high[d])}] of {system.action_names[d]}"
+            )
+    return action_grid(values)
