@@ -100,7 +100,17 @@ def test_the_workflow_schedules_the_plans_jobs(name, tmp_path):
     config = cfg.load(path)
     from test_workflow import job_counts
 
-    out = snakemake(tmp_path, "-n", "--cores", "1", "--quiet", "rules", configfile=path).stdout
+    out = snakemake(tmp_path, "-n", "--cores", "1", configfile=path).stdout
+    scheduled = {
+        plan.Evaluation(system, *plan.parse_evaluation(name))
+        for system, name in re.findall(r"wildcards: system=(\w+), evaluation=([\w/]+)", out)
+    }
+    assert scheduled == set(plan.evaluations(config))
+    layout = plan.Layout.of(config)
+    for s, r, m in plan.evaluations(config):
+        assert str(layout.evaluation(s, r, m, "csv")) in out
+    gains = set(re.findall(r"wildcards: system=(\w+), vfunction=(\w+)", out))
+    assert gains == set(plan.gains(config))
     expected = {
         "sample": len(plan.systems(config)),
         "viterate": len(plan.systems(config)),
