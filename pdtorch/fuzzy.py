@@ -91,20 +91,26 @@ def make_cores(
     return cores
 
 
-class FuzzyPartition:
-    """Triangular fuzzy partition on the tensor grid of per-dimension ``cores``.
+class CoreGrid:
+    """The tensor grid of per-dimension ``cores`` (C order: the last dimension fastest).
 
-    ``periodic[d]`` marks angle dimensions; their cores must lie in [-pi, pi).
+    What every partition and every V-function on a grid shares: the checks of the cores
+    (at least ``min_cores`` per dimension, finite, strictly increasing, periodic ones in
+    [-pi, pi)), the grid's shape and strides, and its cores as states.
     """
 
-    def __init__(self, cores: Sequence[torch.Tensor], periodic: Sequence[bool]):
+    def __init__(
+        self, cores: Sequence[torch.Tensor], periodic: Sequence[bool], *, min_cores: int = 2
+    ):
         if len(cores) != len(periodic):
             raise ValueError(f"{len(cores)} core vectors but {len(periodic)} periodic flags")
         self.cores = [torch.as_tensor(c, dtype=DTYPE).flatten() for c in cores]
         self.periodic = tuple(bool(p) for p in periodic)
         for d, (c, per) in enumerate(zip(self.cores, self.periodic, strict=True)):
-            if c.numel() < 2:
-                raise ValueError(f"dimension {d}: needs at least 2 cores, got {c.numel()}")
+            if c.numel() < min_cores:
+                raise ValueError(
+                    f"dimension {d}: needs at least {min_cores} cores, got {c.numel()}"
+                )
             if not torch.isfinite(c).all():
                 raise ValueError(f"dimension {d}: cores must be finite, got {c.tolist()}")
             if not (c[1:] > c[:-1]).all():
@@ -119,26 +125,85 @@ class FuzzyPartition:
         self.shape = tuple(c.numel() for c in self.cores)
         self.ndim = len(self.cores)
         self.num_cores = math.prod(self.shape)
-        strides = [math.prod(self.shape[d + 1 :]) for d in range(self.ndim)]
-        self._strides = torch.tensor(strides, dtype=torch.long)
-        # corner bit patterns: (2^n, n), the first corner is all-lower
-        k = torch.arange(2**self.ndim)
-        self._bits = ((k[:, None] >> torch.arange(self.ndim - 1, -1, -1)) & 1).bool()
-        # periodic dims get the first core repeated one turn up, closing the last cell
-        self._ext = [
-            torch.cat([c, c[:1] + TWO_PI]) if per else c
-            for c, per in zip(self.cores, self.periodic, strict=True)
-        ]
-
-    @property
-    def num_memberships(self) -> int:
-        """Non-zero memberships a state can have (2^n)."""
-        return 2**self.ndim
+        self.strides = [math.prod(self.shape[d + 1 :]) for d in range(self.ndim)]
 
     def core_states(self) -> torch.Tensor:
         """All cores as states, ``(num_cores, n)`` in C order."""
         mesh = torch.meshgrid(*self.cores, indexing="ij")
         return torch.stack([m.reshape(-1) for m in mesh], dim=1)
+
+    def check_values(self, values: torch.Tensor) -> None:
+        """Raise ``ValueError`` unless ``values`` holds one value per core ``(num_cores,)``."""
+        if values.shape != (self.num_cores,):
+            raise ValueError(
+                f"values must have shape ({self.num_cores},), got {tuple(values.shape)}"
+            )
+
+
+class TensorPartition(CoreGrid):
+    """Memberships that are products of 1-D memberships, ``support`` non-zero per dimension.
+
+    A subclass gives :meth:`_dim_weights` (the 1-D core indices and weights along one
+    dimension); the products over dimensions, the memberships and the interpolation are here.
+    """
+
+    support: int = 2
+
+    @property
+    def num_memberships(self) -> int:
+        """Non-zero memberships a state can have (``support ** n``)."""
+        return self.support**self.ndim
+
+    def _dim_weights(self, x: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Core indices ``(support, B)`` (long) and weights ``(support, B)`` along ``d``."""
+        raise NotImplementedError
+
+    def _corners(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Core indices and memberships laid out ``(support^n, B)``: the fast layout for torch."""
+        if x.ndim != 2 or x.shape[1] != self.ndim:
+            raise ValueError(f"states must have shape (B, {self.ndim}), got {tuple(x.shape)}")
+        b = x.shape[0]
+        idx = torch.zeros(1, b, dtype=torch.long)
+        w = torch.ones(1, b, dtype=x.dtype)
+        # Grow the corners one dimension at a time (C order, dim 0 most significant):
+        # s + s^2 + ... + s^n rows instead of n * s^n, each a contiguous run over the states.
+        for d in range(self.ndim):  # loop over dimensions only, never over states
+            di, dw = self._dim_weights(x[:, d], d)
+            idx = (idx.unsqueeze(1) * self.shape[d] + di.unsqueeze(0)).view(-1, b)
+            w = (w.unsqueeze(1) * dw.unsqueeze(0)).view(-1, b)
+        return idx, w
+
+    def memberships(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Core indices ``(B, s^n)`` (long) and memberships ``(B, s^n)`` of states ``x`` ``(B, n)``.
+
+        Differentiable with respect to ``x`` (through the weights).
+        """
+        idx, w = self._corners(x)
+        return idx.T.contiguous(), w.T.contiguous()
+
+    def interpolate(self, values: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """Value ``sum_k phi_k(x) values[k]`` at states ``x`` of shape ``(..., n)``."""
+        self.check_values(values)
+        lead = x.shape[:-1]
+        idx, w = self._corners(x.reshape(-1, self.ndim))
+        # index_select: ~8x faster than values[idx] for this gather (measured, torch 2.13 CPU)
+        gathered = values.to(w.dtype).index_select(0, idx.view(-1)).view_as(idx)
+        return (gathered * w).sum(0).reshape(lead)
+
+
+class FuzzyPartition(TensorPartition):
+    """Triangular fuzzy partition on the tensor grid of per-dimension ``cores``.
+
+    ``periodic[d]`` marks angle dimensions; their cores must lie in [-pi, pi).
+    """
+
+    def __init__(self, cores: Sequence[torch.Tensor], periodic: Sequence[bool]):
+        super().__init__(cores, periodic)
+        # periodic dims get the first core repeated one turn up, closing the last cell
+        self._ext = [
+            torch.cat([c, c[:1] + TWO_PI]) if per else c
+            for c, per in zip(self.cores, self.periodic, strict=True)
+        ]
 
     def _dim_cell(self, x: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Lower core index, upper core index and fraction t in [0, 1] along dimension d."""
@@ -170,39 +235,6 @@ class FuzzyPartition:
         cells = [self._dim_cell(x[:, d], d) for d in range(self.ndim)]
         return torch.stack([c[0] for c in cells]), torch.stack([c[2] for c in cells])
 
-    def _corners(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Core indices and memberships laid out ``(2^n, B)``: the fast layout for torch."""
-        if x.ndim != 2 or x.shape[1] != self.ndim:
-            raise ValueError(f"states must have shape (B, {self.ndim}), got {tuple(x.shape)}")
-        b = x.shape[0]
-        idx = torch.zeros(1, b, dtype=torch.long)
-        w = torch.ones(1, b, dtype=x.dtype)
-        # Grow the corners one dimension at a time (C order, dim 0 most significant):
-        # 2 + 4 + ... + 2^n rows instead of n * 2^n, each a contiguous run over the states.
-        for d in range(self.ndim):  # loop over dimensions only, never over states
-            lo, hi, t = self._dim_cell(x[:, d], d)
-            idx = (idx.unsqueeze(1) * self.shape[d] + torch.stack([lo, hi]).unsqueeze(0)).view(
-                -1, b
-            )
-            w = (w.unsqueeze(1) * torch.stack([1.0 - t, t]).unsqueeze(0)).view(-1, b)
-        return idx, w
-
-    def memberships(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Core indices ``(B, 2^n)`` (long) and memberships ``(B, 2^n)`` of states ``x`` ``(B, n)``.
-
-        Differentiable with respect to ``x`` (through the weights).
-        """
-        idx, w = self._corners(x)
-        return idx.T.contiguous(), w.T.contiguous()
-
-    def interpolate(self, values: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        """Value ``sum_k phi_k(x) values[k]`` at states ``x`` of shape ``(..., n)``."""
-        if values.shape != (self.num_cores,):
-            raise ValueError(
-                f"values must have shape ({self.num_cores},), got {tuple(values.shape)}"
-            )
-        lead = x.shape[:-1]
-        idx, w = self._corners(x.reshape(-1, self.ndim))
-        # index_select: ~8x faster than values[idx] for this gather (measured, torch 2.13 CPU)
-        gathered = values.index_select(0, idx.view(-1)).view_as(idx)
-        return (gathered * w).sum(0).reshape(lead)
+    def _dim_weights(self, x: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
+        lo, hi, t = self._dim_cell(x, d)
+        return torch.stack([lo, hi]), torch.stack([1.0 - t, t])

@@ -4,7 +4,8 @@ Artifacts are ``torch.save`` dictionaries with a ``format`` tag (``pdtorch.<kind
 the ``system`` they belong to and the ``config_hash`` of the configuration that produced them.
 Loading checks, in this order, so that the first failure names the true cause: the file
 exists; it is readable (else it is *corrupt*: moved aside to ``<name>.corrupt`` so that a
-rerun of Snakemake remakes it); its kind and version; its system; its config hash.
+rerun of Snakemake remakes it); its kind and version; its system; its config hash. Every
+failure is one line naming the path and the rule that remakes the artifact.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import errno
 import os
 import tempfile
 import zipfile
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +24,9 @@ from .errors import UserError
 
 FORMAT_VERSION = 1
 
-# The stage (Snakemake rule and `pdtorch` command) that makes each kind of artifact.
+# The stage (Snakemake rule and `pdtorch` command) that makes each kind of artifact, where one
+# stage makes every artifact of the kind; a caller names it otherwise (``stage=``: the
+# V-function of a representation is made by its own stage, see pdtorch.vfunction).
 STAGE = {"transitions": "sample", "vfunction": "viterate"}
 
 
@@ -45,8 +49,9 @@ class WriteError(UserError, RuntimeError):
         self.errno = errno_
 
 
-def _remade_by(kind: str) -> str:
-    stage = STAGE.get(kind)
+def remade_by(kind: str, stage: str | None = None) -> str:
+    """``rule <stage> (`pdtorch <stage>`)``: what remakes an artifact of ``kind``."""
+    stage = stage or STAGE.get(kind)
     return f"rule {stage} (`pdtorch {stage}`)" if stage else "the stage that writes it"
 
 
@@ -133,47 +138,67 @@ def load_artifact(
     path: str | os.PathLike,
     kind: str,
     *,
-    config_hash: str | None = None,
+    config_hash: str | Callable[[str], str | None] | None = None,
     version: int = FORMAT_VERSION,
     system: str | None = None,
+    stage: str | None = None,
+    expect: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Load an artifact of ``kind`` and format ``version``; with ``system``/``config_hash``,
     insist it matches them.
+
+    ``expect``: payload entries that are part of the kind (e.g. the representation of a
+    V-function), checked with the format. ``config_hash`` may be a function of the
+    artifact's system name (for a caller that learns the system from the file). ``stage``:
+    the rule that remakes it (default: ``STAGE[kind]``), named in every message.
 
     A file that cannot be read is corrupt: it is renamed to ``<path>.corrupt`` (kept for
     inspection, out of the way so that rerunning Snakemake remakes ``path``) and a
     :class:`CorruptArtifactError` names it and the stage that remakes it.
     """
     path = Path(path)
+    remake = remade_by(kind, stage)
     if not path.exists():
-        raise ArtifactError(f"{kind} artifact {path} does not exist; {_remade_by(kind)} makes it")
+        raise ArtifactError(f"{kind} artifact {path} does not exist; {remake} makes it")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except OSError as exc:  # an I/O error is not corruption: leave the file alone
         raise ArtifactError(f"cannot read {kind} artifact {path}: {exc.strerror or exc}") from None
     except Exception:  # noqa: BLE001 - any unpickling failure means a corrupt file
-        raise _corrupt(path, kind) from None
+        raise _corrupt(path, kind, remake) from None
     expected = f"pdtorch.{kind}/{version}"
     found = data.get("format") if isinstance(data, dict) else None
     if found != expected:
-        raise ArtifactError(
-            f"{path} has format {found!r}, expected {expected!r}: it is not a {kind} artifact "
-            f"of this pdtorch version; remake it with {_remade_by(kind)}"
+        older = isinstance(found, str) and found.startswith(f"pdtorch.{kind}/")
+        why = (
+            f"it was written by another pdtorch version (delete it and rerun snakemake to remake "
+            f"it with {remake})"
+            if older
+            else f"it is not a {kind} artifact of this pdtorch version; remake it with {remake}"
         )
+        raise ArtifactError(f"{path} has format {found!r}, expected {expected!r}: {why}")
+    for key, want in (expect or {}).items():
+        if data.get(key) != want:
+            raise ArtifactError(
+                f"{path} holds a {kind} of {key} {data.get(key)!r}, not {want!r}: wrong file "
+                f"for this use; remake it with {remake}"
+            )
     if system is not None and data.get("system") != system:
         raise ArtifactError(
             f"{path} holds a {kind} of system {data.get('system')!r}, not {system!r}: "
-            f"wrong file for this system"
+            f"wrong file for this system; remake it with {remake}"
         )
+    if callable(config_hash):
+        config_hash = config_hash(data.get("system"))
     if config_hash is not None and data.get("config_hash") != config_hash:
         raise ArtifactError(
             f"{path} was made from config hash {data.get('config_hash')!r} but the current "
-            f"config gives {config_hash!r}: it is stale; remake it with {_remade_by(kind)}"
+            f"config gives {config_hash!r}: it is stale; remake it with {remake}"
         )
     return data
 
 
-def _corrupt(path: Path, kind: str) -> CorruptArtifactError:
+def _corrupt(path: Path, kind: str, remade: str) -> CorruptArtifactError:
     """Move the unreadable ``path`` aside and describe it (never torch's own advice)."""
     size = path.stat().st_size
     if size == 0:
@@ -183,7 +208,7 @@ def _corrupt(path: Path, kind: str) -> CorruptArtifactError:
     else:
         what = f"a damaged torch file, {size} bytes"
     aside = path.with_name(path.name + ".corrupt")
-    remake = f"rerun snakemake to remake it with {_remade_by(kind)}"
+    remake = f"rerun snakemake to remake it with {remade}"
     try:
         os.replace(path, aside)
         moved = f"moved it to {aside.name}; {remake}"

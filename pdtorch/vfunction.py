@@ -1,22 +1,39 @@
-"""V-functions: the interface derivation and evaluation use, and the fuzzy V-function artifact.
+"""V-functions: the interface derivation and evaluation use, and the one V-function artifact.
 
 :class:`ValueFunction` is what a policy derivation needs from a V-function, whatever
-represents it; :class:`VFunction` (values at the cores of a fuzzy partition, with its
-provenance) is the representation fuzzy V-iteration produces.
+represents it. :class:`GridVFunction` is what every V-function on a tensor grid of cores
+shares, whichever representation reads the core values: its artifact, written and read by
+:func:`save_vfunction` and :func:`load_vfunction` only. :class:`VFunction` (values at the
+cores of a fuzzy partition, with the V-iteration's provenance) is the representation fuzzy
+V-iteration produces.
+
+The artifact (kind ``vfunction``, format version ``VFUNCTION_VERSION``) has the same keys for
+every representation: ``representation``, ``system``, ``system_params``, ``cores``,
+``periodic``, ``values``, ``actions``, ``gamma``, ``params`` (the representation's),
+``info`` (provenance) and ``config_hash``. Loading checks, in this order: the file exists;
+it is readable (else corrupt, moved aside); its format version and representation; its
+system; its config hash; then that its contents make a V-function. Every failure is one line
+naming the path and the rule that remakes it (the class's ``stage``).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
-from typing import Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import torch
 
 from . import systems
-from .fuzzy import FuzzyPartition
-from .io import ArtifactError, load_artifact, save_artifact
+from .fuzzy import CoreGrid, FuzzyPartition
+from .io import ArtifactError, load_artifact, remade_by, save_artifact
 from .systems.base import System
+
+KIND = "vfunction"
+# 2: one payload for every representation (version 1 held the multilinear V-function only,
+# with the system's parameters under ``params``)
+VFUNCTION_VERSION = 2
 
 
 @runtime_checkable
@@ -37,14 +54,123 @@ class ValueFunction(Protocol):
     def __call__(self, x: torch.Tensor) -> torch.Tensor: ...
 
 
+class GridVFunction:
+    """A :class:`ValueFunction` given by values at the cores of ``grid``, with its artifact.
+
+    A subclass has ``system``, ``grid`` (a :class:`~pdtorch.fuzzy.CoreGrid`), ``values``,
+    ``actions``, ``gamma`` and ``config_hash``; it names its ``representation`` (the registry
+    name stored in the artifact) and the ``stage`` that makes its artifact, and says what its
+    ``params`` and ``info`` are and how :meth:`from_artifact` rebuilds it.
+    """
+
+    representation: ClassVar[str]
+    stage: ClassVar[str] = "represent"
+
+    system: System
+    grid: CoreGrid
+    values: torch.Tensor
+    actions: torch.Tensor
+    gamma: float
+    config_hash: str
+
+    def artifact_params(self) -> dict[str, Any]:
+        """The representation's parameters (stored as ``params``)."""
+        return {}
+
+    def artifact_info(self) -> dict[str, Any]:
+        """Provenance (stored as ``info``)."""
+        return {}
+
+    @classmethod
+    def from_artifact(cls, **fields):
+        """The V-function of an artifact's fields (``system`` already built)."""
+        return cls(**fields)
+
+    def core_states(self) -> torch.Tensor:
+        """All cores as states, ``(num_cores, n)`` in C order."""
+        return self.grid.core_states()
+
+    def save(self, path: str | os.PathLike) -> None:
+        save_vfunction(self, path)
+
+    @classmethod
+    def load(
+        cls, path: str | os.PathLike, *, config_hash: str | None = None, system: str | None = None
+    ):
+        """Load an artifact of this representation (see :func:`load_vfunction`)."""
+        return load_vfunction(path, cls, config_hash=config_hash, system=system)
+
+
+def save_vfunction(vf: GridVFunction, path: str | os.PathLike) -> None:
+    """Write ``vf``'s artifact to ``path`` (atomically): the same keys for every representation."""
+    payload = {
+        "representation": vf.representation,
+        "system": vf.system.name,
+        "system_params": vf.system.params(),
+        "cores": [c.clone() for c in vf.grid.cores],
+        "periodic": list(vf.grid.periodic),
+        "values": vf.values.detach().clone(),
+        "actions": vf.actions.clone(),
+        "gamma": float(vf.gamma),
+        "params": dict(vf.artifact_params()),
+        "info": dict(vf.artifact_info()),
+        "config_hash": vf.config_hash,
+    }
+    save_artifact(path, KIND, payload, version=VFUNCTION_VERSION)
+
+
+def load_vfunction(
+    path: str | os.PathLike,
+    cls: type[GridVFunction],
+    *,
+    config_hash: str | Callable[[str], str | None] | None = None,
+    system: str | None = None,
+):
+    """Load a V-function artifact of class ``cls``; with ``system``/``config_hash``, insist it
+    matches them (``config_hash`` may be a function of the artifact's system name).
+
+    The checks run in the module docstring's order; each failure is an
+    :class:`~pdtorch.io.ArtifactError` naming ``path`` and ``cls.stage``.
+    """
+    data = load_artifact(
+        path,
+        KIND,
+        version=VFUNCTION_VERSION,
+        stage=cls.stage,
+        expect={"representation": cls.representation},
+        system=system,
+        config_hash=config_hash,
+    )
+    try:
+        return cls.from_artifact(
+            system=systems.make(data["system"], **data["system_params"]),
+            cores=data["cores"],
+            periodic=tuple(data["periodic"]),
+            values=data["values"],
+            actions=data["actions"],
+            gamma=float(data["gamma"]),
+            params=data["params"],
+            info=data["info"],
+            config_hash=data["config_hash"],
+        )
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ArtifactError(
+            f"{path}: not a valid {cls.representation} V-function ({exc}); remake it with "
+            f"{remade_by(KIND, cls.stage)}"
+        ) from None
+
+
 @dataclasses.dataclass
-class VFunction:
+class VFunction(GridVFunction):
     """``V_hat(x) = sum_k phi_k(x) values[k]`` for ``system`` on ``partition``: a
     :class:`ValueFunction`.
 
     ``actions`` is the discrete set U it was computed for; ``residuals`` the
     ``||dV||_inf`` of every V-iteration sweep.
     """
+
+    representation: ClassVar[str] = "multilinear"
+    stage: ClassVar[str] = "viterate"
 
     system: System
     partition: FuzzyPartition
@@ -78,53 +204,31 @@ class VFunction:
             **kw,
         )
 
+    def __post_init__(self):
+        if self.partition.ndim != self.system.state_dim:
+            raise ValueError(
+                f"{self.partition.ndim} grid dimensions for {self.system.name} with "
+                f"{self.system.state_dim} states"
+            )
+        self.partition.check_values(self.values)
+
+    @property
+    def grid(self) -> FuzzyPartition:
+        return self.partition
+
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Interpolated value at states ``x`` ``(..., n)``."""
         return self.partition.interpolate(self.values, x)
 
-    def save(self, path: str | os.PathLike) -> None:
-        save_artifact(
-            path,
-            "vfunction",
-            {
-                "system": self.system.name,
-                "params": self.system.params(),
-                "cores": [c.clone() for c in self.partition.cores],
-                "periodic": list(self.partition.periodic),
-                "values": self.values.clone(),
-                "actions": self.actions.clone(),
-                "gamma": float(self.gamma),
-                "epsilon": float(self.epsilon),
-                "iterations": int(self.iterations),
-                "residuals": [float(r) for r in self.residuals],
-                "converged": bool(self.converged),
-                "wall_time": float(self.wall_time),
-                "config_hash": self.config_hash,
-            },
-        )
+    def artifact_info(self) -> dict[str, Any]:
+        return {
+            "epsilon": float(self.epsilon),
+            "iterations": int(self.iterations),
+            "residuals": [float(r) for r in self.residuals],
+            "converged": bool(self.converged),
+            "wall_time": float(self.wall_time),
+        }
 
     @classmethod
-    def load(
-        cls, path: str | os.PathLike, *, config_hash: str | None = None, system: str | None = None
-    ) -> VFunction:
-        """Load a V-function; with ``config_hash``/``system``, insist it matches them."""
-        # checks in the order that names the true cause: readable, kind, system, config hash
-        data = load_artifact(path, "vfunction", config_hash=config_hash, system=system)
-        partition = FuzzyPartition(data["cores"], data["periodic"])
-        if data["values"].shape != (partition.num_cores,):
-            raise ArtifactError(
-                f"{path}: {tuple(data['values'].shape)} values for {partition.num_cores} cores"
-            )
-        return cls(
-            system=systems.make(data["system"], **data["params"]),
-            partition=partition,
-            values=data["values"],
-            actions=data["actions"],
-            gamma=data["gamma"],
-            epsilon=data["epsilon"],
-            iterations=data["iterations"],
-            residuals=data["residuals"],
-            converged=data["converged"],
-            wall_time=data["wall_time"],
-            config_hash=data["config_hash"],
-        )
+    def from_artifact(cls, *, cores, periodic, params, info, **fields) -> VFunction:
+        return cls(partition=FuzzyPartition(cores, periodic), **fields, **info)

@@ -149,5 +149,5 @@ def test_vfunction_load_checks(tmp_path):
     data = torch.load(tmp_path / "v.pt", weights_only=True)
     data["values"] = data["values"][:-1]
     torch.save(data, tmp_path / "bad.pt")
-    with pytest.raises(ArtifactError, match="values for 30 cores"):
+    with pytest.raises(ArtifactError, match=r"bad.pt: .*values must have shape \(30,\)"):
         VFunction.load(tmp_path / "bad.pt")

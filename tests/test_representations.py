@@ -403,10 +403,10 @@ def test_artifact_roundtrip_and_validation(name, small_pendulum, tmp_path):
     with pytest.raises(ArtifactError, match="not 'double_pendulum'"):
         rep.load(path, system="double_pendulum")
     other = "bspline" if name == "pchip" else "pchip"
-    with pytest.raises(ArtifactError, match="format"):
+    with pytest.raises(ArtifactError, match=f"representation '{name}', not '{other}'"):
         representations.make(other).load(path)
     small_pendulum.save(tmp_path / "ml.pt")
-    with pytest.raises(ArtifactError, match="format"):
+    with pytest.raises(ArtifactError, match=f"representation 'multilinear', not '{name}'"):
         rep.load(tmp_path / "ml.pt")
 
 

@@ -150,6 +150,8 @@ def gym_eval(
 def cmd_gym_eval(args: argparse.Namespace) -> None:
     from pdtorch import config as cfg
     from pdtorch.io import atomic_write_text
+    from pdtorch.representations import DEFAULT
+    from pdtorch.representations.cli import load_value_function
 
     config = cfg.load(args.config)
     settings = cfg.gym_eval_key(config)
@@ -158,12 +160,10 @@ def cmd_gym_eval(args: argparse.Namespace) -> None:
             env["episodes"] = args.episodes
     needed = {env["system"] for env in settings["envs"].values()}
     vfunctions: dict[str, VFunction] = {}
-    for path in args.vfunctions:
-        name = VFunction.load(path).system.name  # which system; then load it checked
-        if name in needed:
-            vfunctions[name] = VFunction.load(
-                path, config_hash=cfg.viteration_hash(config, name), system=name
-            )
+    for path in args.vfunctions:  # each read once: the artifact names its system
+        vf = load_value_function(config, None, DEFAULT, path)
+        if vf.system.name in needed:
+            vfunctions[vf.system.name] = vf
     missing = sorted(needed - set(vfunctions))
     if missing:
         raise ConfigError(

@@ -4,7 +4,9 @@ A representation turns the paper's V-iteration result (the multilinear
 :class:`~pdtorch.vfunction.VFunction`: system, cores, values, actions, gamma) into a
 value function ``V_hat`` that the derivation methods maximise through G. Every value
 function offers the same interface as ``VFunction``: ``__call__(x)`` on states ``(..., n)``
-returning ``(...)`` (differentiable in ``x``), and ``system``, ``gamma``, ``actions``.
+returning ``(...)`` (differentiable in ``x``), and ``system``, ``gamma``, ``actions``; and
+every one is a :class:`~pdtorch.vfunction.GridVFunction`, saved and loaded by the one
+V-function artifact path of :mod:`pdtorch.vfunction`.
 """
 
 from __future__ import annotations
@@ -17,42 +19,47 @@ from typing import Any, ClassVar
 import torch
 
 from .. import systems
-from ..io import ArtifactError, load_artifact, save_artifact
-from ..systems.base import DTYPE, System
-from ..vfunction import VFunction
+from ..fuzzy import CoreGrid
+from ..systems.base import System
+from ..vfunction import GridVFunction, VFunction, load_vfunction
 
 TWO_PI = 2 * math.pi
 
 
 @dataclasses.dataclass(frozen=True)
 class Representation:
-    """A recipe ``build(base) -> value function``; its dataclass fields are its parameters."""
+    """A recipe ``build(base) -> value function``; its dataclass fields are its parameters.
+
+    ``value_type``: the class of the value functions it builds, whose artifact
+    :meth:`load` reads (:func:`pdtorch.vfunction.load_vfunction`, checked like every artifact).
+    """
 
     name: ClassVar[str] = "representation"
+    value_type: ClassVar[type[GridVFunction]]
 
     def build(self, base: VFunction, *, progress: bool = False):
         """The value function of this representation, from the multilinear ``base``."""
         raise NotImplementedError
 
-    def load(self, path: str | os.PathLike, **checks):
-        """Load this representation's artifact (see :meth:`CoreValueFunction.load`)."""
-        raise NotImplementedError
+    def load(self, path: str | os.PathLike, **checks) -> GridVFunction:
+        """Load this representation's artifact (``checks``: ``system``, ``config_hash``)."""
+        return load_vfunction(path, self.value_type, **checks)
 
     def params(self) -> dict:
         return dataclasses.asdict(self)
 
 
 @dataclasses.dataclass
-class CoreValueFunction:
+class CoreValueFunction(GridVFunction):
     """Values at the cores of a tensor grid, read by a representation-specific interpolant.
 
-    ``cores`` per state dimension (strictly increasing; periodic ones in [-pi, pi)),
+    ``cores`` per state dimension (checked by :class:`~pdtorch.fuzzy.CoreGrid`),
     ``values`` ``(prod K_d,)`` in C order like :class:`~pdtorch.fuzzy.FuzzyPartition`;
     ``info`` is provenance (base V-iteration, own iterations, timings), ``params`` the
-    representation's parameters.
+    representation's parameters. A subclass gives :meth:`_evaluate` on a chunk of states;
+    ``__call__`` evaluates in chunks of ``chunk_size`` states (bounding the memory of the
+    gathered stencils, not a loop over states).
     """
-
-    kind: ClassVar[str] = "core"
 
     system: System
     cores: list[torch.Tensor]
@@ -63,89 +70,52 @@ class CoreValueFunction:
     params: dict[str, Any] = dataclasses.field(default_factory=dict)
     info: dict[str, Any] = dataclasses.field(default_factory=dict)
     config_hash: str = ""
+    chunk_size: int = 1 << 14
 
     def __post_init__(self):
-        self.cores = [torch.as_tensor(c, dtype=DTYPE).flatten() for c in self.cores]
-        self.periodic = tuple(bool(p) for p in self.periodic)
-        if len(self.cores) != len(self.periodic) or len(self.cores) != self.system.state_dim:
+        grid = self.make_grid(self.cores, self.periodic)
+        if grid.ndim != self.system.state_dim:
             raise ValueError(
-                f"{len(self.cores)} core vectors and {len(self.periodic)} periodic flags for "
-                f"{self.system.name} with {self.system.state_dim} states"
+                f"{grid.ndim} core vectors for {self.system.name} with "
+                f"{self.system.state_dim} states"
             )
-        for d, c in enumerate(self.cores):
-            if c.numel() < 3 or not (c[1:] > c[:-1]).all():
-                raise ValueError(
-                    f"dimension {d}: needs at least 3 strictly increasing cores, got {c.tolist()}"
-                )
-            if self.periodic[d] and (c[0] < -math.pi or c[-1] >= math.pi):
-                raise ValueError(f"dimension {d} is periodic: cores must lie in [-pi, pi)")
-        self.shape = tuple(c.numel() for c in self.cores)
-        self.ndim = len(self.cores)
-        self.num_cores = math.prod(self.shape)
-        if self.values.shape != (self.num_cores,):
-            raise ValueError(
-                f"values must have shape ({self.num_cores},), got {tuple(self.values.shape)}"
-            )
-        self._strides = [math.prod(self.shape[d + 1 :]) for d in range(self.ndim)]
+        grid.check_values(self.values)
+        self.grid = grid
+        self.cores, self.periodic = grid.cores, grid.periodic
+        self.shape, self.ndim, self.num_cores = grid.shape, grid.ndim, grid.num_cores
+        self._strides = grid.strides
         self._setup()
+
+    def make_grid(self, cores, periodic) -> CoreGrid:
+        """The checked grid of the cores (a subclass may need more cores or memberships)."""
+        return CoreGrid(cores, periodic, min_cores=3)
 
     def _setup(self) -> None:
         """Precompute the interpolant's per-dimension tables (subclasses)."""
 
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+    def _evaluate(self, x: torch.Tensor) -> torch.Tensor:
+        """Values ``(B,)`` at states ``x`` ``(B, n)``."""
         raise NotImplementedError
 
-    def save(self, path: str | os.PathLike) -> None:
-        save_artifact(
-            path,
-            f"vfunction.{self.kind}",
-            {
-                "system": self.system.name,
-                "system_params": self.system.params(),
-                "cores": [c.clone() for c in self.cores],
-                "periodic": list(self.periodic),
-                "values": self.values.detach().clone(),
-                "actions": self.actions.clone(),
-                "gamma": float(self.gamma),
-                "params": dict(self.params),
-                "info": dict(self.info),
-                "config_hash": self.config_hash,
-            },
-        )
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        """``V_hat`` at states ``x`` ``(..., n)``: ``(...)``, differentiable in ``x``."""
+        if x.shape[-1] != self.ndim:
+            raise ValueError(f"states must have shape (..., {self.ndim}), got {tuple(x.shape)}")
+        lead = x.shape[:-1]
+        flat = x.reshape(-1, self.ndim)
+        out = [
+            self._evaluate(flat[s : s + self.chunk_size])
+            for s in range(0, flat.shape[0], self.chunk_size)
+        ]
+        if not out:
+            return torch.zeros(lead, dtype=x.dtype)
+        return torch.cat(out).reshape(lead)
 
-    @classmethod
-    def load(
-        cls,
-        path: str | os.PathLike,
-        *,
-        config_hash: str | None = None,
-        system: str | None = None,
-    ):
-        """Load an artifact of this kind; with ``config_hash``/``system``, insist they match."""
-        data = load_artifact(path, f"vfunction.{cls.kind}", config_hash=config_hash)
-        if system is not None and data["system"] != system:
-            raise ArtifactError(
-                f"{path} holds a {cls.kind} V-function of {data['system']!r}, not {system!r}"
-            )
-        try:
-            return cls(
-                system=systems.make(data["system"], **data["system_params"]),
-                cores=data["cores"],
-                periodic=tuple(data["periodic"]),
-                values=data["values"],
-                actions=data["actions"],
-                gamma=data["gamma"],
-                params=data["params"],
-                info=data["info"],
-                config_hash=data["config_hash"],
-            )
-        except (ValueError, KeyError, TypeError) as exc:
-            raise ArtifactError(f"{path}: invalid {cls.kind} V-function: {exc}") from exc
+    def artifact_params(self) -> dict[str, Any]:
+        return dict(self.params)
 
-    def core_states(self) -> torch.Tensor:
-        """All cores as states, ``(num_cores, n)`` in C order."""
-        mesh = torch.meshgrid(*self.cores, indexing="ij")
-        return torch.stack([m.reshape(-1) for m in mesh], dim=1)
+    def artifact_info(self) -> dict[str, Any]:
+        return dict(self.info)
 
 
 def base_info(base: VFunction) -> dict[str, Any]:

@@ -18,14 +18,13 @@ fuzzy partition saturates) is C1.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Sequence
 
 import torch
 
+from ..fuzzy import TensorPartition
 from ..sampling import sample_dense_transitions
-from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from ..viteration import fuzzy_v_iteration
 from .base import TWO_PI, CoreValueFunction, Representation, base_info, wrap
@@ -51,42 +50,24 @@ def _extended(c: torch.Tensor, periodic: bool) -> tuple[torch.Tensor, torch.Tens
     return pos, fold
 
 
-class BSplinePartition:
+class BSplinePartition(TensorPartition):
     """Quadratic B-spline memberships on the tensor grid of per-dimension ``cores``.
 
     Same interface as :class:`~pdtorch.fuzzy.FuzzyPartition` where sampling and
     V-iteration use it (``memberships``, ``interpolate``, ``core_states``,
-    ``num_memberships``, ``ndim``, ``shape``, ``num_cores``).
+    ``num_memberships``, ``ndim``, ``shape``, ``num_cores``). A state has ``3^n``
+    memberships; an index may repeat at a mirrored end (its weights add up, as the sparse
+    sweep does).
     """
 
+    support = 3
+
     def __init__(self, cores: Sequence[torch.Tensor], periodic: Sequence[bool]):
-        self.cores = [torch.as_tensor(c, dtype=DTYPE).flatten() for c in cores]
-        self.periodic = tuple(bool(p) for p in periodic)
-        if len(self.cores) != len(self.periodic):
-            raise ValueError(f"{len(self.cores)} core vectors but {len(self.periodic)} flags")
-        for d, c in enumerate(self.cores):
-            if c.numel() < _PAD + 1 or not (c[1:] > c[:-1]).all():
-                raise ValueError(
-                    f"dimension {d}: needs >= {_PAD + 1} strictly increasing cores, "
-                    f"got {c.tolist()}"
-                )
-            if self.periodic[d] and (c[0] < -math.pi or c[-1] >= math.pi):
-                raise ValueError(f"dimension {d} is periodic: cores must lie in [-pi, pi)")
-        self.shape = tuple(c.numel() for c in self.cores)
-        self.ndim = len(self.cores)
-        self.num_cores = math.prod(self.shape)
+        super().__init__(cores, periodic, min_cores=_PAD + 1)
         self._tables = []
         for c, per in zip(self.cores, self.periodic, strict=True):
             pos, fold = _extended(c, per)
             self._tables.append((pos, (pos[1:] + pos[:-1]) / 2, fold))
-
-    @property
-    def num_memberships(self) -> int:
-        return 3**self.ndim
-
-    def core_states(self) -> torch.Tensor:
-        mesh = torch.meshgrid(*self.cores, indexing="ij")
-        return torch.stack([m.reshape(-1) for m in mesh], dim=1)
 
     def _dim_weights(self, x: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Core indices ``(3, B)`` and B-spline weights ``(3, B)`` along dimension ``d``."""
@@ -115,56 +96,19 @@ class BSplinePartition:
         idx = torch.stack([fold.index_select(0, e + s) for s in (-1, 0, 1)])
         return idx, w
 
-    def _corners(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        if x.ndim != 2 or x.shape[1] != self.ndim:
-            raise ValueError(f"states must have shape (B, {self.ndim}), got {tuple(x.shape)}")
-        b = x.shape[0]
-        idx = torch.zeros(1, b, dtype=torch.long)
-        w = torch.ones(1, b, dtype=x.dtype)
-        for d in range(self.ndim):  # loop over dimensions only
-            di, dw = self._dim_weights(x[:, d], d)
-            idx = (idx.unsqueeze(1) * self.shape[d] + di.unsqueeze(0)).view(-1, b)
-            w = (w.unsqueeze(1) * dw.unsqueeze(0)).view(-1, b)
-        return idx, w
-
-    def memberships(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Core indices ``(B, 3^n)`` and memberships ``(B, 3^n)``; an index may repeat at a
-        mirrored end (its weights add up, as the sparse sweep does)."""
-        idx, w = self._corners(x)
-        return idx.T.contiguous(), w.T.contiguous()
-
-    def interpolate(self, values: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        """``sum_k phi_k(x) values[k]`` at states ``x`` ``(..., n)``."""
-        if values.shape != (self.num_cores,):
-            raise ValueError(f"values must have shape ({self.num_cores},), got {values.shape}")
-        lead = x.shape[:-1]
-        idx, w = self._corners(x.reshape(-1, self.ndim))
-        gathered = values.to(w.dtype).index_select(0, idx.view(-1)).view_as(idx)
-        return (gathered * w).sum(0).reshape(lead)
-
 
 @dataclasses.dataclass
 class BSplineVFunction(CoreValueFunction):
     """``V_hat(x) = sum_k phi_k(x) values[k]`` with quadratic B-spline memberships."""
 
-    kind = "bspline"
-    chunk_size: int = 1 << 15
+    representation = "bspline"
+    chunk_size: int = 1 << 15  # bounds the 3^n memberships per point
 
-    def _setup(self) -> None:
-        self.partition = BSplinePartition(self.cores, self.periodic)
+    def make_grid(self, cores, periodic) -> BSplinePartition:
+        return BSplinePartition(cores, periodic)
 
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        if x.shape[-1] != self.ndim:
-            raise ValueError(f"states must have shape (..., {self.ndim}), got {tuple(x.shape)}")
-        lead = x.shape[:-1]
-        flat = x.reshape(-1, self.ndim)
-        out = [  # chunks bound the 3^n memberships per point
-            self.partition.interpolate(self.values, flat[s : s + self.chunk_size])
-            for s in range(0, flat.shape[0], self.chunk_size)
-        ]
-        if not out:
-            return torch.zeros(lead, dtype=x.dtype)
-        return torch.cat(out).reshape(lead)
+    def _evaluate(self, x: torch.Tensor) -> torch.Tensor:
+        return self.grid.interpolate(self.values, x)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,6 +120,7 @@ class BSpline(Representation):
     """
 
     name = "bspline"
+    value_type = BSplineVFunction
     epsilon: float | None = None
     max_iterations: int = 10_000
     warm_start: bool = True
@@ -226,6 +171,3 @@ class BSpline(Representation):
             info=info,
             config_hash=base.config_hash,
         )
-
-    def load(self, path, **checks) -> BSplineVFunction:
-        return BSplineVFunction.load(path, **checks)

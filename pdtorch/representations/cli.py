@@ -9,29 +9,40 @@ import time
 log = logging.getLogger("pdtorch.representations")
 
 
-def load_value_function(config: dict, system: str, representation: str, path):
-    """The value function of ``representation`` at ``path``, its config hash checked.
+def load_value_function(config: dict, system: str | None, representation: str, path):
+    """The value function of ``representation`` at ``path``, checked against the run config.
 
-    ``multilinear`` is the V-iteration artifact itself (the V-function's hash); every other
-    representation is a ``pdtorch represent`` artifact (:func:`pdtorch.config.representation_hash`).
+    The one checked loader of every stage (represent, evaluate, gain, gym-eval, report): the
+    artifact's system must be the registered model of ``systems.<system>`` and its config
+    hash the one the config gives — ``multilinear`` is the V-iteration artifact itself (the
+    V-function's hash), every other representation a ``pdtorch represent`` artifact
+    (:func:`pdtorch.config.representation_hash`). ``system=None`` (multilinear only): the
+    system the artifact names, checked against its own entry of the config (a caller that
+    is given V-function files without their systems).
     """
     from .. import config as cfg
     from . import DEFAULT, make
 
-    params = cfg.representation_params(config, system, representation)
-    recipe = make(representation, **params)
-    model = cfg.model_name(config, system)  # the artifact names its registered system
+    if system is None:
+        if representation != DEFAULT:
+            raise ValueError(f"a {representation} V-function is loaded for a named system")
+
+        def expected_hash(name: str) -> str | None:
+            return cfg.viteration_hash(config, name) if name in config["systems"] else None
+
+        return make(DEFAULT).load(path, config_hash=expected_hash)
+    recipe = make(representation, **cfg.representation_params(config, system, representation))
     if representation == DEFAULT:
-        return recipe.load(path, config_hash=cfg.viteration_hash(config, system), system=model)
-    return recipe.load(
-        path, config_hash=cfg.representation_hash(config, system, representation), system=model
-    )
+        expected = cfg.viteration_hash(config, system)
+    else:
+        expected = cfg.representation_hash(config, system, representation)
+    # the artifact names its registered system
+    return recipe.load(path, config_hash=expected, system=cfg.model_name(config, system))
 
 
 def cmd_represent(args: argparse.Namespace) -> None:
     from .. import config as cfg
     from ..errors import ConfigError
-    from ..vfunction import VFunction
     from . import DEFAULT
 
     config = cfg.load(args.config)
@@ -43,11 +54,7 @@ def cmd_represent(args: argparse.Namespace) -> None:
     recipe = cfg.check_representation(
         f"systems.{args.system}.representations.{args.representation}", args.representation, params
     )
-    base = VFunction.load(
-        args.vfunction,
-        config_hash=cfg.viteration_hash(config, args.system),
-        system=cfg.model_name(config, args.system),
-    )
+    base = load_value_function(config, args.system, DEFAULT, args.vfunction)
     start = time.perf_counter()
     value = recipe.build(base, progress=args.progress)
     value.config_hash = cfg.representation_hash(config, args.system, args.representation)

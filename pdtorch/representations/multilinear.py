@@ -13,9 +13,7 @@ class Multilinear(Representation):
     """The V-iteration result itself (:class:`~pdtorch.vfunction.VFunction`), unchanged."""
 
     name = "multilinear"
+    value_type = VFunction
 
     def build(self, base: VFunction, *, progress: bool = False) -> VFunction:
         return base
-
-    def load(self, path, **checks) -> VFunction:
-        return VFunction.load(path, **checks)

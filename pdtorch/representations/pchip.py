@@ -65,8 +65,7 @@ def hermite(y0, y1, d0, d1, h, t):
 class PchipVFunction(CoreValueFunction):
     """Tensor-product (successive) PCHIP of core values; see the module docstring."""
 
-    kind = "pchip"
-    chunk_size: int = 1 << 14
+    representation = "pchip"
 
     def _setup(self) -> None:
         # per dimension, core positions padded so that index lo + 0..3 is the stencil of
@@ -158,26 +157,13 @@ class PchipVFunction(CoreValueFunction):
             vals = hermite(y1, y2, d1, d2, h1, t.view(bshape))
         return vals
 
-    def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        """``V_hat`` at states ``x`` ``(..., n)``: ``(...)``, differentiable in ``x``."""
-        if x.shape[-1] != self.ndim:
-            raise ValueError(f"states must have shape (..., {self.ndim}), got {tuple(x.shape)}")
-        lead = x.shape[:-1]
-        flat = x.reshape(-1, self.ndim)
-        out = [  # chunks bound the 4^n gathered values per point, not a loop over states
-            self._evaluate(flat[s : s + self.chunk_size])
-            for s in range(0, flat.shape[0], self.chunk_size)
-        ]
-        if not out:
-            return torch.zeros(lead, dtype=x.dtype)
-        return torch.cat(out).reshape(lead)
-
 
 @dataclasses.dataclass(frozen=True)
 class Pchip(Representation):
     """The PCHIP interpolant of the multilinear V-function's core values (no new V-iteration)."""
 
     name = "pchip"
+    value_type = PchipVFunction
 
     def build(self, base: VFunction, *, progress: bool = False) -> PchipVFunction:
         return PchipVFunction(
@@ -191,6 +177,3 @@ class Pchip(Representation):
             info=base_info(base),
             config_hash=base.config_hash,
         )
-
-    def load(self, path, **checks) -> PchipVFunction:
-        return PchipVFunction.load(path, **checks)
