@@ -305,7 +305,7 @@ def test_claim_5_reproduced_and_not_reproduced():
 def test_local_optimality_and_claim_5_render(tmp_path):
     """The section shows K*, the cheap-control r, the ball, every gain row and the V_hat
     comparison of the gain table; claim 5 its verdict and the reason a system is skipped."""
-    from pdtorch.report.builder import environment
+    from pdtorch.report.render import environment
 
     s = systems.make("double_pendulum")
     k = ((30.0, 8.0, 10.0, 2.0), (10.0, 2.5, 6.0, 1.5))

@@ -16,7 +16,7 @@ from conftest import ROOT, snakemake
 from test_report import CLAIM_SETTINGS, _tables
 
 from pdtorch import config as cfg
-from pdtorch.report import builder, convergence
+from pdtorch.report import convergence, render
 
 RESOLUTION = ROOT / "workflow" / "config" / "resolution.yaml"
 DEFAULT = ROOT / "workflow" / "config" / "default.yaml"
@@ -215,7 +215,7 @@ def test_convergence_section_from_synthetic_tables(tmp_path):
     assert not any(line.startswith("claim 1: ") for line in s["answer"]["changes"])
     cost = {c["level"]: c for c in s["cost"]}
     assert cost["pendulum_c"]["viterate_rss_gib"] == 2.0
-    html = builder.environment().get_template("convergence.html").render(studies=[s])
+    html = render.environment().get_template("convergence.html").render(studies=[s])
     assert 'id="convergence-p"' in html
     assert "shrinks (monotonically)" in html and "claim 2: " in html
     assert html.count('<tr data-level="pendulum_') == len(s["rows"]) + 2 * 3

@@ -1,8 +1,11 @@
 """The self-contained HTML report of a run (``pdtorch report``).
 
-:func:`pdtorch.report.builder.build` loads a run's tables and artifacts and renders
-``templates/report.html`` with jinja2; figures (:mod:`pdtorch.report.figures`) are embedded
-as base64 PNG and the claims of the paper are checked in :mod:`pdtorch.report.claims`.
+:func:`pdtorch.report.render.build` loads a run's tables and artifacts
+(:mod:`pdtorch.report.inputs`) and renders ``templates/report.html`` with jinja2
+(:mod:`pdtorch.report.render`); the figures (:mod:`pdtorch.report.figures`, drawn by
+:mod:`pdtorch.report.plots`) are embedded as base64 PNG, the tables are made by
+:mod:`pdtorch.report.tables` and the claims of the paper checked in
+:mod:`pdtorch.report.claims`.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ log = logging.getLogger("pdtorch.report")
 
 
 def cmd_report(args: argparse.Namespace) -> None:
-    from .builder import build
+    from .render import build
 
     out = build(args.config, args.results, args.out, args.figures)
     log.info("wrote %s", out)

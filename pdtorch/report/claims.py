@@ -25,11 +25,16 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
+from .. import plan
 from ..stats import BASELINES, REFERENCE, find_test, tost_paired
+
+if TYPE_CHECKING:
+    from .inputs import Inputs
 
 ALPHA = 0.05
 PAPER_METHODS = ("fine_grid", "chebyshev")
@@ -92,46 +97,40 @@ def _paired(
     return both["x"].to_numpy(float), both["y"].to_numpy(float)
 
 
+def _row(system, method, baseline, value, baseline_value, t, **more) -> dict:
+    """A claim table row: the two values, the paired test ``t`` (None: not run), ``more``."""
+    nan = float("nan")
+    effects = ("mean_diff", "mean_diff_ci_low", "mean_diff_ci_high", "hl_shift")
+    row = {"system": system, "method": method, "baseline": baseline}
+    row |= {"value": float(value), "baseline_value": float(baseline_value)}
+    return row | {k: float(t[k]) if t else nan for k in effects} | more
+
+
 def _directional(
     claim: Claim,
-    tests: pd.DataFrame,
-    summary: pd.DataFrame,
+    view: _View,
     pairs: list[tuple[str, str, str, bool]],
     outcome: str,
     summary_column: str,
     sign: float,
-    vfunction: str = REFERENCE,
 ) -> dict[str, list[bool]]:
     """Rows for (system, method, baseline, decides): holds when ``sign * hl_shift > 0`` and the
     Holm-corrected p < ALPHA (``sign`` = +1: higher is better, -1: lower is better)."""
     per_system: dict[str, list[bool]] = {}
     for system, method, baseline, decides in pairs:
-        t = find_test(tests, system, method, baseline, outcome, vfunction)
-        m = _lookup(summary, system, method, vfunction)
-        b = _lookup(summary, system, baseline, vfunction)
-        nan = float("nan")
-        hl = float(t["hl_shift"]) if t else nan
-        ph = float(t["p_holm"]) if t else nan
+        t = find_test(view.tests, system, method, baseline, outcome, view.vfunction)
+        m = _lookup(view.summary, system, method, view.vfunction)
+        b = _lookup(view.summary, system, baseline, view.vfunction)
+        hl = float(t["hl_shift"]) if t else float("nan")
+        ph = float(t["p_holm"]) if t else float("nan")
+        p = float(t["p_value"]) if t else float("nan")
         holds = bool(sign * hl > 0 and significant(ph))
         if decides:
             per_system.setdefault(system, []).append(holds)
         claim.rows.append(
-            {
-                "system": system,
-                "method": method,
-                "baseline": baseline,
-                "value": float(m[summary_column]),
-                "baseline_value": float(b[summary_column]),
-                "mean_diff": float(t["mean_diff"]) if t else nan,
-                "mean_diff_ci_low": float(t["mean_diff_ci_low"]) if t else nan,
-                "mean_diff_ci_high": float(t["mean_diff_ci_high"]) if t else nan,
-                "hl_shift": hl,
-                "p_value": float(t["p_value"]) if t else nan,
-                "p_holm": ph,
-                "holds": holds,
-                "decides": decides,
-            }
-        )
+            _row(system, method, baseline, m[summary_column], b[summary_column], t,
+                 p_value=p, p_holm=ph, holds=holds, decides=decides)
+        )  # fmt: skip
     return per_system
 
 
@@ -141,6 +140,193 @@ _EFFECT_COLUMNS = [
     ("p", "p_value"),
     ("p (Holm)", "p_holm"),
 ]
+
+DIRECTION = (
+    "direction by the Hodges–Lehmann shift of the paired differences, significance by the "
+    f"Holm-corrected exact paired Wilcoxon test (p < {ALPHA})"
+)
+
+
+@dataclasses.dataclass
+class _View:
+    """The tables of one representation, and per system the methods run there (in order)."""
+
+    summary: pd.DataFrame
+    tests: pd.DataFrame
+    episodes: pd.DataFrame
+    systems: Sequence[str]
+    vfunction: str
+
+    def __post_init__(self):
+        if "vfunction" in self.summary:
+            self.summary = self.summary[self.summary["vfunction"] == self.vfunction]
+        sel = {s: self.summary["system"] == s for s in self.systems}
+        self.order = {s: list(self.summary.loc[sel[s], "method"]) for s in self.systems}
+        self.present = {s: set(self.order[s]) for s in self.systems}
+
+    def testable(self, claim: Claim, needed: set[str]) -> dict[str, bool | None]:
+        """The systems where every method in ``needed`` ran; the others are listed on the
+        claim (untestable, with the missing methods) and map to None."""
+        per_system: dict[str, bool | None] = {}
+        for s in self.systems:
+            if not needed <= self.present[s]:
+                per_system[s] = None
+                claim.untestable.append(s)
+                claim.missing[s] = sorted(needed - self.present[s])
+        return per_system
+
+    def decide(self, claim: Claim, pairs, outcome: str, column: str, sign: float) -> None:
+        """The verdict: on a testable system, every deciding pair holds."""
+        per_system: dict[str, bool | None] = dict.fromkeys(claim.untestable)
+        for s, holds in _directional(claim, self, pairs, outcome, column, sign).items():
+            per_system[s] = all(holds)
+        claim.verdict = verdict({s: per_system.get(s) for s in self.systems})
+
+
+def _vs_discrete(view: _View, claim: Claim, outcome: str, column: str, sign: float, label: str):
+    """Claims 1 and 2: every paper method better than discrete (the others for context)."""
+    view.testable(claim, {"discrete", *PAPER_METHODS})
+    pairs = [
+        (s, m, "discrete", m in PAPER_METHODS)
+        for s in view.systems
+        if s not in claim.untestable
+        for m in view.order[s]
+        if m != "discrete"
+    ]
+    claim.columns = [(label, "value"), ("discrete", "baseline_value"), *_EFFECT_COLUMNS]
+    view.decide(claim, pairs, outcome, column, sign)
+    return claim
+
+
+def claim_1(view: _View) -> Claim:
+    """(1) continuous methods beat discrete in average reward."""
+    claim = Claim(
+        1,
+        "Continuous-action policies derived from the discrete-action V-function beat the "
+        "discrete policy (eq. 4) in average reward.",
+        f"on a system: every paper method ({', '.join(PAPER_METHODS)}) has a higher average "
+        f"reward than discrete; {DIRECTION}",
+    )
+    return _vs_discrete(view, claim, "avg_reward", "mean_avg_reward", 1.0, "mean avg reward")
+
+
+def claim_2(view: _View) -> Claim:
+    """(2) ... and in steady-state error."""
+    claim = Claim(
+        2,
+        "The continuous-action policies also reduce the steady-state error.",
+        f"on a system: every paper method has a lower steady-state error than discrete; "
+        f"{DIRECTION}",
+    )
+    return _vs_discrete(view, claim, "ss_error", "mean_ss_error", -1.0, "mean ss error")
+
+
+def claim_3(view: _View) -> Claim:
+    """(3) Chebyshev avoids the chattering of the grid methods."""
+    claim = Claim(
+        3,
+        "The smooth Chebyshev approximation over the action space avoids the chattering of "
+        "the grid-based methods at unstable equilibria.",
+        f"on a system: chebyshev's chattering (final 25 % of the horizon) is lower than both "
+        f"discrete's and fine_grid's; {DIRECTION}",
+        columns=[("chebyshev chattering", "value"), ("baseline", "baseline_value"),
+                 *_EFFECT_COLUMNS],
+    )  # fmt: skip
+    view.testable(claim, {"chebyshev", *BASELINES})
+    pairs = [
+        (s, "chebyshev", b, True) for s in view.systems if s not in claim.untestable
+        for b in BASELINES
+    ]  # fmt: skip
+    view.decide(claim, pairs, "chattering", "mean_chattering", -1.0)
+    return claim
+
+
+def claim_4(view: _View, margin: float, confidence: float) -> Claim:
+    """(4) Chebyshev reaches fine_grid's average reward with far fewer evaluations."""
+    claim = Claim(
+        4,
+        "Chebyshev reaches the average reward of the fine grid with far fewer model evaluations.",
+        f"on a system: chebyshev's average reward is equivalent to fine_grid's - the two "
+        f"one-sided exact paired Wilcoxon signed-rank tests (TOST) of the per-initial-state "
+        f"differences chebyshev − fine_grid against the margin ±δ, δ = {margin:g} × |fine_grid's "
+        f"mean|, both reject at α = {ALPHA} - and chebyshev uses at most 1/{FEWER_FACTOR:g} of "
+        f"fine_grid's model evaluations per decision",
+        columns=[
+            ("chebyshev avg reward", "value"),
+            ("fine_grid avg reward", "baseline_value"),
+            (f"mean diff [{confidence * 100:g} % CI]", "mean_diff"),
+            ("HL shift", "hl_shift"),
+            ("margin δ", "margin"),
+            ("p (TOST)", "p_tost"),
+            ("equivalent", "equivalent"),
+            ("discrete equivalent too", "control_equivalent"),
+            ("evals ratio", "evals_ratio"),
+        ],
+    )
+    per_system = view.testable(claim, {"chebyshev", "fine_grid"})
+    uninformative = []  # systems where the margin accepts discrete as well
+    for system in (s for s in view.systems if s not in claim.untestable):
+        ch = _lookup(view.summary, system, "chebyshev", view.vfunction)
+        fg = _lookup(view.summary, system, "fine_grid", view.vfunction)
+        t = find_test(view.tests, system, "chebyshev", "fine_grid", "avg_reward", view.vfunction)
+
+        def differences(method: str, system=system):
+            x, y = _paired(view.episodes, system, method, "fine_grid", "avg_reward", view.vfunction)
+            return x - y
+
+        delta = margin * abs(float(fg["mean_avg_reward"]))
+        diff = differences("chebyshev")
+        if delta > 0 and len(diff):
+            p_low, p_high, p_tost = tost_paired(diff, delta)
+        else:  # a zero mean leaves no relative margin: equivalence cannot be shown
+            p_low = p_high = p_tost = float("nan")
+        equivalent = significant(p_tost)
+        # the control: the same TOST for discrete, which claim 1 says is worse. If the margin
+        # accepts it too, equivalence at this margin says little on this system (reported,
+        # not a criterion)
+        control = "–"
+        if "discrete" in view.present[system] and delta > 0:
+            control = "yes" if significant(tost_paired(differences("discrete"), delta)[2]) else "no"
+            if control == "yes":
+                uninformative.append(system)
+        ratio = float(ch["evals_per_decision"]) / float(fg["evals_per_decision"])
+        holds = bool(equivalent and ratio * FEWER_FACTOR <= 1.0)
+        per_system[system] = holds
+        claim.rows.append(
+            _row(system, "chebyshev", "fine_grid", ch["mean_avg_reward"], fg["mean_avg_reward"],
+                 t, margin=delta, p_low=p_low, p_high=p_high, p_tost=p_tost,
+                 equivalent="yes" if equivalent else "no", control_equivalent=control,
+                 evals=float(ch["evals_per_decision"]),
+                 baseline_evals=float(fg["evals_per_decision"]), evals_ratio=ratio,
+                 holds=holds, decides=True)
+        )  # fmt: skip
+    claim.verdict = verdict({s: per_system[s] for s in view.systems})
+    _note(claim)
+    if uninformative:
+        claim.note = " ".join(
+            filter(
+                None,
+                [
+                    claim.note,
+                    f"On {', '.join(uninformative)} the margin δ accepts discrete as equivalent "
+                    f"to fine_grid too: there every method lies within δ, so equivalence at "
+                    f"this margin says little (a smaller stats.equivalence_margin separates "
+                    f"them).",
+                ],
+            )
+        )
+    return claim
+
+
+def _note(claim: Claim) -> None:
+    """The note on what could not be tested."""
+    if claim.verdict == "not testable":
+        claim.note = "The methods this claim is about were not all evaluated in this run."
+    elif claim.untestable:
+        claim.note = (
+            f"Not testable on {', '.join(claim.untestable)} (a method it is about was not run "
+            f"there); counted as not holding."
+        )
 
 
 def check_claims(
@@ -162,180 +348,31 @@ def check_claims(
     own test families); a system where a method a claim needs is missing is listed in the
     claim's ``missing`` (system -> those methods).
     """
-    if "vfunction" in summary:
-        summary = summary[summary["vfunction"] == vfunction]
-    present = {s: set(summary.loc[summary["system"] == s, "method"]) for s in systems}
-    order = {s: list(summary.loc[summary["system"] == s, "method"]) for s in systems}
-    ci = f"{confidence * 100:g} %"
-    claims = []
+    view = _View(summary, tests, episodes, systems, vfunction)
+    claims = [claim_1(view), claim_2(view), claim_3(view)]
+    for claim in claims:
+        _note(claim)
+    return [*claims, claim_4(view, margin, confidence)]
 
-    def vs_discrete(claim, outcome, column, sign, label):
-        needed = {"discrete", *PAPER_METHODS}
-        per_system: dict[str, bool | None] = {}
-        pairs = []
-        for s in systems:
-            if not needed <= present[s]:
-                per_system[s] = None
-                claim.untestable.append(s)
-                claim.missing[s] = sorted(needed - present[s])
-                continue
-            pairs += [(s, m, "discrete", m in PAPER_METHODS) for m in order[s] if m != "discrete"]
-        claim.columns = [(label, "value"), ("discrete", "baseline_value"), *_EFFECT_COLUMNS]
-        res = _directional(claim, tests, summary, pairs, outcome, column, sign, vfunction)
-        for s, holds in res.items():
-            per_system[s] = all(holds)
-        return verdict({s: per_system[s] for s in systems})
 
-    direction = (
-        "direction by the Hodges–Lehmann shift of the paired differences, significance by the "
-        f"Holm-corrected exact paired Wilcoxon test (p < {ALPHA})"
-    )
-    # (1) continuous methods beat discrete in average reward
-    c1 = Claim(
-        1,
-        "Continuous-action policies derived from the discrete-action V-function beat the "
-        "discrete policy (eq. 4) in average reward.",
-        f"on a system: every paper method ({', '.join(PAPER_METHODS)}) has a higher average "
-        f"reward than discrete; {direction}",
-    )
-    c1.verdict = vs_discrete(c1, "avg_reward", "mean_avg_reward", 1.0, "mean avg reward")
-    claims.append(c1)
-
-    # (2) ... and in steady-state error
-    c2 = Claim(
-        2,
-        "The continuous-action policies also reduce the steady-state error.",
-        f"on a system: every paper method has a lower steady-state error than discrete; "
-        f"{direction}",
-    )
-    c2.verdict = vs_discrete(c2, "ss_error", "mean_ss_error", -1.0, "mean ss error")
-    claims.append(c2)
-
-    # (3) Chebyshev avoids the chattering of the grid methods
-    c3 = Claim(
-        3,
-        "The smooth Chebyshev approximation over the action space avoids the chattering of "
-        "the grid-based methods at unstable equilibria.",
-        f"on a system: chebyshev's chattering (final 25 % of the horizon) is lower than both "
-        f"discrete's and fine_grid's; {direction}",
-        columns=[("chebyshev chattering", "value"), ("baseline", "baseline_value"),
-                 *_EFFECT_COLUMNS],
-    )  # fmt: skip
-    per3: dict[str, bool | None] = {}
-    pairs = []
-    for s in systems:
-        if not {"chebyshev", *BASELINES} <= present[s]:
-            per3[s] = None
-            c3.untestable.append(s)
-            c3.missing[s] = sorted({"chebyshev", *BASELINES} - present[s])
-            continue
-        pairs += [(s, "chebyshev", b, True) for b in BASELINES]
-    for s, holds in _directional(
-        c3, tests, summary, pairs, "chattering", "mean_chattering", -1.0, vfunction
-    ).items():
-        per3[s] = all(holds)
-    c3.verdict = verdict({s: per3[s] for s in systems})
-    claims.append(c3)
-
-    # (4) Chebyshev reaches fine_grid's average reward with far fewer evaluations
-    c4 = Claim(
-        4,
-        "Chebyshev reaches the average reward of the fine grid with far fewer model evaluations.",
-        f"on a system: chebyshev's average reward is equivalent to fine_grid's - the two "
-        f"one-sided exact paired Wilcoxon signed-rank tests (TOST) of the per-initial-state "
-        f"differences chebyshev − fine_grid against the margin ±δ, δ = {margin:g} × |fine_grid's "
-        f"mean|, both reject at α = {ALPHA} - and chebyshev uses at most 1/{FEWER_FACTOR:g} of "
-        f"fine_grid's model evaluations per decision",
-        columns=[
-            ("chebyshev avg reward", "value"),
-            ("fine_grid avg reward", "baseline_value"),
-            (f"mean diff [{ci} CI]", "mean_diff"),
-            ("HL shift", "hl_shift"),
-            ("margin δ", "margin"),
-            ("p (TOST)", "p_tost"),
-            ("equivalent", "equivalent"),
-            ("discrete equivalent too", "control_equivalent"),
-            ("evals ratio", "evals_ratio"),
-        ],
-    )
-    uninformative = []  # systems where the margin accepts discrete as well
-    per4: dict[str, bool | None] = {}
-    for system in systems:
-        if not {"chebyshev", "fine_grid"} <= present[system]:
-            per4[system] = None
-            c4.untestable.append(system)
-            c4.missing[system] = sorted({"chebyshev", "fine_grid"} - present[system])
-            continue
-        ch = _lookup(summary, system, "chebyshev", vfunction)
-        fg = _lookup(summary, system, "fine_grid", vfunction)
-        t = find_test(tests, system, "chebyshev", "fine_grid", "avg_reward", vfunction)
-        x, y = _paired(episodes, system, "chebyshev", "fine_grid", "avg_reward", vfunction)
-        delta = margin * abs(float(fg["mean_avg_reward"]))
-        if delta > 0 and len(x):
-            p_low, p_high, p_tost = tost_paired(x - y, delta)
-        else:  # a zero mean leaves no relative margin: equivalence cannot be shown
-            p_low = p_high = p_tost = float("nan")
-        equivalent = significant(p_tost)
-        # the control: the same TOST for discrete, which claim 1 says is worse. If the margin
-        # accepts it too, equivalence at this margin says little on this system (reported,
-        # not a criterion)
-        control = "–"
-        if "discrete" in present[system] and delta > 0:
-            xd, yd = _paired(episodes, system, "discrete", "fine_grid", "avg_reward", vfunction)
-            control = "yes" if significant(tost_paired(xd - yd, delta)[2]) else "no"
-            if control == "yes":
-                uninformative.append(system)
-        ratio = float(ch["evals_per_decision"]) / float(fg["evals_per_decision"])
-        holds = bool(equivalent and ratio * FEWER_FACTOR <= 1.0)
-        per4[system] = holds
-        c4.rows.append(
-            {
-                "system": system,
-                "method": "chebyshev",
-                "baseline": "fine_grid",
-                "value": float(ch["mean_avg_reward"]),
-                "baseline_value": float(fg["mean_avg_reward"]),
-                "mean_diff": float(t["mean_diff"]) if t else float("nan"),
-                "mean_diff_ci_low": float(t["mean_diff_ci_low"]) if t else float("nan"),
-                "mean_diff_ci_high": float(t["mean_diff_ci_high"]) if t else float("nan"),
-                "hl_shift": float(t["hl_shift"]) if t else float("nan"),
-                "margin": delta,
-                "p_low": p_low,
-                "p_high": p_high,
-                "p_tost": p_tost,
-                "equivalent": "yes" if equivalent else "no",
-                "control_equivalent": control,
-                "evals": float(ch["evals_per_decision"]),
-                "baseline_evals": float(fg["evals_per_decision"]),
-                "evals_ratio": ratio,
-                "holds": holds,
-                "decides": True,
-            }
+def representation_claims(inputs: Inputs, *, margin: float, confidence: float) -> list[dict]:
+    """The claims re-checked on every representation but multilinear, over the systems that
+    evaluate it: ``[{"vfunction", "systems", "claims"}]``."""
+    summary = inputs.representation_summary
+    out = []
+    for rep in dict.fromkeys(summary["vfunction"]) if summary is not None else []:
+        systems = [s for s in inputs.eval_systems if rep in plan.representations(inputs.config, s)]
+        claims = check_claims(
+            summary,
+            inputs.representation_tests,
+            inputs.representation_episodes,
+            systems,
+            margin=margin,
+            confidence=confidence,
+            vfunction=rep,
         )
-    c4.verdict = verdict({s: per4[s] for s in systems})
-    claims.append(c4)
-    for c in claims:
-        if c.verdict == "not testable":
-            c.note = "The methods this claim is about were not all evaluated in this run."
-        elif c.untestable:
-            c.note = (
-                f"Not testable on {', '.join(c.untestable)} (a method it is about was not run "
-                f"there); counted as not holding."
-            )
-    if uninformative:
-        c4.note = " ".join(
-            filter(
-                None,
-                [
-                    c4.note,
-                    f"On {', '.join(uninformative)} the margin δ accepts discrete as equivalent "
-                    f"to fine_grid too: there every method lies within δ, so equivalence at "
-                    f"this margin says little (a smaller stats.equivalence_margin separates "
-                    f"them).",
-                ],
-            )
-        )
-    return claims
+        out.append({"vfunction": rep, "systems": systems, "claims": claims})
+    return out
 
 
 def significant(p: float) -> bool:

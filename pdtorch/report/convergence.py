@@ -23,7 +23,7 @@ import seaborn as sns
 
 from .. import config as cfg
 from . import claims as claims_mod
-from . import figures as report_figures
+from . import plots
 
 # summary.csv column, label; for the figure and the table
 METRICS = (
@@ -170,7 +170,7 @@ def figure(table: pd.DataFrame, study: str, methods: list[str]) -> plt.Figure:
     with its bootstrap CI as error bars."""
     fig, axes = plt.subplots(1, len(METRICS), figsize=(4.2 * len(METRICS), 3.6))
     found = list(dict.fromkeys(table["method"]))
-    colors = report_figures.palette([*methods, *(m for m in found if m not in methods)])
+    colors = plots.palette([*methods, *(m for m in found if m not in methods)])
     order = [m for m in colors if m in found]
     for ax, (column, label) in zip(axes, METRICS, strict=True):
         sns.lineplot(
@@ -206,7 +206,7 @@ def section(
 ) -> list[dict] | None:
     """The convergence section's content per study, or None without a ``resolution`` block.
 
-    ``inputs``: :class:`pdtorch.report.builder.Inputs`; ``embed(fig, name, caption)`` turns
+    ``inputs``: :class:`pdtorch.report.inputs.Inputs`; ``embed(fig, name, caption)`` turns
     a figure into the report's embedded figure.
     """
     config = inputs.config

@@ -1,332 +1,184 @@
-"""The report's figures (matplotlib/seaborn, Agg backend), each returned as a Figure.
+"""The report's figures: which are shown, their captions, embedded as base64 PNG.
 
-Every function takes already-loaded data (tables, V-functions, trajectory arrays) and
-draws one figure; :func:`png_bytes` turns it into the PNG embedded in the HTML.
+The plots themselves are drawn by :mod:`pdtorch.report.plots`; this module picks the data
+from the :class:`~pdtorch.report.inputs.Inputs` and writes every caption.
 """
 
 from __future__ import annotations
 
-import io
-from collections.abc import Mapping, Sequence
+import base64
+import dataclasses
+from pathlib import Path
+from typing import Any
 
-import matplotlib
+import numpy as np
+import torch
 
-matplotlib.use("Agg")  # no display, no GUI toolkit: figures are rendered to PNG only
+from .. import config as cfg
+from .. import plan
+from ..derivation.base import Objective
+from ..representations import DEFAULT
+from ..systems.base import DTYPE
+from . import local_optimality as lqr_report
+from . import plots
+from .inputs import Inputs
 
-import matplotlib.pyplot as plt  # noqa: E402
-import matplotlib.ticker  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-import seaborn as sns  # noqa: E402
-import torch  # noqa: E402
-
-from ..derivation.base import Objective  # noqa: E402
-from ..systems.base import DTYPE  # noqa: E402
-from ..vfunction import VFunction  # noqa: E402
-
-DPI = 110
-STYLE = {
-    "axes.spines.top": False,
-    "axes.spines.right": False,
-    "axes.grid": True,
-    "grid.alpha": 0.3,
-    "font.size": 9,
-    "axes.titlesize": 10,
-    "axes.labelsize": 9,
-    "legend.fontsize": 8,
-    "legend.frameon": False,
+# The state of the paper's Fig. 2, per system with a 2-D action box (a named choice):
+# near the upright unstable equilibrium, where the derived actions decide balancing.
+FIG2_STATES: dict[str, tuple[str, tuple[float, ...]]] = {
+    "double_pendulum": (
+        "near upright: θ1 = 0.2 rad, θ̇1 = −0.5 rad/s, θ2 = −0.3 rad, θ̇2 = 0.5 rad/s",
+        (0.2, -0.5, -0.3, 0.5),
+    ),
 }
-MARKERS = ["o", "s", "D", "^", "v", "P", "X", "*", "h", "<", ">"]
 
 
-def palette(methods: Sequence[str]) -> dict[str, tuple]:
-    """One colour per method, the same in every figure (config order)."""
-    colors = sns.color_palette("colorblind", max(len(methods), 1))
-    return {m: colors[i % len(colors)] for i, m in enumerate(methods)}
+@dataclasses.dataclass
+class Figure:
+    """An embedded figure: file stem, caption, base64 PNG."""
+
+    name: str
+    caption: str
+    data: str
+    title: str = ""
 
 
-def png_bytes(fig: plt.Figure) -> bytes:
-    """The figure as PNG bytes (the figure is closed)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
+def embed(fig, name: str, caption: str, figures_dir: Path | None, title: str = "") -> Figure:
+    png = plots.png_bytes(fig)
+    if figures_dir is not None:
+        (figures_dir / f"{name}.png").write_bytes(png)
+    return Figure(name, caption, base64.b64encode(png).decode("ascii"), title)
 
 
-def _label(name: str) -> str:
-    """``theta1_dot`` -> ``θ̇1``, ``tau2`` -> ``τ2``; other names unchanged."""
-    dot = name.endswith("_dot")
-    base = name.removesuffix("_dot")
-    for word, sym in {"theta": "θ", "omega": "ω", "tau": "τ"}.items():
-        if base.startswith(word):
-            return sym + ("\u0307" if dot else "") + base[len(word) :]
-    return name
+def fig2(inputs: Inputs, colors, figures_dir: Path | None) -> Figure | None:
+    """The paper's Fig. 2 for the first evaluated system with a 2-D action box."""
+    candidates = [s for s in inputs.eval_systems if inputs.vfunctions[s].system.action_dim == 2]
+    if not candidates:
+        return None
+    system = next((s for s in candidates if s in FIG2_STATES), candidates[0])
+    vf = inputs.vfunctions[system]
+    if system in FIG2_STATES:
+        description, values = FIG2_STATES[system]
+        state = torch.tensor(values, dtype=DTYPE)
+    else:
+        description, state = "the canonical start", vf.system.canonical_start().to(DTYPE)
+    objective = Objective(vf)
+    chosen = {}
+    for method in plan.methods(inputs.config, system, DEFAULT):
+        m = cfg.build_method(inputs.config, method)
+        with torch.enable_grad():
+            chosen[method] = m.derive(objective, state.unsqueeze(0)).actions[0].detach().numpy()
+    fig = plots.objective_landscape(
+        objective, state, chosen, colors, title=f"{system}, x = {description.split(':')[0]}"
+    )
+    caption = (
+        f"The paper's Fig. 2 re-made: G(x, u) = r(x, u) + γ V̂(f(x, u)) over the action box of "
+        f"{system} for one state x ({description}), evaluated on a dense 161 × 161 grid of the "
+        f"objective; each marker is the action the method chooses at x, the white cross the "
+        f"grid's maximum."
+    )
+    return embed(fig, "fig2_objective", caption, figures_dir, "Fig. 2: G over the action box")
 
 
-def objective_landscape(
-    objective: Objective,
-    state: torch.Tensor,
-    chosen: Mapping[str, np.ndarray],
-    colors: Mapping[str, tuple],
-    *,
-    points: int = 161,
-    title: str = "",
-) -> plt.Figure:
-    """The paper's Fig. 2: G(x, u) over the 2-D action box for one state, chosen actions marked."""
-    low, high = (t.double() for t in (objective.low, objective.high))
-    a0 = torch.linspace(float(low[0]), float(high[0]), points, dtype=DTYPE)
-    a1 = torch.linspace(float(low[1]), float(high[1]), points, dtype=DTYPE)
-    g0, g1 = torch.meshgrid(a0, a1, indexing="ij")
-    u = torch.stack([g0.reshape(-1), g1.reshape(-1)], dim=1).unsqueeze(0)
-    with torch.no_grad():
-        g = objective(state.double().unsqueeze(0), u).view(points, points).numpy()
-    names = objective.system.action_names
-    with plt.rc_context(STYLE):
-        fig, ax = plt.subplots(figsize=(6.4, 4.6))
-        ax.grid(False)
-        mesh = ax.pcolormesh(a0.numpy(), a1.numpy(), g.T, shading="auto", cmap="viridis")
-        ax.contour(
-            a0.numpy(),
-            a1.numpy(),
-            g.T,
-            levels=14,
-            colors="white",
-            linewidths=0.5,
-            linestyles="solid",
-            alpha=0.45,
-        )
-        fig.colorbar(mesh, ax=ax, label="G(x, u) = r(x, u) + γ V̂(f(x, u))")
-        i, j = np.unravel_index(np.argmax(g), g.shape)
-        ax.plot(
-            a0[i],
-            a1[j],
-            marker="X",
-            color="white",
-            mec="black",
-            mew=0.8,
-            ms=11,
-            ls="none",
-            clip_on=False,
-            zorder=4,
-            label=f"max of the {points}×{points} grid",
-        )
-        for k, (method, action) in enumerate(chosen.items()):
-            ax.plot(
-                action[0],
-                action[1],
-                marker=MARKERS[k % len(MARKERS)],
-                ms=8,
-                ls="none",
-                mec="black",
-                mew=0.8,
-                color=colors.get(method, "grey"),
-                label=method,
-                clip_on=False,
-                zorder=5,
+def _trajectory_figure(
+    inputs: Inputs, system: str, rep: str, arrays_by_method, colors, figures_dir: Path | None
+) -> Figure | None:
+    """States and actions from the canonical start on one representation (multilinear keeps
+    the paper's figure name and title)."""
+    runs = {}
+    for method, arrays in arrays_by_method.items():
+        rows = np.flatnonzero(arrays["initial_state"] == 0)
+        if rows.size:
+            runs[method] = {
+                "states": arrays["states"][rows[0]],
+                "actions": arrays["actions"][rows[0]],
+            }
+    if not runs:
+        return None
+    s = inputs.vfunctions[system].system
+    start = ", ".join(
+        f"{plots._label(n)} = {v:.3g}"
+        for n, v in zip(s.state_names, s.canonical_start().tolist(), strict=True)
+    )
+    fig = plots.trajectories(system, s.state_names, s.periodic, s.action_names, s.dt, runs, colors)
+    reference = rep == "multilinear"
+    on = "" if reference else f" on the {rep} V̂"
+    return embed(
+        fig,
+        f"trajectories_{system}" + ("" if reference else f"_{rep}"),
+        f"{system}{on}: states and actions from the canonical start ({start}) under every "
+        f"method{' evaluated on it' if not reference else ''}.",
+        figures_dir,
+        system if reference else f"{system} on {rep}",
+    )
+
+
+def all_figures(inputs: Inputs, figures_dir: Path | None) -> dict[str, Any]:
+    """Every figure of the report, keyed by section."""
+    colors = plots.palette(inputs.methods)
+    out: dict[str, Any] = {
+        "fig2": fig2(inputs, colors, figures_dir),
+        "trajectories": [],
+        "slices": [],
+        "gains": None,
+    }
+    for system in inputs.eval_systems:
+        per_rep = inputs.representation_trajectories.get(system) or {
+            "multilinear": inputs.trajectories[system]
+        }
+        for rep, arrays_by_method in per_rep.items():
+            fig = _trajectory_figure(inputs, system, rep, arrays_by_method, colors, figures_dir)
+            if fig is not None:
+                out["trajectories"].append(fig)
+    for system in inputs.systems:
+        vf = inputs.vfunctions[system]
+        d0, d1 = plots.slice_dims(vf)
+        names = vf.system.state_names
+        out["slices"].append(
+            embed(
+                plots.vfunction_slice(vf, title=system),
+                f"vslice_{system}",
+                f"{system}: V̂ over ({names[d0]}, {names[d1]}), the other state variables at the "
+                f"goal; star: the goal, dots: the fuzzy cores.",
+                figures_dir,
+                system,
             )
-        ax.set_xlabel(f"{_label(names[0])} (action 1)")
-        ax.set_ylabel(f"{_label(names[1])} (action 2)")
-        ax.set_xlim(float(low[0]), float(high[0]))
-        ax.set_ylim(float(low[1]), float(high[1]))
-        ax.set_title(title)
-        ax.legend(loc="upper center", bbox_to_anchor=(0.55, -0.14), ncol=min(len(chosen) + 1, 5))
-    return fig
-
-
-def trajectories(
-    system_name: str,
-    state_names: Sequence[str],
-    periodic: Sequence[bool],
-    action_names: Sequence[str],
-    dt: float,
-    runs: Mapping[str, Mapping[str, np.ndarray]],
-    colors: Mapping[str, tuple],
-) -> plt.Figure:
-    """States and actions vs time from the canonical start, one line per method."""
-    n, m = len(state_names), len(action_names)
-    rows = n + m
-    with plt.rc_context(STYLE):
-        fig, axes = plt.subplots(
-            rows, 1, figsize=(7.6, 1.3 * rows + 0.9), sharex=True, layout="constrained"
         )
-        axes = np.atleast_1d(axes)
-        for method, run in runs.items():
-            states, actions = run["states"], run["actions"]
-            t_x = np.arange(states.shape[0]) * dt
-            t_u = np.arange(actions.shape[0]) * dt
-            for d in range(n):
-                y, t = states[:, d], t_x
-                if periodic[d]:
-                    jumps = np.flatnonzero(np.abs(np.diff(y)) > np.pi) + 1
-                    y, t = np.insert(y.astype(float), jumps, np.nan), np.insert(t_x, jumps, np.nan)
-                axes[d].plot(t, y, color=colors.get(method), lw=1.1, label=method)
-            for d in range(m):
-                axes[n + d].step(t_u, actions[:, d], where="post", color=colors.get(method), lw=1.0)
-        for d, name in enumerate(state_names):
-            axes[d].set_ylabel(_label(name))
-        for d, name in enumerate(action_names):
-            axes[n + d].set_ylabel(_label(name))
-        axes[-1].set_xlabel("time (s)")
-        fig.legend(
-            *axes[0].get_legend_handles_labels(), loc="outside upper center", ncol=min(len(runs), 4)
+    out["convergence"] = embed(
+        plots.convergence(inputs.vfunctions),
+        "viteration_convergence",
+        "Residual of every V-iteration sweep (log scale); the dashed lines are the stopping "
+        "thresholds ε, below which ‖V − V*‖∞ ≤ γε/(1 − γ).",
+        figures_dir,
+    )
+    per_method = {  # section -> (plot, its data, file stem, caption)
+        "distributions": (
+            plots.distributions,
+            inputs.episodes,
+            "avg_reward_distributions",
+            "Average reward of every episode (one point per initial state; the same states for "
+            "every method) with box plots per method.",
+        ),
+        "cost": (
+            plots.cost_vs_return,
+            inputs.summary,
+            "cost_vs_return",
+            "Mean average reward (bars: 95 % bootstrap CI) against model evaluations of G per "
+            "decision (log scale): up and to the left is better.",
+        ),
+    }
+    for section, (plot, data, name, caption) in per_method.items() if inputs.eval_systems else ():
+        fig = plot(data, inputs.eval_systems, inputs.methods, colors)
+        out[section] = embed(fig, name, caption, figures_dir)
+    if inputs.gains is not None and not inputs.gains.empty:
+        out["gains"] = embed(
+            lqr_report.gain_figure(inputs.gains, inputs.gain_systems, colors),
+            "lqr_gain_error",
+            "Gain error ‖K̂ − K*‖/‖K*‖ of every method's local gain (least squares on the "
+            "unsaturated ball states) against the discounted LQR gain K*, per representation "
+            "(log scale; bars: bootstrap CI over resamples of the ball states; dashed: "
+            f"{lqr_report.GAIN_TOLERANCE:g}, claim 5's bound).",
+            figures_dir,
+            "LQR gain error",
         )
-        fig.align_ylabels(axes)
-    return fig
-
-
-def slice_dims(vfunction: VFunction) -> tuple[int, int]:
-    """The two state dimensions shown in a V-function slice: the error dims when there are two."""
-    system = vfunction.system
-    if system.state_dim == 2:
-        return 0, 1
-    if len(system.error_dims) == 2:
-        return tuple(system.error_dims)  # type: ignore[return-value]
-    return 0, 1
-
-
-def vfunction_slice(
-    vfunction: VFunction, *, points: int = 151, title: str | None = None
-) -> plt.Figure:
-    """V̂ over two state dimensions, the others at the goal; black dots: the fuzzy cores.
-
-    ``title``: the config entry's name (default: the system's).
-    """
-    system = vfunction.system
-    d0, d1 = slice_dims(vfunction)
-    low, high = system.state_bounds()
-    a = torch.linspace(float(low[d0]), float(high[d0]), points, dtype=DTYPE)
-    b = torch.linspace(float(low[d1]), float(high[d1]), points, dtype=DTYPE)
-    ga, gb = torch.meshgrid(a, b, indexing="ij")
-    x = torch.tensor(system.goal, dtype=DTYPE).repeat(points * points, 1)
-    x[:, d0], x[:, d1] = ga.reshape(-1), gb.reshape(-1)
-    with torch.no_grad():
-        v = vfunction(x).view(points, points).numpy()
-    names = system.state_names
-    with plt.rc_context(STYLE):
-        fig, ax = plt.subplots(figsize=(4.6, 3.6))
-        ax.grid(False)
-        mesh = ax.pcolormesh(a.numpy(), b.numpy(), v.T, shading="auto", cmap="magma")
-        fig.colorbar(mesh, ax=ax, label="V̂(x)")
-        c0, c1 = vfunction.partition.cores[d0].numpy(), vfunction.partition.cores[d1].numpy()
-        cc0, cc1 = np.meshgrid(c0, c1, indexing="ij")
-        ax.plot(cc0.ravel(), cc1.ravel(), ",", color="white", alpha=0.5)
-        ax.plot(system.goal[d0], system.goal[d1], marker="*", color="cyan", ms=10, ls="none")
-        ax.set_xlabel(_label(names[d0]))
-        ax.set_ylabel(_label(names[d1]))
-        others = [names[d] for d in range(system.state_dim) if d not in (d0, d1)]
-        ax.set_title(
-            (title or system.name)
-            + (f" ({', '.join(map(_label, others))} at the goal)" if others else "")
-        )
-    return fig
-
-
-def convergence(vfunctions: Mapping[str, VFunction]) -> plt.Figure:
-    """V-iteration residual ‖V_{l+1} − V_l‖∞ per sweep (log scale), ε dashed, per system."""
-    colors = sns.color_palette("dark", max(len(vfunctions), 1))
-    with plt.rc_context(STYLE):
-        fig, ax = plt.subplots(figsize=(6.4, 3.4))
-        for k, (name, vf) in enumerate(vfunctions.items()):
-            res = np.asarray(vf.residuals, dtype=float)
-            ax.semilogy(
-                np.arange(1, len(res) + 1),
-                res,
-                color=colors[k],
-                lw=1.2,
-                label=f"{name} ({vf.iterations} sweeps)",
-            )
-            ax.axhline(vf.epsilon, color=colors[k], ls="--", lw=0.8, alpha=0.7)
-        ax.set_xlabel("sweep l")
-        ax.set_ylabel(r"$\|V_{l+1} - V_l\|_\infty$")
-        ax.set_title("Fuzzy V-iteration convergence (dashed: ε)")
-        ax.legend()
-    return fig
-
-
-def distributions(
-    episodes: pd.DataFrame, systems: Sequence[str], methods: Sequence[str], colors
-) -> plt.Figure:
-    """Average reward per episode, per method: box plots with the episodes as points."""
-    k = len(systems)
-    with plt.rc_context(STYLE):
-        fig, axes = plt.subplots(1, k, figsize=(3.6 * k, 0.42 * len(methods) + 1.4), squeeze=False)
-        for ax, system in zip(axes[0], systems, strict=True):
-            data = episodes[episodes["system"] == system]
-            order = [m for m in methods if m in set(data["method"])]
-            pal = {m: colors[m] for m in order}
-            sns.boxplot(
-                data=data,
-                x="avg_reward",
-                y="method",
-                order=order,
-                hue="method",
-                palette=pal,
-                ax=ax,
-                fliersize=0,
-                width=0.6,
-                boxprops={"alpha": 0.45},
-                legend=False,
-            )
-            sns.stripplot(
-                data=data,
-                x="avg_reward",
-                y="method",
-                order=order,
-                hue="method",
-                palette=pal,
-                ax=ax,
-                size=3,
-                jitter=0.2,
-                alpha=0.8,
-                legend=False,
-            )
-            ax.set_title(system)
-            ax.set_xlabel("average reward per episode")
-            ax.set_ylabel("")
-        fig.tight_layout()
-    return fig
-
-
-def cost_vs_return(
-    summary: pd.DataFrame, systems: Sequence[str], methods: Sequence[str], colors
-) -> plt.Figure:
-    """Mean average reward (95 % CI) against model evaluations per decision (log x)."""
-    k = len(systems)
-    with plt.rc_context(STYLE):
-        fig, axes = plt.subplots(1, k, figsize=(3.8 * k, 3.3), squeeze=False)
-        for ax, system in zip(axes[0], systems, strict=True):
-            rows = summary[summary["system"] == system].set_index("method")
-            for j, method in enumerate(m for m in methods if m in rows.index):
-                r = rows.loc[method]
-                y = r["mean_avg_reward"]
-                err = [[y - r["mean_ci_low"]], [r["mean_ci_high"] - y]]
-                ax.errorbar(
-                    r["evals_per_decision"],
-                    y,
-                    yerr=np.abs(err),
-                    fmt=MARKERS[j % len(MARKERS)],
-                    color=colors[method],
-                    ms=6,
-                    capsize=2,
-                    mec="black",
-                    mew=0.5,
-                    label=method,
-                )
-            ax.set_xscale("log")
-            evals = rows["evals_per_decision"].to_numpy(float)
-            if evals.size and np.all(evals > 0):  # at least a decade, labelled at powers of 10
-                ax.set_xlim(evals.min() / 2, evals.max() * 2)
-            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-            ax.set_title(system)
-            ax.set_xlabel("model evaluations per decision")
-            ax.set_ylabel("mean average reward")
-        handles, labels = axes[0][0].get_legend_handles_labels()
-        fig.legend(
-            handles,
-            labels,
-            loc="lower center",
-            ncol=min(len(labels), 8),
-            bbox_to_anchor=(0.5, -0.06),
-        )
-        fig.tight_layout()
-    return fig
+    return out

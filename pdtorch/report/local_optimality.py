@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .. import plan
 from ..io import ArtifactError
 from ..stats import REFERENCE
 from .claims import Claim, verdict
@@ -31,7 +32,7 @@ def load_gains(results: Path, pairs: Sequence[tuple[str, str]]) -> pd.DataFrame 
     """The gain tables of ``pairs`` (system, representation) concatenated (None: no pairs)."""
     frames = []
     for system, rep in pairs:
-        path = Path(results) / system / "gain" / f"{rep}.csv"
+        path = plan.Layout.at(results).gain(system, rep)
         if not path.exists():
             raise ArtifactError(f"report input {path} does not exist (run `pdtorch gain`)")
         frames.append(pd.read_csv(path, keep_default_na=True))
@@ -214,7 +215,7 @@ def section(
 
 def gain_figure(gains: pd.DataFrame, systems: Sequence[str], colors):
     """Gain error per representation x method with its bootstrap CI, one panel per system."""
-    from .figures import STYLE, plt
+    from .plots import STYLE, plt
 
     systems = [s for s in systems if (gains["system"] == s).any()]
     k = len(systems)

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..plan import RULES
+
 PACKAGES = (
     "pdtorch",
     "torch",
@@ -105,7 +107,7 @@ def runtime_tables(bench: pd.DataFrame) -> tuple[list[dict], list[dict]]:
         )
         .reset_index()
     )
-    order = ["sample", "viterate", "evaluate", "gym_eval", "stats", "report"]
+    order = list(RULES)  # pipeline order, from the run plan
     per_rule["key"] = per_rule["rule"].map(lambda r: order.index(r) if r in order else len(order))
     per_rule = per_rule.sort_values(["key", "rule"]).drop(columns="key")
     return per_rule.to_dict("records"), bench.to_dict("records")

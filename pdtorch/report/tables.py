@@ -15,7 +15,7 @@ from ..stats import BASELINES, find_test
 from . import claims as claims_mod
 
 if TYPE_CHECKING:
-    from .builder import Inputs
+    from .inputs import Inputs
 
 
 def number(

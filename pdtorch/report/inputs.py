@@ -1,0 +1,135 @@
+"""The report's inputs: a run's tables and artifacts, loaded and checked.
+
+The paths come from the run's :class:`pdtorch.plan.Layout` (``summary.csv``, ``tests.csv``,
+``episodes.csv``, ``<system>/vfunction.pt``, ``<system>/viteration.json``, the evaluations'
+``.npz`` trajectories, the gain tables, optionally ``gym_eval.csv``, and the Snakemake
+benchmark files); what was run (systems, representations, methods, gains) from
+:mod:`pdtorch.plan`. Every V-function is read by the one checked loader.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from .. import config as cfg
+from .. import plan
+from ..io import ArtifactError
+from ..representations import DEFAULT
+from ..representations.cli import load_value_function
+from ..vfunction import VFunction
+from . import local_optimality as lqr_report
+from .provenance import load_benchmarks
+
+Arrays = dict[str, np.ndarray]
+
+
+@dataclasses.dataclass
+class Inputs:
+    """Everything the report is made of, loaded."""
+
+    config: dict[str, Any]
+    config_text: str
+    summary: pd.DataFrame
+    tests: pd.DataFrame
+    episodes: pd.DataFrame
+    systems: list[str]
+    eval_systems: list[str]
+    methods: list[str]
+    vfunctions: dict[str, VFunction]
+    viteration: dict[str, dict]
+    trajectories: dict[str, dict[str, Arrays]]
+    gym: pd.DataFrame | None
+    benchmarks: pd.DataFrame
+    # summaries and tests on the representations other than multilinear (the rows the other
+    # fields leave out: they hold multilinear, the paper's V-function, only)
+    representation_summary: pd.DataFrame | None = None
+    representation_tests: pd.DataFrame | None = None
+    representation_episodes: pd.DataFrame | None = None
+    # per system: representation -> method -> trajectory arrays (multilinear included)
+    representation_trajectories: dict[str, dict[str, dict[str, Arrays]]] = dataclasses.field(
+        default_factory=dict
+    )
+    # the gain tables (rule gain) of the evaluated systems with an LQR anchor, and the
+    # evaluated systems without one -> why
+    gains: pd.DataFrame | None = None
+    gain_systems: list[str] = dataclasses.field(default_factory=list)
+    gain_skipped: dict[str, str] = dataclasses.field(default_factory=dict)
+
+
+def _read_csv(path: Path) -> pd.DataFrame:
+    if not path.exists():
+        raise ArtifactError(f"report input {path} does not exist (run `pdtorch stats` first)")
+    return pd.read_csv(path)
+
+
+def _trajectories(layout: plan.Layout, system: str, representation: str, methods) -> dict:
+    """Method -> the arrays of its evaluation's ``.npz`` on ``representation`` of ``system``."""
+    out = {}
+    for method in methods:
+        path = layout.evaluation(system, representation, method, ext="npz")
+        if not path.exists():
+            raise ArtifactError(f"report input {path} does not exist (run `pdtorch evaluate`)")
+        with np.load(path) as data:
+            out[method] = {k: data[k] for k in data.files}
+    return out
+
+
+def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
+    """Load the config, tables and artifacts of the run in ``results``."""
+    layout = plan.Layout.at(results)
+    config = cfg.load(config_path)
+    summary = _read_csv(layout.summary())
+    tests = _read_csv(layout.tests())
+    episodes = _read_csv(layout.episodes())
+    reference = summary["vfunction"] == DEFAULT
+    reference_tests = (tests["vfunction"] == DEFAULT) & (tests["baseline_vfunction"] == DEFAULT)
+    rep_summary, rep_tests = summary[~reference], tests[~reference_tests]
+    summary, tests = summary[reference], tests[reference_tests]
+    rep_episodes = episodes[episodes["vfunction"] != DEFAULT]
+    episodes = episodes[episodes["vfunction"] == DEFAULT]
+    systems = plan.systems(config)
+    eval_systems = plan.evaluated_systems(config)
+    vfunctions, viteration = {}, {}
+    for system in systems:
+        path = layout.vfunction(system)
+        vfunctions[system] = load_value_function(config, system, DEFAULT, path)
+        summary_path = layout.viteration_summary(system)
+        viteration[system] = (
+            yaml.safe_load(summary_path.read_text()) if summary_path.exists() else {}
+        )
+    rep_trajectories = {}
+    for system in eval_systems:  # multilinear first: the paper's figures lead
+        reps = [DEFAULT, *(r for r in plan.representations(config, system) if r != DEFAULT)]
+        rep_trajectories[system] = {
+            rep: _trajectories(layout, system, rep, plan.methods(config, system, rep))
+            for rep in reps
+        }
+    gym_path = layout.gym_table()
+    return Inputs(
+        config=config,
+        config_text=Path(config_path).read_text(),
+        summary=summary,
+        tests=tests,
+        episodes=episodes,
+        systems=systems,
+        eval_systems=eval_systems,
+        methods=list(config.get("methods") or {}),
+        vfunctions=vfunctions,
+        viteration=viteration,
+        trajectories={s: per_rep[DEFAULT] for s, per_rep in rep_trajectories.items()},
+        representation_summary=rep_summary,
+        representation_tests=rep_tests,
+        representation_episodes=rep_episodes,
+        representation_trajectories=rep_trajectories,
+        gains=lqr_report.load_gains(layout.results, plan.gains(config)),
+        gain_systems=plan.gain_systems(config),
+        gain_skipped=plan.gain_skipped(config),
+        gym=pd.read_csv(gym_path) if plan.has_gym(config) and gym_path.exists() else None,
+        benchmarks=load_benchmarks(layout.benchmarks()),
+    )
