@@ -209,7 +209,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 # Subcommands that live with their stage's module. A job imports only its own module, so
 # that an `evaluate` job does not pay for scipy, matplotlib or gymnasium at start-up.
 COMMAND_MODULES = {
-    "represent": "pdtorch.representations.cli",
+    "represent": "pdtorch.represent",
     "evaluate": "pdtorch.evaluation",
     "gain": "pdtorch.gain",
     "stats": "pdtorch.stats",

@@ -354,7 +354,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     system = cfg.build_system(config, args.system)
     settings = evaluation_settings(config, args.system)
     method = cfg.build_method(config, args.method)
-    from .representations.cli import load_value_function
+    from .represent import load_value_function
 
     vfunction = load_value_function(config, args.system, args.representation, args.vfunction)
     x0 = initial_states(system, settings["initial_states"], int(config["seed"]))

@@ -39,12 +39,8 @@ RADII = (0.25, 0.5, 1.0)
 CHUNK = 64  # ball states per derive call
 
 
-# Which systems run this stage, and the key of its tables, are the plan's and the config's
-# (pdtorch.plan.gain_systems, gain_skipped and gains; pdtorch.config.gain_key); the names
-# below are theirs, kept for the report.
-gain_systems = plan.gain_systems
-skipped_systems = plan.gain_skipped
-gain_key = cfg.gain_key
+# Which systems run this stage, and the key of its tables, are the plan's and the config's:
+# pdtorch.plan.gain_systems, gain_skipped and gains; pdtorch.config.gain_key.
 
 
 # ---------------------------------------------------------------------------- the ball
@@ -231,7 +227,7 @@ def gain_table(
 def cmd_gain(args: argparse.Namespace) -> None:
     from .errors import ConfigError
     from .io import atomic_write
-    from .representations.cli import load_value_function
+    from .represent import load_value_function
 
     config = cfg.load(args.config)
     system = cfg.build_system(config, args.system)

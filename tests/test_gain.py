@@ -219,11 +219,11 @@ def test_gain_config_defaults_and_errors():
     other = yaml.safe_load(QUICK.read_text())
     other["systems"]["pendulum"]["gain"] = {"states": 50}
     other = cfg.validate(other)
-    assert gain.gain_key(other, "pendulum", "pchip") != gain.gain_key(conf, "pendulum", "pchip")
+    assert cfg.gain_key(other, "pendulum", "pchip") != cfg.gain_key(conf, "pendulum", "pchip")
     assert cfg.representation_key(other, "pendulum", "pchip") == cfg.representation_key(
         conf, "pendulum", "pchip"
     )
-    assert gain.gain_key(other, "double_pendulum", "multilinear") == gain.gain_key(
+    assert cfg.gain_key(other, "double_pendulum", "multilinear") == cfg.gain_key(
         conf, "double_pendulum", "multilinear"
     )
 

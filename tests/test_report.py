@@ -223,13 +223,13 @@ def _expected_verdicts(quick_run) -> dict[int, str]:
         confidence=conf["stats"]["confidence"],
     )
     out = {c.number: c.verdict for c in result}
-    from pdtorch.gain import gain_systems, skipped_systems
+    from pdtorch.plan import gain_skipped, gain_systems
     from pdtorch.report import local_optimality as lo
 
     anchored = gain_systems(conf)
     pairs = [(s, r) for s in anchored for r in conf["systems"][s]["representations"]]
     gains = lo.load_gains(quick_run.results, pairs)
-    out[lo.NUMBER] = lo.lqr_claim(gains, anchored, skipped_systems(conf)).verdict
+    out[lo.NUMBER] = lo.lqr_claim(gains, anchored, gain_skipped(conf)).verdict
     return out
 
 

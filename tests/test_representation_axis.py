@@ -18,8 +18,8 @@ from conftest import QUICK, snakemake_command, snakemake_env
 from pdtorch import config as cfg
 from pdtorch.cli import main
 from pdtorch.evaluation import TABLE_COLUMNS
+from pdtorch.represent import load_value_function
 from pdtorch.representations import PchipVFunction
-from pdtorch.representations.cli import load_value_function
 from pdtorch.stats import compare, find_test, summarize
 from pdtorch.vfunction import VFunction
 

@@ -19,7 +19,7 @@ from pdtorch import config as cfg
 from pdtorch import representations, systems
 from pdtorch.fuzzy import FuzzyPartition, make_cores
 from pdtorch.io import ArtifactError, CorruptArtifactError, save_artifact
-from pdtorch.representations.cli import load_value_function
+from pdtorch.represent import load_value_function
 from pdtorch.vfunction import KIND, VFUNCTION_VERSION, VFunction
 
 F64 = torch.float64

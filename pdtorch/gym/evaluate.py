@@ -150,8 +150,8 @@ def gym_eval(
 def cmd_gym_eval(args: argparse.Namespace) -> None:
     from pdtorch import config as cfg
     from pdtorch.io import atomic_write_text
+    from pdtorch.represent import load_value_function
     from pdtorch.representations import DEFAULT
-    from pdtorch.representations.cli import load_value_function
 
     config = cfg.load(args.config)
     settings = cfg.gym_eval_key(config)

@@ -20,8 +20,8 @@ import yaml
 from .. import config as cfg
 from .. import plan
 from ..io import ArtifactError
+from ..represent import load_value_function
 from ..representations import DEFAULT
-from ..representations.cli import load_value_function
 from ..vfunction import VFunction
 from . import local_optimality as lqr_report
 from .provenance import load_benchmarks

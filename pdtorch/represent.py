@@ -1,4 +1,9 @@
-"""``pdtorch represent``: a V-function representation built from the multilinear V-function."""
+"""``pdtorch represent``: a V-function representation built from the multilinear V-function,
+and the one checked loader of any representation's V-function from a run config.
+
+A stage module (above :mod:`pdtorch.config`, like :mod:`pdtorch.evaluation`): the
+representations themselves (:mod:`pdtorch.representations`) know no config.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,7 @@ import argparse
 import logging
 import time
 
-log = logging.getLogger("pdtorch.representations")
+log = logging.getLogger("pdtorch.represent")
 
 
 def load_value_function(config: dict, system: str | None, representation: str, path):
@@ -20,8 +25,8 @@ def load_value_function(config: dict, system: str | None, representation: str, p
     system the artifact names, checked against its own entry of the config (a caller that
     is given V-function files without their systems).
     """
-    from .. import config as cfg
-    from . import DEFAULT, make
+    from . import config as cfg
+    from .representations import DEFAULT, make
 
     if system is None:
         if representation != DEFAULT:
@@ -41,9 +46,9 @@ def load_value_function(config: dict, system: str | None, representation: str, p
 
 
 def cmd_represent(args: argparse.Namespace) -> None:
-    from .. import config as cfg
-    from ..errors import ConfigError
-    from . import DEFAULT
+    from . import config as cfg
+    from .errors import ConfigError
+    from .representations import DEFAULT
 
     config = cfg.load(args.config)
     if args.representation == DEFAULT:
