@@ -14,30 +14,22 @@ from typing import Any
 
 import pandas as pd
 
-from . import config as cfg
+from . import plan
 from .errors import InputError
-
-REFERENCE = "multilinear"  # its tables keep the paper's paths, eval/<method>.csv
 
 
 def planned_evaluations(config: dict[str, Any]) -> dict[tuple[str, str, str], int]:
-    """``(system, representation, method)`` of every evaluate job -> its number of episodes
-    (``evaluation.initial_states``), in the config's order: the Snakefile's evaluations."""
-    plan = {}
-    for name, entry in config["systems"].items():
-        evaluation = entry.get("evaluation")
-        if not evaluation:
-            continue
-        for rep in entry.get("representations") or {REFERENCE: {}}:
-            for method in cfg.representation_methods(config, name, rep):
-                plan[(name, rep, method)] = int(evaluation["initial_states"])
-    return plan
+    """``(system, representation, method)`` of every evaluate job (:func:`pdtorch.plan.evaluations`)
+    -> its number of episodes (``evaluation.initial_states``), in the plan's order."""
+    return {
+        tuple(job): int(config["systems"][job.system]["evaluation"]["initial_states"])
+        for job in plan.evaluations(config)
+    }
 
 
 def table_path(results: str | Path, system: str, representation: str, method: str) -> Path:
     """Where the evaluate job of ``(system, representation, method)`` writes its table."""
-    sub = f"{method}.csv" if representation == REFERENCE else f"{representation}/{method}.csv"
-    return Path(results) / system / "eval" / sub
+    return plan.Layout.at(results).evaluation(system, representation, method)
 
 
 def _names(keys: Iterable[tuple[str, str, str]], limit: int = 6) -> str:
@@ -50,18 +42,18 @@ def check_plan(config: dict[str, Any], episodes: pd.DataFrame, *, what: str, rem
     """Raise :class:`InputError` unless ``episodes`` (columns system, vfunction, method,
     initial_state) holds exactly the config's planned evaluations, each with all its initial
     states. ``what`` names the input in the message; ``remedy`` says how to fix it."""
-    plan = planned_evaluations(config)
+    planned = planned_evaluations(config)
     counts = episodes.groupby(["system", "vfunction", "method"], sort=False).size()
     found = {tuple(map(str, key)): int(n) for key, n in counts.items()}
-    missing = [key for key in plan if key not in found]
-    extra = [key for key in found if key not in plan]
-    short = [key for key in plan if key in found and found[key] != plan[key]]
+    missing = [key for key in planned if key not in found]
+    extra = [key for key in found if key not in planned]
+    short = [key for key in planned if key in found and found[key] != planned[key]]
     problems = []
     if missing:
-        results = Path("results") / str(config["run"])
-        paths = ", ".join(str(table_path(results, *key)) for key in missing[:3])
+        layout = plan.Layout.of(config)
+        paths = ", ".join(str(layout.evaluation(*key)) for key in missing[:3])
         problems.append(
-            f"{len(missing)} of the config's {len(plan)} evaluations are missing: "
+            f"{len(missing)} of the config's {len(planned)} evaluations are missing: "
             f"{_names(missing)} ({paths}{', ...' if len(missing) > 3 else ''})"
         )
     if extra:
@@ -69,7 +61,7 @@ def check_plan(config: dict[str, Any], episodes: pd.DataFrame, *, what: str, rem
     if short:
         problems.append(
             "wrong episode counts: "
-            + ", ".join(f"{'/'.join(k)} has {found[k]} of {plan[k]}" for k in short[:6])
+            + ", ".join(f"{'/'.join(k)} has {found[k]} of {planned[k]}" for k in short[:6])
         )
     if problems:
         raise InputError(

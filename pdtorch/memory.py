@@ -24,6 +24,7 @@ import re
 from typing import Any
 
 from . import config as cfg
+from . import plan
 
 GIB = 2**30
 # a pdtorch job before its data: the paper run's smallest jobs peak at 240-250 MB
@@ -76,9 +77,8 @@ def system_estimates(config: dict[str, Any], name: str) -> list[StageEstimate]:
         out.append(
             StageEstimate("viterate", name, BASE_BYTES + lean + values + chunk, f"{grid}: lean")
         )
-    entry = cfg.system_config(config, name)
-    if entry.get("evaluation"):
-        for rep in entry.get("representations") or {}:
+    for system, rep in plan.represented(config):  # the represent jobs of this entry
+        if system == name:
             if rep == "pchip":  # core values and slopes
                 size = BASE_BYTES + cores * 8 * (n + 3)
                 out.append(StageEstimate("represent", f"{name}/{rep}", size, f"{cores:,} cores"))

@@ -6,28 +6,27 @@
 
 rule gain:
     input:
-        vfunction=lambda wc: RESULTS
-        / wc.system
-        / ("vfunction.pt" if wc.vfunction == "multilinear" else f"vfunction.{wc.vfunction}.pt"),
+        vfunction=lambda wc: LAYOUT.vfunction(wc.system, wc.vfunction),
     output:
-        table=RESULTS / "{system}/gain/{vfunction}.csv",
-    params:
-        # the gain block, the methods on this representation, seed and bootstrap settings; the
-        # V-function's own key is the input's business
-        key=lambda wc: as_key(pdtorch.gain.gain_key(config, wc.system, wc.vfunction)),
-        config=CONFIG,
+        table=LAYOUT.gain("{system}", "{vfunction}"),
+    log:
+        LAYOUT.log("gain", "{system}", "{vfunction}"),
+    benchmark:
+        LAYOUT.benchmark("gain", "{system}", "{vfunction}")
     wildcard_constraints:
-        vfunction=alternation(["multilinear", *REPRESENTATIONS]),
+        vfunction=alternation(sorted({r for _, r in GAINS})),
+    priority: PRIORITY["gain"]
     conda:
         "../envs/pdtorch.yaml"
-    log:
-        RESULTS / "logs/gain/{system}/{vfunction}.log",
-    benchmark:
-        RESULTS / "benchmarks/gain/{system}/{vfunction}.tsv"
     threads: 1
     resources:
         mem_mb=2000,
         runtime=30,
+    params:
+        # the gain block, the methods on this representation, seed and bootstrap settings; the
+        # V-function's own key is the input's business
+        key=lambda wc: as_key(pdtorch.config.gain_key(config, wc.system, wc.vfunction)),
+        config=CONFIG,
     shell:
         "pdtorch gain --config {params.config} --system {wildcards.system}"
         " --representation {wildcards.vfunction} --vfunction {input.vfunction}"

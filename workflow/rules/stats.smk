@@ -5,24 +5,25 @@ rule stats:
     input:
         tables=evaluation_outputs("csv"),
     output:
-        episodes=RESULTS / "episodes.csv",
-        summary=in_report(RESULTS / "summary.csv", "summary"),
-        tests=in_report(RESULTS / "tests.csv", "tests"),
+        episodes=LAYOUT.episodes(),
+        summary=in_report(LAYOUT.summary(), "summary"),
+        tests=in_report(LAYOUT.tests(), "tests"),
+    log:
+        LAYOUT.log("stats"),
+    benchmark:
+        LAYOUT.benchmark("stats")
+    priority: PRIORITY["stats"]
+    conda:
+        "../envs/pdtorch.yaml"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
     params:
         seed=config["seed"],
         resamples=config["stats"]["resamples"],
         confidence=config["stats"]["confidence"],
         config=CONFIG,
-    conda:
-        "../envs/pdtorch.yaml"
-    log:
-        RESULTS / "logs/stats.log",
-    benchmark:
-        RESULTS / "benchmarks/stats.tsv"
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=30,
     shell:
         "pdtorch stats --config {params.config} --tables {input.tables}"
         " --out-episodes {output.episodes} --out-summary {output.summary}"
