@@ -373,7 +373,9 @@ def test_readme_gym_examples_run(tmp_path, pendulum_vf, monkeypatch):
             except AttributeError:
                 obj = importlib.import_module(".".join(parts[: i + 1]))
     blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    assert len(blocks) == 2
+    # the envs, the module:id form (run in a fresh process by the test below), the agent
+    assert len(blocks) == 3 and 'gymnasium.make("pdtorch.gym.envs:' in blocks[1]
+    del blocks[1]
     vf_path = "results/paper/gym_pendulum/vfunction.pt"
     assert vf_path in blocks[1]
     monkeypatch.chdir(tmp_path)
