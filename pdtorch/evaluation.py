@@ -44,7 +44,7 @@ import torch
 from .derivation.base import Method, Objective
 from .progress import bar as tqdm
 from .representations import DEFAULT
-from .systems.base import DTYPE, System
+from .systems.base import DTYPE, System, initial_states
 from .vfunction import ValueFunction
 
 if TYPE_CHECKING:
@@ -66,22 +66,6 @@ TABLE_COLUMNS = [
     "ms_per_decision",
 ]
 TRAJECTORY_ARRAYS = ("states", "actions", "rewards", "initial_state")
-
-
-def initial_states(system: System, count: int, seed: int) -> torch.Tensor:
-    """``(count, n)`` evaluation start states: row 0 the canonical start, the rest uniform.
-
-    The others are drawn uniformly from ``system.initial_state_box()`` with a
-    ``torch.Generator`` seeded by ``seed``, so every method sees the same set.
-    """
-    if int(count) != count or count < 1:
-        raise ValueError(f"count of initial states must be an integer >= 1, got {count!r}")
-    count = int(count)
-    low, high = (t.to(DTYPE) for t in system.initial_state_box())
-    gen = torch.Generator().manual_seed(int(seed))
-    u = torch.rand(count - 1, system.state_dim, generator=gen, dtype=DTYPE)
-    rest = low + (high - low) * u
-    return torch.cat([system.canonical_start().to(DTYPE).unsqueeze(0), rest], dim=0)
 
 
 @dataclasses.dataclass

@@ -57,6 +57,7 @@ from .estimators import (  # noqa: F401 - part of this module's API
 )
 from .evaluation import TABLE_COLUMNS
 from .representations import DEFAULT
+from .tests_table import find_test  # noqa: F401 - part of this module's API
 
 log = logging.getLogger("pdtorch.stats")
 
@@ -331,40 +332,6 @@ def _family(
         for r, p in zip(rows[first:], adjusted, strict=True):
             r["p_holm"] = float(p)
     return rows
-
-
-def find_test(
-    tests: pd.DataFrame,
-    system: str,
-    method: str,
-    baseline: str,
-    outcome: str = "avg_reward",
-    vfunction: str = REFERENCE,
-) -> dict | None:
-    """The test of ``method`` against ``baseline`` on representation ``vfunction``, read in that
-    direction: a row stored as (baseline, method) comes back mirrored (differences negated,
-    P(improvement) = 1 - P)."""
-    sel = tests[(tests["system"] == system) & (tests["outcome"] == outcome)]
-    if "vfunction" in sel:
-        sel = sel[(sel["vfunction"] == vfunction) & (sel["baseline_vfunction"] == vfunction)]
-    row = sel[(sel["method"] == method) & (sel["baseline"] == baseline)]
-    if not row.empty:
-        return {**row.iloc[0].to_dict(), "mirrored": False}
-    row = sel[(sel["method"] == baseline) & (sel["baseline"] == method)]
-    if row.empty:
-        return None
-    r = row.iloc[0].to_dict()
-    r.update(
-        method=method,
-        baseline=baseline,
-        mean_diff=-r["mean_diff"],
-        mean_diff_ci_low=-r["mean_diff_ci_high"],
-        mean_diff_ci_high=-r["mean_diff_ci_low"],
-        hl_shift=-r["hl_shift"],
-        prob_improvement=1.0 - r["prob_improvement"],
-        mirrored=True,
-    )
-    return r
 
 
 # ---------------------------------------------------------------------------- CLI

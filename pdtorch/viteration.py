@@ -32,7 +32,7 @@ import warnings
 
 import torch
 
-from .progress import bar as tqdm
+from .progress import ResidualBar
 from .sampling import DenseTransitions, Transitions
 
 ALGORITHMS = ("plain", "mpi")
@@ -289,32 +289,6 @@ def check_parameters(
         )
     if evaluation_sweeps < 0:
         raise ValueError(f"evaluation_sweeps must be >= 0, got {evaluation_sweeps}")
-
-
-class ResidualBar:
-    """Progress as the residual's way down to epsilon on a log scale: the bar's total is
-    ``log10(first residual / epsilon)`` decades, so it fills when V-iteration stops and,
-    convergence being geometric, its ETA is meaningful."""
-
-    def __init__(self, epsilon: float, disable: bool, desc: str = "V-iteration", file=None):
-        self.epsilon, self.first, self.desc = epsilon, None, desc
-        fmt = "{desc} {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]"
-        where = {} if file is None else {"file": file}  # default: pdtorch.progress decides
-        self.bar = tqdm(total=1.0, desc=desc, disable=disable, bar_format=fmt, **where)
-
-    def update(self, residual: float, backups: int) -> None:
-        if self.first is None and residual > 0:
-            self.first = residual
-            self.bar.total = max(math.log10(residual / self.epsilon), 1e-9)
-        if self.first is not None and residual > 0:
-            done = math.log10(self.first / residual)
-            self.bar.n = min(max(done, 0.0), self.bar.total)
-        self.bar.set_description_str(
-            f"{self.desc}: {backups} backups, residual {residual:.2e} -> {self.epsilon:.0e}"
-        )
-
-    def close(self) -> None:
-        self.bar.close()
 
 
 def fuzzy_v_iteration(

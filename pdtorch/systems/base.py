@@ -178,3 +178,19 @@ class System(abc.ABC):
 
 def as_tensor(values, dtype=DTYPE) -> torch.Tensor:
     return torch.tensor(values, dtype=dtype)
+
+
+def initial_states(system: System, count: int, seed: int) -> torch.Tensor:
+    """``(count, n)`` evaluation start states: row 0 the canonical start, the rest uniform.
+
+    The others are drawn uniformly from ``system.initial_state_box()`` with a
+    ``torch.Generator`` seeded by ``seed``, so every method sees the same set.
+    """
+    if int(count) != count or count < 1:
+        raise ValueError(f"count of initial states must be an integer >= 1, got {count!r}")
+    count = int(count)
+    low, high = (t.to(DTYPE) for t in system.initial_state_box())
+    gen = torch.Generator().manual_seed(int(seed))
+    u = torch.rand(count - 1, system.state_dim, generator=gen, dtype=DTYPE)
+    rest = low + (high - low) * u
+    return torch.cat([system.canonical_start().to(DTYPE).unsqueeze(0), rest], dim=0)
