@@ -25,16 +25,12 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from .. import plan
 from ..stats import BASELINES, REFERENCE, find_test, tost_paired
-
-if TYPE_CHECKING:
-    from .inputs import Inputs
 
 ALPHA = 0.05
 PAPER_METHODS = ("fine_grid", "chebyshev")
@@ -355,23 +351,25 @@ def check_claims(
     return [*claims, claim_4(view, margin, confidence)]
 
 
-def representation_claims(inputs: Inputs, *, margin: float, confidence: float) -> list[dict]:
-    """The claims re-checked on every representation but multilinear, over the systems that
-    evaluate it: ``[{"vfunction", "systems", "claims"}]``."""
-    summary = inputs.representation_summary
+def representation_claims(
+    config: dict,
+    systems: Sequence[str],
+    summary: pd.DataFrame | None,
+    tests: pd.DataFrame,
+    episodes: pd.DataFrame,
+    *,
+    margin: float,
+    confidence: float,
+) -> list[dict]:
+    """The claims re-checked on every representation in ``summary`` (those but multilinear),
+    over the ``systems`` that evaluate it: ``[{"vfunction", "systems", "claims"}]``."""
     out = []
     for rep in dict.fromkeys(summary["vfunction"]) if summary is not None else []:
-        systems = [s for s in inputs.eval_systems if rep in plan.representations(inputs.config, s)]
+        on = [s for s in systems if rep in plan.representations(config, s)]
         claims = check_claims(
-            summary,
-            inputs.representation_tests,
-            inputs.representation_episodes,
-            systems,
-            margin=margin,
-            confidence=confidence,
-            vfunction=rep,
+            summary, tests, episodes, on, margin=margin, confidence=confidence, vfunction=rep
         )
-        out.append({"vfunction": rep, "systems": systems, "claims": claims})
+        out.append({"vfunction": rep, "systems": on, "claims": claims})
     return out
 
 

@@ -132,7 +132,14 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
                 lambda fig, name, caption: embed(fig, name, caption, figures_dir),
                 **stats,
             ),
-            representation_claims=claims_mod.representation_claims(inputs, **stats),
+            representation_claims=claims_mod.representation_claims(
+                inputs.config,
+                inputs.eval_systems,
+                inputs.representation_summary,
+                inputs.representation_tests,
+                inputs.representation_episodes,
+                **stats,
+            ),
             lqr_claim=lqr_report.lqr_claim(inputs.gains, inputs.gain_systems, inputs.gain_skipped),
             lqr=lqr_report.section(
                 inputs.gains, inputs.gain_systems, inputs.gain_skipped, inputs.vfunctions
