@@ -119,7 +119,7 @@ def add_arguments(p: argparse.ArgumentParser, *, shared: bool = False) -> None:
 
 def run(args: argparse.Namespace) -> pd.DataFrame:
     """Benchmark the methods of ``args.config`` (or all, with defaults); print, write the CSV."""
-    from . import names
+    from ..derivation import names  # the registered methods (pdtorch.testing has no names())
 
     methods = {n: {} for n in names()}
     default = Path("workflow/config/default.yaml")
