@@ -42,7 +42,7 @@ def problems(states: int, seed: int, vfunctions: list[str]):
             yield f"landscape_{kind}", land, land.states(states, kind, seed)
     for path in vfunctions:
         from ..vfunction import VFunction
-        from .base import Objective
+        from ..derivation.base import Objective
 
         vf = VFunction.load(path)
         low, high = vf.system.state_bounds()
