@@ -37,6 +37,7 @@ REPRESENTED = pdtorch.plan.represented(config)
 GAINS = pdtorch.plan.gains(config)
 GYM = pdtorch.plan.has_gym(config)
 PRIORITY = pdtorch.plan.PRIORITY
+viterate_threads = pdtorch.plan.viterate_threads
 
 
 onstart:

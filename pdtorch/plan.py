@@ -60,6 +60,7 @@ __all__ = [
     "DEFAULT",
     "PRIORITY",
     "RULES",
+    "TWO_THREAD_CORES",
     "Evaluation",
     "Layout",
     "evaluated_systems",
@@ -76,6 +77,7 @@ __all__ = [
     "represented",
     "representations",
     "studies",
+    "viterate_threads",
     "systems",
 ]
 
@@ -261,10 +263,10 @@ class Layout:
 # ---------------------------------------------------------------------------- scheduling
 # Every rule, in pipeline order (the report's runtime table shows them so), with its Snakemake
 # priority: a new rule is one line here. The scheduler starts the set of ready jobs with the
-# largest sum of priorities that fits the free cores: viterate (two threads with the default
-# profile) beats any two one-thread jobs, so the V-iterations run first instead of waiting for
-# a gap that never comes; sample goes first, then represent and gym_eval (long jobs started
-# early), then the evaluations (evaluation_priority), longest first.
+# largest sum of priorities that fits the free cores: viterate (two threads on a large grid,
+# viterate_threads) beats any two one-thread jobs, so the V-iterations run first instead of
+# waiting for a gap that never comes; sample goes first, then represent and gym_eval (long
+# jobs started early), then the evaluations (evaluation_priority), longest first.
 PRIORITY = {
     "sample": 3,
     "viterate": 10,
@@ -276,6 +278,18 @@ PRIORITY = {
     "report": 0,
 }
 RULES = tuple(PRIORITY)
+
+
+# A V-iteration on a grid of at least this many cores runs two threads (the 3-D mountain car's
+# 275,625 cores: 25 s against 42 s with one; the same bits either way, each CSR row is summed
+# by one thread); a smaller one is mostly start-up and runs one, so two run side by side.
+# A profile's set-threads overrides it (the SLURM profile does).
+TWO_THREAD_CORES = 100_000
+
+
+def viterate_threads(config: dict[str, Any], system: str) -> int:
+    """The threads of ``system``'s viterate job (see TWO_THREAD_CORES)."""
+    return 2 if cfg.build_partition(config, system).num_cores >= TWO_THREAD_CORES else 1
 
 
 def evaluation_priority(config: dict[str, Any], system: str, representation: str) -> int:

@@ -133,4 +133,11 @@ def test_profiles_tune_only_rules_and_slurm_covers_every_rule():
     assert set(slurm["set-threads"]) == set(plan.RULES)
     assert set(slurm["set-resources"]) == set(plan.RULES)
     local = yaml.safe_load((profiles / "default" / "config.yaml").read_text())
-    assert set(local["set-threads"]) <= set(plan.RULES)
+    assert set(local.get("set-threads", {})) <= set(plan.RULES)
+
+
+def test_viterate_threads_two_on_a_large_grid_only():
+    config = cfg.load(ROOT / "workflow" / "config" / "default.yaml")
+    threads = {s: plan.viterate_threads(config, s) for s in plan.systems(config)}
+    assert threads["mountain_car_3d"] == 2  # 275,625 cores
+    assert threads["pendulum"] == 1  # 10,100 cores

@@ -11,14 +11,15 @@ rule viterate:
         LAYOUT.log("viterate", "{system}"),
     benchmark:
         LAYOUT.benchmark("viterate", "{system}")
-    # One thread here; the profiles set its threads (set-threads). The scheduler maximises
+    # Two threads on a large grid (pdtorch.plan.viterate_threads; a profile's set-threads
+    # overrides it). The scheduler maximises
     # the sum of the priorities of the jobs it starts and a two-thread job starts only when
     # both cores are free: its priority beats any two one-thread jobs', so the V-iterations
     # run first instead of waiting for a gap that never comes.
     priority: PRIORITY["viterate"]
     conda:
         "../envs/pdtorch.yaml"
-    threads: 1
+    threads: lambda wc: viterate_threads(config, wc.system)
     resources:
         mem_mb=8000,
         runtime=120,

@@ -8,9 +8,6 @@ show-failed-logs: true
 latency-wait: 5
 # rerun-triggers: the default set (mtime, params, input, software-env, code); params is what
 # makes a derivation-parameter change re-run only that method's evaluation and what follows.
-# Thread tuning for a 2-core machine (the rules all say one thread). A V-iteration runs with
-# two: 1.7x faster on the 3-D mountain car's 275,625 cores (25 s against 42 s); the same bits
-# either way (each CSR row is summed by one thread). pdtorch.plan.PRIORITY makes the
-# V-iterations run first, back to back, while nothing else is ready.
-set-threads:
-  viterate: 2
+# Threads: viterate runs two on a grid of at least pdtorch.plan.TWO_THREAD_CORES cores and
+# one otherwise (the plan decides it, since Snakemake finds this profile only when asked
+# for it); `set-threads:` here would override it for every grid.
