@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from .derivation.base import Method, Objective
+from .derivation.base import Method, Objective, make_objective
 from .progress import bar as tqdm
 from .systems.base import DTYPE, System
 from .vfunction import ValueFunction
@@ -162,7 +162,7 @@ def rollout(
         decisions += xa.shape[0]
         with torch.no_grad():
             u = system.clip_action(derivation.actions.detach().to(DTYPE))
-            x_next, r, done = system.transition(xa, u)
+            x_next, r, done = objective.transition(xa, u)
         if rows is None:
             x, u_last, rewards[k] = x_next, u, r
             rows = torch.arange(b)
@@ -288,13 +288,14 @@ def evaluate_columns(
     progress: bool = False,
     representation: str = "multilinear",
     system_name: str | None = None,
+    objective: str = "fused",
 ) -> tuple[dict[str, list], dict[str, np.ndarray]]:
     """:func:`evaluate` with the episode table as plain columns (:func:`episode_columns`)."""
     rows = [int(r) for r in trajectory_rows]
     bad = [r for r in rows if not 0 <= r < x0.shape[0]]
     if bad:
         raise ValueError(f"trajectory rows {bad} outside the {x0.shape[0]} initial states")
-    roll = rollout(Objective(vfunction), method, x0, horizon, progress=progress)
+    roll = rollout(make_objective(vfunction, objective), method, x0, horizon, progress=progress)
     columns = episode_columns(
         system_name or vfunction.system.name, method.name, roll, vfunction=representation
     )
@@ -319,8 +320,8 @@ def evaluate(
     """Roll out ``method`` on ``vfunction`` from ``x0``: (episode table, trajectories).
 
     ``options`` are :func:`evaluate_columns`'s: ``progress``, ``representation`` (the table's
-    ``vfunction``) and ``system_name`` (the table's ``system``, a config entry's name; default
-    the system's).
+    ``vfunction``), ``system_name`` (the table's ``system``, a config entry's name; default
+    the system's) and ``objective`` (``"fused"`` or ``"eager"``, :func:`make_objective`).
 
     The trajectories of ``trajectory_rows`` are numpy arrays ``states`` ``(K, T+1, n)``,
     ``actions`` ``(K, T, m)``, ``rewards`` ``(K, T)`` and ``initial_state`` ``(K,)``.
@@ -332,7 +333,7 @@ def evaluate(
 
 
 # ---------------------------------------------------------------------------- CLI
-def evaluation_settings(config: dict, system: str) -> dict[str, int]:
+def evaluation_settings(config: dict, system: str) -> dict:
     """``systems.<system>.evaluation`` of a validated config (horizon, initial_states, ...)."""
     from . import config as cfg
 
@@ -342,7 +343,7 @@ def evaluation_settings(config: dict, system: str) -> dict[str, int]:
             f"systems.{system}.evaluation: needed to evaluate {system!r} "
             f"(a mapping with horizon, initial_states, trajectories), got {ev!r}"
         )
-    return {key: ev[key] for key in ("horizon", "initial_states", "trajectories")}
+    return {k: ev[k] for k in ("horizon", "initial_states", "trajectories", "objective")}
 
 
 def cmd_evaluate(args: argparse.Namespace) -> None:
@@ -367,6 +368,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
         progress=args.progress,
         representation=args.representation,
         system_name=args.system,
+        objective=settings["objective"],
     )
     text = csv_text(columns)  # no pandas in this job: see csv_text
     atomic_write(args.out_table, lambda tmp: Path(tmp).write_text(text))

@@ -176,7 +176,7 @@ def gain_table(
     import torch
 
     from . import lqr
-    from .derivation.base import Objective
+    from .derivation.base import make_objective
 
     system = value_function.system
     solution, history = lqr.system_lqr(system)
@@ -216,7 +216,7 @@ def gain_table(
             vr = value_function(xr).double().numpy()
         value_cols[f"v_ratio_r{r:g}"] = float(vr.mean() / solution.value(dxr).mean())
 
-    objective = Objective(value_function)
+    objective = make_objective(value_function)
     level = (1 - confidence) / 2
     a_names, s_names = system.action_names, system.state_names
     rows = []

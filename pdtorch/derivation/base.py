@@ -74,6 +74,23 @@ class Objective:
             out.append(r + self.gamma * torch.where(done, torch.zeros_like(v), v))
         return torch.cat(out).view(b, k)
 
+    def transition(self, x: torch.Tensor, u: torch.Tensor):
+        """(next state, reward, terminal) of one action per state: the closed loop's step."""
+        return self.system.transition(x, u)
+
+
+def make_objective(vfunction: ValueFunction, kind: str = "fused") -> Objective:
+    """G of ``vfunction``: ``"fused"`` (compiled kernels,
+    :class:`~pdtorch.derivation.fused_objective.FusedObjective`) or ``"eager"`` (torch ops, the
+    reference :class:`Objective`); the two agree within rounding."""
+    if kind == "eager":
+        return Objective(vfunction)
+    if kind == "fused":
+        from .fused_objective import FusedObjective  # the kernels load on first use
+
+        return FusedObjective(vfunction)
+    raise ValueError(f"objective must be 'fused' or 'eager', got {kind!r}")
+
 
 @dataclasses.dataclass
 class Derivation:

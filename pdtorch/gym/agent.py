@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from pdtorch.derivation.base import Method, Objective
+from pdtorch.derivation.base import Method, make_objective
 from pdtorch.systems.base import DTYPE
 from pdtorch.vfunction import VFunction
 
@@ -32,7 +32,7 @@ class Agent:
     ):
         self.vfunction = vfunction
         self.method = method
-        self.objective = Objective(vfunction)
+        self.objective = make_objective(vfunction)
         self.observation_to_state = observation_to_state
         low, high = vfunction.system.action_bounds()
         self.low = low.numpy().astype(np.float32)

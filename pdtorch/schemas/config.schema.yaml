@@ -288,6 +288,13 @@ $defs:
             type: integer
             minimum: 1
             default: 3
+          objective:
+            description: >-
+              How G and its gradient are computed: fused (compiled kernels, one loop per call)
+              or eager (torch ops, the reference); they agree within rounding, so the key is
+              part of the evaluations' cache key.
+            enum: [fused, eager]
+            default: fused
 
   grid_axis:
     description: >-

@@ -1,0 +1,105 @@
+"""The compiled kernels of the fused objective (``fused.cpp``), built once per machine.
+
+:func:`library` builds ``fused.cpp`` with torch's extension loader
+(:func:`torch.utils.cpp_extension.load`, the installed C++ compiler and ninja) into a cache
+directory keyed by the source, the flags and the torch version, and loads it with
+:mod:`ctypes`. The source includes no torch header, so the build takes about a second; every
+later process finds the library in the cache and only loads it. Concurrent first builds are
+serialised by the loader's lock file. ``PDTORCH_KERNEL_CACHE`` moves the cache (default
+``$XDG_CACHE_HOME/pdtorch/kernels``, else ``~/.cache/pdtorch/kernels``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import time
+from pathlib import Path
+
+import torch
+
+from ..errors import UserError
+
+SOURCE = Path(__file__).with_name("fused.cpp")
+# No -ffast-math and no contraction into FMAs: the kernels keep torch's order of operations.
+FLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math"]
+
+_LIB: ctypes.CDLL | None = None
+build_seconds: float | None = None  # the build of this process, if it built the library
+
+_P = ctypes.c_void_p
+_I32, _I64, _F64 = ctypes.c_int32, ctypes.c_int64, ctypes.c_double
+SIGNATURES = {
+    "pdtorch_transitions": [_I32, _I32, _I32, _P, _P, _P, _I64, _I64] + [_P] * 7,
+    "pdtorch_objective": [_I32, _I32, _I32, _P, _P, _P, _P, _P, _P, _P, _P, _F64, _I64, _I64]
+    + [_P] * 4,
+    "pdtorch_count_flops": [_I32, _I32, _I32, _P, _P, _P, _P, _P, _P],
+    "pdtorch_peak_loop": [_I64, _F64, _F64],
+}
+
+
+class KernelBuildError(UserError):
+    """The fused kernels could not be built (no compiler, no ninja, a compile error)."""
+
+
+def cache_dir() -> Path:
+    """Where built kernels are kept, one subdirectory per source version."""
+    env = os.environ.get("PDTORCH_KERNEL_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "pdtorch" / "kernels"
+
+
+def library_name() -> str:
+    """The library's name: a digest of the source, the flags and the torch version."""
+    digest = hashlib.sha256(SOURCE.read_bytes())
+    digest.update(" ".join(FLAGS + [torch.__version__]).encode())
+    return f"pdtorch_fused_{digest.hexdigest()[:12]}"
+
+
+def library() -> ctypes.CDLL:
+    """The loaded kernel library, built first if this machine has not built it yet."""
+    global _LIB, build_seconds
+    if _LIB is not None:
+        return _LIB
+    name = library_name()
+    directory = cache_dir() / name
+    path = directory / f"{name}.so"
+    if not path.exists() or (directory / "lock").exists():  # absent, or being built
+        directory.mkdir(parents=True, exist_ok=True)
+        from torch.utils import cpp_extension
+
+        start = time.perf_counter()
+        try:
+            cpp_extension.load(
+                name=name,
+                sources=[str(SOURCE)],
+                extra_cflags=FLAGS,
+                build_directory=str(directory),
+                is_python_module=False,
+                verbose=False,
+            )
+        except (RuntimeError, OSError, ImportError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise KernelBuildError(
+                f"building the fused objective's kernels in {directory} failed ({first}); "
+                "set `evaluation: {objective: eager}` in the config to run without them"
+            ) from exc
+        build_seconds = time.perf_counter() - start
+    lib = ctypes.CDLL(str(path))
+    for fn, args in SIGNATURES.items():
+        getattr(lib, fn).argtypes = args
+        getattr(lib, fn).restype = _F64 if fn == "pdtorch_peak_loop" else ctypes.c_int
+    _LIB = lib
+    return lib
+
+
+def pointer(t: torch.Tensor | None) -> int | None:
+    """The data pointer of a contiguous tensor (None for None)."""
+    if t is None:
+        return None
+    if not t.is_contiguous():
+        raise ValueError("kernel arguments must be contiguous")
+    return t.data_ptr()
