@@ -1,0 +1,282 @@
+"""The fused objective against the eager one (the reference), on every registered system.
+
+Tolerance: "equal within 1e-12 relative" means ``|fused - eager| <= 1e-12 * (|eager| + s)``
+with ``s`` the largest ``|eager|`` of that quantity over the batch, so that a derivative which
+cancels to ~0 at one point is judged on the batch's scale. What reorders between the two:
+``sin``/``cos`` (C library against torch's vectorised ones, at most an ulp), the sum of the
+2^n interpolation terms, and the chain rule (forward-mode tangents against autograd's reverse
+order). Anything else (a wrong sign, a missing term, a mask at the wrong side of a clamp)
+shows as an O(1) relative error.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pdtorch import kernels, systems
+from pdtorch import representations as reps
+from pdtorch.derivation import make
+from pdtorch.derivation.base import Objective, make_objective
+from pdtorch.derivation.fused_objective import FusedObjective
+from pdtorch.evaluation import evaluate_columns, initial_states
+from pdtorch.fuzzy import FuzzyPartition, make_cores
+from pdtorch.systems.base import DTYPE
+from pdtorch.systems.fused import KERNELS, fused_model
+from pdtorch.testing.systems import ScalarLinear
+from pdtorch.vfunction import VFunction
+
+RTOL = 1e-12
+# every registered system with a kernel, and the variants of the default config's systems
+SYSTEMS = [systems.make(name) for name in systems.names()] + [
+    systems.make("double_pendulum", action_cost=0.05),
+    systems.make("mountain_car_3d", distance="quadratic"),
+    systems.make("mountain_car_3d", distance="huber", huber_width=0.05),
+]
+IDS = [f"{s.name}-{i}" for i, s in enumerate(SYSTEMS)]
+
+
+def assert_equal_rel(fused: torch.Tensor, eager: torch.Tensor, what: str) -> None:
+    assert fused.shape == eager.shape, what
+    fused, eager = fused.detach(), eager.detach()
+    scale = float(eager.abs().max()) if eager.numel() else 0.0
+    err = (fused - eager).abs()
+    bound = RTOL * (eager.abs() + scale)
+    worst = float((err - bound).max()) if err.numel() else -1.0
+    assert worst <= 0.0, f"{what}: max error {float(err.max()):.3e} (scale {scale:.3e})"
+
+
+def random_batch(system, b: int, k: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """States 10 % beyond the state box (saturating interpolation, position bounds),
+    candidates 20 % beyond the action box on both sides (the clip's zero gradient) and on it."""
+    gen = torch.Generator().manual_seed(seed)
+    lo, hi = (t.to(DTYPE) for t in system.state_bounds())
+    ulo, uhi = (t.to(DTYPE) for t in system.action_bounds())
+    x = (
+        lo
+        - 0.1 * (hi - lo)
+        + 1.2 * (hi - lo) * torch.rand(b, lo.numel(), generator=gen, dtype=DTYPE)
+    )
+    span = uhi - ulo
+    u = ulo - 0.2 * span + 1.4 * span * torch.rand(b, k, ulo.numel(), generator=gen, dtype=DTYPE)
+    u[0::7, 0] = ulo  # exactly on the bounds, as Chebyshev nodes and grids are: the clip's
+    u[3::7, 0] = uhi  # gradient passes there (lo <= u <= hi)
+    return x, u
+
+
+def small_vfunction(system, seed: int = 0) -> VFunction:
+    lo, hi = system.state_bounds()
+    counts = [8 if system.state_dim <= 2 else 5] * system.state_dim
+    cores = [
+        make_cores(
+            float(lo[d]),
+            float(hi[d]),
+            c + (c % 2 if system.periodic[d] else 0),
+            periodic=system.periodic[d],
+        )
+        for d, c in enumerate(counts)
+    ]
+    part = FuzzyPartition(cores, system.periodic)
+    gen = torch.Generator().manual_seed(seed)
+    values = -10 * torch.rand(part.num_cores, generator=gen, dtype=DTYPE)
+    actions = torch.cartesian_prod(
+        *[torch.tensor(v, dtype=DTYPE) for v in system.discrete_actions()]
+    ).reshape(-1, system.action_dim)
+    return VFunction(system, part, values, actions, system.gamma, 1e-3, 1, [], True, 0.0)
+
+
+def autograd_jacobians(system, x, u):
+    """d step / du ``(B, n, m)`` and d reward / du ``(B, m)`` of the eager model, by autograd."""
+    u = u.clone().requires_grad_(True)
+    x_next = system.step(x, u)
+    r = system.reward(x, u, x_next)
+
+    def grad(y):
+        if not y.requires_grad:  # e.g. a reward of the state only
+            return torch.zeros_like(u)
+        (g,) = torch.autograd.grad(y.sum(), u, retain_graph=True, materialize_grads=True)
+        return g
+
+    jac = torch.stack([grad(x_next[:, i]) for i in range(x_next.shape[1])], dim=1)
+    return jac, grad(r)
+
+
+def test_every_registered_system_has_a_kernel():
+    # a system without one is evaluated eagerly (see test_no_kernel_falls_back); this
+    # names the registered ones that would silently lose the fused path
+    missing = [n for n in systems.names() if fused_model(systems.make(n)) is None]
+    assert not missing, f"no fused kernel for {missing} (pdtorch/systems/fused.py KERNELS)"
+    assert set(KERNELS) == {type(systems.make(n)) for n in systems.names()}
+
+
+@pytest.mark.parametrize("system", SYSTEMS, ids=IDS)
+def test_transitions_match_eager(system):
+    x, u = random_batch(system, 400, 1, seed=1)
+    u = u[:, 0]
+    model = fused_model(system)
+    x_next, r, done, jac, dr = model.transitions(x, u, gradient=True)
+    ex, er, ed = system.transition(x, u)
+    assert_equal_rel(x_next, ex, "next state")
+    assert_equal_rel(r, er, "reward")
+    assert torch.equal(done, ed)
+    ejac, edr = autograd_jacobians(system, x, u)
+    assert_equal_rel(jac, ejac, "d next state / du")
+    assert_equal_rel(dr, edr, "d reward / du")
+    # the value-only path gives the same bits as the one with tangents
+    v_next, v_r, v_done = model.transitions(x, u)
+    assert torch.equal(v_next, x_next) and torch.equal(v_r, r) and torch.equal(v_done, done)
+
+
+def test_jacobian_is_not_trivial():
+    # guard against a test that passes on zeros: the pendulum's Jacobian is far from 0 and
+    # of the sign of the motor torque (more voltage: faster), and clipped actions have none
+    system = systems.make("pendulum")
+    x = torch.zeros(3, 2, dtype=DTYPE)
+    u = torch.tensor([[0.0], [1.0], [5.0]], dtype=DTYPE)
+    _, _, _, jac, dr = fused_model(system).transitions(x, u, gradient=True)
+    assert (jac[:2, 1, 0] > 0.1).all() and jac[2].abs().max() == 0
+    assert dr[1, 0] == -2.0 and dr[2, 0] == 0.0
+
+
+def value_functions(system):
+    base = small_vfunction(system)
+    return {"multilinear": base, "pchip": reps.make("pchip").build(base)}
+
+
+@pytest.mark.parametrize("system", SYSTEMS, ids=IDS)
+@pytest.mark.parametrize("representation", ["multilinear", "pchip"])
+def test_objective_and_gradient_match_eager(system, representation):
+    vf = value_functions(system)[representation]
+    eager, fused = Objective(vf), FusedObjective(vf)
+    assert (fused.grid is not None) == (representation == "multilinear")
+    x, u = random_batch(system, 120, 5, seed=2)
+    ue, uf = u.clone().requires_grad_(True), u.clone().requires_grad_(True)
+    ge, gf = eager(x, ue), fused(x, uf)
+    assert_equal_rel(gf, ge, "G")
+    (de,) = torch.autograd.grad(ge.sum(), ue)
+    (df,) = torch.autograd.grad(gf.sum(), uf)
+    assert_equal_rel(df, de, "dG/du")
+    with torch.no_grad():
+        assert torch.equal(fused(x, u), gf.detach())  # no-grad path: the same numbers
+    xe, re, de_ = eager.transition(x, u[:, 0])
+    xf, rf, df_ = fused.transition(x, u[:, 0])
+    assert_equal_rel(xf, xe, "closed-loop step")
+    assert_equal_rel(rf, re, "closed-loop reward")
+    assert torch.equal(df_, de_)
+
+
+def test_bspline_objective_matches_eager():
+    system = systems.make("pendulum")
+    vf = reps.make("bspline", max_iterations=5).build(small_vfunction(system))
+    x, u = random_batch(system, 100, 4, seed=3)
+    ue, uf = u.clone().requires_grad_(True), u.clone().requires_grad_(True)
+    ge, gf = Objective(vf)(x, ue), FusedObjective(vf)(x, uf)
+    assert_equal_rel(gf, ge, "G")
+    (de,) = torch.autograd.grad(ge.sum(), ue)
+    (df,) = torch.autograd.grad(gf.sum(), uf)
+    assert_equal_rel(df, de, "dG/du")
+
+
+def test_no_kernel_falls_back_to_eager():
+    system = ScalarLinear()
+    part = FuzzyPartition([make_cores(-10.0, 10.0, 11)], [False])
+    vf = VFunction(
+        system,
+        part,
+        torch.linspace(-5, 0, 11, dtype=DTYPE),
+        torch.tensor([[-5.0], [0.0], [5.0]], dtype=DTYPE),
+        0.9,
+        1e-3,
+        1,
+        [],
+        True,
+        0.0,
+    )
+    fused = FusedObjective(vf)
+    assert fused.model is None and fused.grid is None
+    x = torch.linspace(-3, 3, 7, dtype=DTYPE)[:, None]
+    u = torch.linspace(-6, 6, 21, dtype=DTYPE).expand(7, 21)[..., None]
+    assert torch.equal(fused(x, u), Objective(vf)(x, u))
+
+
+def test_gradient_wrt_states_uses_eager():
+    # the kernels differentiate in u only; a caller asking for dG/dx gets the eager graph
+    system = systems.make("pendulum")
+    vf = small_vfunction(system)
+    x, u = random_batch(system, 10, 3, seed=4)
+    x = x.requires_grad_(True)
+    (gx,) = torch.autograd.grad(FusedObjective(vf)(x, u).sum(), x)
+    (ex,) = torch.autograd.grad(Objective(vf)(x, u).sum(), x)
+    assert torch.equal(gx, ex)
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    name=st.sampled_from(
+        ["pendulum", "double_pendulum", "gym_pendulum", "mountain_car_3d", "gym_mountain_car"]
+    ),
+    xs=st.lists(st.floats(-1.2, 1.2), min_size=4, max_size=4),
+    us=st.lists(st.floats(-1.5, 1.5), min_size=2, max_size=2),
+)
+def test_property_single_points(name, xs, us):
+    """At any state and action (fractions of the boxes, beyond them too): same G and dG/du."""
+    system = systems.make(name)
+    lo, hi = (t.to(DTYPE) for t in system.state_bounds())
+    ulo, uhi = (t.to(DTYPE) for t in system.action_bounds())
+    n, m = system.state_dim, system.action_dim
+    x = (0.5 * (lo + hi) + 0.5 * (hi - lo) * torch.tensor(xs[:n], dtype=DTYPE))[None]
+    u = (0.5 * (ulo + uhi) + 0.5 * (uhi - ulo) * torch.tensor(us[:m], dtype=DTYPE))[None, None]
+    vf = small_vfunction(system)
+    ue, uf = u.clone().requires_grad_(True), u.clone().requires_grad_(True)
+    ge, gf = Objective(vf)(x, ue), FusedObjective(vf)(x, uf)
+    (de,) = torch.autograd.grad(ge.sum(), ue)
+    (df,) = torch.autograd.grad(gf.sum(), uf)
+    assert math.isclose(float(gf), float(ge), rel_tol=RTOL, abs_tol=RTOL)
+    scale = max(1.0, float(de.abs().max()))
+    assert float((df - de).abs().max()) <= RTOL * scale
+
+
+@pytest.mark.parametrize("method", ["gradient", "chebyshev", "cem"])
+def test_closed_loop_matches_eager(method):
+    system = systems.make("pendulum")
+    vf = small_vfunction(system)
+    x0 = initial_states(system, 4, seed=0)
+    params = {"gradient": {"steps": 3}, "chebyshev": {"degree": 4}, "cem": {}}[method]
+    tables = {
+        kind: evaluate_columns(vf, make(method, **params), x0, 15, [0], objective=kind)[0]
+        for kind in ("eager", "fused")
+    }
+    for col in ("avg_reward", "discounted_return", "ss_error", "chattering"):
+        for a, b in zip(tables["fused"][col], tables["eager"][col], strict=True):
+            assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), col
+    assert tables["fused"]["evals_per_decision"] == tables["eager"]["evals_per_decision"]
+
+
+def test_make_objective_kinds():
+    vf = small_vfunction(systems.make("pendulum"))
+    assert type(make_objective(vf, "eager")) is Objective
+    assert type(make_objective(vf)) is FusedObjective
+    with pytest.raises(ValueError, match="'fused' or 'eager'"):
+        make_objective(vf, "compiled")
+
+
+def test_build_failure_is_one_line(monkeypatch, tmp_path):
+    from torch.utils import cpp_extension
+
+    def fail(**_):
+        raise RuntimeError("Error building extension 'x'\nlong compiler output")
+
+    monkeypatch.setattr(kernels, "_LIB", None)
+    monkeypatch.setenv("PDTORCH_KERNEL_CACHE", str(tmp_path))
+    monkeypatch.setattr(cpp_extension, "load", fail)
+    with pytest.raises(kernels.KernelBuildError) as info:
+        kernels.library()
+    line = info.value.one_line()
+    assert "objective: eager" in line and "long compiler output" not in line
