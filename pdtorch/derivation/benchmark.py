@@ -34,21 +34,22 @@ COLUMNS = [
 ]
 
 
-def problems(states: int, seed: int, vfunctions: list[str]):
-    """(name, objective, states) for the synthetic landscapes and the given V-functions."""
+def problems(states: int, seed: int, vfunctions: list[str], kind: str = "fused"):
+    """(name, objective, states) for the synthetic landscapes and the given V-functions
+    (their G ``kind``: fused or eager)."""
     for m in (1, 2, 3):
         land = Landscape(m)
         for kind in ("interior", "boundary", "mixed"):
             yield f"landscape_{kind}", land, land.states(states, kind, seed)
     for path in vfunctions:
         from ..vfunction import VFunction
-        from .base import Objective
+        from .base import make_objective
 
         vf = VFunction.load(path)
         low, high = vf.system.state_bounds()
         gen = torch.Generator().manual_seed(seed)
         x = low + torch.rand(states, low.numel(), generator=gen, dtype=low.dtype) * (high - low)
-        yield vf.system.name, Objective(vf), x
+        yield vf.system.name, make_objective(vf, kind), x
 
 
 def benchmark(
@@ -58,10 +59,11 @@ def benchmark(
     repeats: int = 3,
     seed: int = 0,
     vfunctions: list[str] = (),
+    kind: str = "fused",
     log=print,
 ) -> pd.DataFrame:
     rows = []
-    for name, objective, x in problems(states, seed, list(vfunctions)):
+    for name, objective, x in problems(states, seed, list(vfunctions), kind):
         _, g_true = true_maximum(objective, x)
         for method_name, params in methods.items():
             counting = CountingObjective(objective)
@@ -115,36 +117,121 @@ def add_arguments(p: argparse.ArgumentParser, *, shared: bool = False) -> None:
     p.add_argument("--states", type=int, default=100, help="states (decisions) per problem")
     p.add_argument("--seed", type=int, default=0, help="seed of the benchmark states")
     p.add_argument("--out", help="CSV to write")
+    p.add_argument(
+        "--objective", choices=["fused", "eager"], default="fused", help="G of the methods table"
+    )
+    p.add_argument(
+        "--tables",
+        nargs="+",
+        choices=["methods", "objective"],
+        default=["methods", "objective"],
+        help="methods: evaluations, time and gaps per method; objective: eager vs fused cost "
+        "of one G evaluation and its arithmetic bound (CSV: --out with .objective.csv)",
+    )
+    p.add_argument(
+        "--no-first-call",
+        action="store_true",
+        help="objective table: skip measuring the kernels' build in an empty cache",
+    )
 
 
 def run(args: argparse.Namespace) -> pd.DataFrame:
-    """Benchmark the methods of ``args.config`` (or all, with defaults); print, write the CSV."""
+    """Benchmark the methods of ``args.config`` (or all, with defaults) and the cost of G;
+    print, write the CSVs."""
     from . import names
 
     methods = {n: {} for n in names()}
     default = Path("workflow/config/default.yaml")
     path = args.config or (default if default.exists() else None)
+    block = None
     if path:
         import yaml
 
         block = (yaml.safe_load(Path(path).read_text()) or {}).get("methods")
         if block:
             methods = {k: dict(v or {}) for k, v in block.items()}
-    table = benchmark(
-        methods,
-        states=args.states,
-        repeats=args.repeats,
-        seed=args.seed,
-        vfunctions=args.vfunction,
-    )
-    with pd.option_context("display.width", 200, "display.max_rows", 500):
-        print(table.drop(columns=["params"]).to_string(index=False, float_format="%.3g"))
+    table = pd.DataFrame(columns=COLUMNS)
+    if "methods" in args.tables:
+        table = benchmark(
+            methods,
+            states=args.states,
+            repeats=args.repeats,
+            seed=args.seed,
+            vfunctions=args.vfunction,
+            kind=args.objective,
+        )
+        with pd.option_context("display.width", 200, "display.max_rows", 500):
+            print(table.drop(columns=["params"]).to_string(index=False, float_format="%.3g"))
     if args.out:
         from ..io import atomic_write_text
 
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(args.out, table.to_csv(index=False))
+        if "methods" in args.tables:
+            atomic_write_text(args.out, table.to_csv(index=False))
+    if "objective" in args.tables:
+        costs = objective_table(args, path, methods)
+        if args.out:
+            atomic_write_text(
+                str(Path(args.out).with_suffix(".objective.csv")), costs.to_csv(index=False)
+            )
     return table
+
+
+def objective_table(args: argparse.Namespace, config_path, methods: dict) -> pd.DataFrame:
+    """The eager-vs-fused cost of G (:mod:`.objective_benchmark`) on the given V-functions, or
+    on V-functions over the config's grids of the three paper systems, at the candidate counts
+    of the config's ``fine_grid`` and ``chebyshev``."""
+    from ..vfunction import VFunction
+    from .objective_benchmark import COLUMNS as COST_COLUMNS
+    from .objective_benchmark import objective_costs
+
+    if args.vfunction:
+        vfs = [VFunction.load(p) for p in args.vfunction]
+    else:
+        vfs = [synthetic_vfunction(config_path, s) for s in PAPER_SYSTEMS]
+    points = int(methods.get("fine_grid", {}).get("points", 31))
+    degree = methods.get("chebyshev", {}).get("degree", 8)
+    counts = {}
+    for vf in vfs:
+        m = vf.system.action_dim
+        degrees = [degree] * m if isinstance(degree, int) else list(degree)
+        nodes = 1
+        for d in degrees:
+            nodes *= d + 1
+        counts[vf.system.name] = [nodes, points**m]
+    rows = objective_costs(
+        vfs,
+        counts,
+        states=args.states,
+        repeats=max(args.repeats, 3),
+        seed=args.seed,
+        first_call=not args.no_first_call,
+    )
+    costs = pd.DataFrame(rows, columns=COST_COLUMNS)
+    with pd.option_context("display.width", 250, "display.max_columns", 30):
+        print(costs.to_string(index=False, float_format="%.3g"))
+    return costs
+
+
+PAPER_SYSTEMS = ("pendulum", "double_pendulum", "mountain_car_3d")
+
+
+def synthetic_vfunction(config_path, system: str):
+    """A multilinear V-function on ``systems.<system>.grid`` of the config (values: minus the
+    squared distance to the goal in box units; the cost of G does not depend on them)."""
+    from .. import config as cfg
+    from ..vfunction import VFunction
+
+    config = cfg.load(config_path) if config_path else None
+    if config is None or system not in config["systems"]:
+        raise SystemExit(f"the objective table needs --vfunction or a config with {system!r}")
+    sys_ = cfg.build_system(config, system)
+    part = cfg.build_partition(config, system, sys_)
+    lo, hi = sys_.state_bounds()
+    z = (part.core_states() - torch.tensor(sys_.goal, dtype=lo.dtype)) / (hi - lo)
+    values = -(z**2).sum(dim=1)
+    actions = cfg.build_actions(config, system, sys_)
+    return VFunction(sys_, part, values, actions, sys_.gamma, 0.0, 0, [], True, 0.0)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -36,6 +36,7 @@ SIGNATURES = {
     + [_P] * 4,
     "pdtorch_count_flops": [_I32, _I32, _I32, _P, _P, _P, _P, _P, _P],
     "pdtorch_peak_loop": [_I64, _F64, _F64],
+    "pdtorch_peak_sin": [_I64, _F64],
 }
 
 
@@ -91,7 +92,7 @@ def library() -> ctypes.CDLL:
     lib = ctypes.CDLL(str(path))
     for fn, args in SIGNATURES.items():
         getattr(lib, fn).argtypes = args
-        getattr(lib, fn).restype = _F64 if fn == "pdtorch_peak_loop" else ctypes.c_int
+        getattr(lib, fn).restype = _F64 if fn.startswith("pdtorch_peak") else ctypes.c_int
     _LIB = lib
     return lib
 

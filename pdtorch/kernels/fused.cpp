@@ -14,6 +14,8 @@
 #include <cstdint>
 #include <cstring>
 
+#include <math.h>  // sincos (a GNU extension)
+
 namespace {
 
 constexpr double PI = 3.14159265358979311600;  // math.pi
@@ -109,19 +111,23 @@ inline Dual<M> operator/(const Dual<M>& a, double c) {
   for (int j = 0; j < M; ++j) r.d[j] = a.d[j] / c;
   return r;
 }
+// sin and cos of one argument in one call (glibc's sincos: the same values as sin and cos)
+inline void sin_cos(double a, double* s, double* c) { ::sincos(a, s, c); }
+
 template <int M>
 inline Dual<M> sin(const Dual<M>& a) {
   Dual<M> r;
-  r.v = std::sin(a.v);
-  const double c = std::cos(a.v);
+  double c;
+  sin_cos(a.v, &r.v, &c);
   for (int j = 0; j < M; ++j) r.d[j] = a.d[j] * c;
   return r;
 }
 template <int M>
 inline Dual<M> cos(const Dual<M>& a) {
   Dual<M> r;
-  r.v = std::cos(a.v);
-  const double s = -std::sin(a.v);
+  double s;
+  sin_cos(a.v, &s, &r.v);
+  s = -s;
   for (int j = 0; j < M; ++j) r.d[j] = a.d[j] * s;
   return r;
 }
@@ -172,6 +178,18 @@ inline Counted sqrt(Counted a) { return ++flops.transcendental, Counted{std::sqr
 inline Counted abs(Counted a) { return ++flops.arith, Counted{std::fabs(a.v)}; }
 inline Counted zero_tangent(Counted a) { return a; }
 
+// sin and cos of the same argument, for every scalar type
+inline void sin_cos(double a, double& s, double& c) { sin_cos(a, &s, &c); }
+template <int M>
+inline void sin_cos(const Dual<M>& a, Dual<M>& s, Dual<M>& c) {
+  sin_cos(a.v, &s.v, &c.v);
+  for (int j = 0; j < M; ++j) s.d[j] = a.d[j] * c.v, c.d[j] = a.d[j] * -s.v;
+}
+inline void sin_cos(Counted a, Counted& s, Counted& c) {
+  flops.transcendental += 2;
+  sin_cos(a.v, &s.v, &c.v);
+}
+
 inline double sin(double a) { return std::sin(a); }
 inline double cos(double a) { return std::cos(a); }
 inline double sqrt(double a) { return std::sqrt(a); }
@@ -203,6 +221,69 @@ inline Dual<3> make<Dual<3>>(double c) {
 template <>
 inline Dual<4> make<Dual<4>>(double c) {
   return constant<4>(c);
+}
+
+// L independent evaluations in lock step (the value-only path of the RK4 models): one
+// evaluation is a chain of dependent operations (sin, divide) whose latency, not the
+// arithmetic, sets its time; L chains side by side fill the pipeline. Lane by lane the same
+// operations as the scalar code, so the same bits.
+template <int L>
+struct Vec {
+  double v[L];
+};
+constexpr int LANES = 4;
+using V4 = Vec<LANES>;
+
+#define PDTORCH_VEC_BINARY(OP)                                      \
+  template <int L>                                                  \
+  inline Vec<L> operator OP(const Vec<L>& a, const Vec<L>& b) {    \
+    Vec<L> r;                                                       \
+    for (int i = 0; i < L; ++i) r.v[i] = a.v[i] OP b.v[i];          \
+    return r;                                                       \
+  }                                                                 \
+  template <int L>                                                  \
+  inline Vec<L> operator OP(const Vec<L>& a, double c) {           \
+    Vec<L> r;                                                       \
+    for (int i = 0; i < L; ++i) r.v[i] = a.v[i] OP c;               \
+    return r;                                                       \
+  }                                                                 \
+  template <int L>                                                  \
+  inline Vec<L> operator OP(double c, const Vec<L>& a) {           \
+    Vec<L> r;                                                       \
+    for (int i = 0; i < L; ++i) r.v[i] = c OP a.v[i];               \
+    return r;                                                       \
+  }
+PDTORCH_VEC_BINARY(+)
+PDTORCH_VEC_BINARY(-)
+PDTORCH_VEC_BINARY(*)
+PDTORCH_VEC_BINARY(/)
+#undef PDTORCH_VEC_BINARY
+
+template <int L>
+inline Vec<L> operator-(const Vec<L>& a) {
+  return 0.0 - a;
+}
+template <int L>
+inline Vec<L> sin(const Vec<L>& a) {
+  Vec<L> r;
+  for (int i = 0; i < L; ++i) r.v[i] = std::sin(a.v[i]);
+  return r;
+}
+template <int L>
+inline Vec<L> cos(const Vec<L>& a) {
+  Vec<L> r;
+  for (int i = 0; i < L; ++i) r.v[i] = std::cos(a.v[i]);
+  return r;
+}
+template <int L>
+inline void sin_cos(const Vec<L>& a, Vec<L>& s, Vec<L>& c) {
+  for (int i = 0; i < L; ++i) sin_cos(a.v[i], &s.v[i], &c.v[i]);
+}
+template <>
+inline V4 make<V4>(double c) {
+  V4 r;
+  for (int i = 0; i < LANES; ++i) r.v[i] = c;
+  return r;
 }
 
 inline double value(double a) { return a; }
@@ -243,6 +324,19 @@ inline Dual<M> wrap_angle(const Dual<M>& a) {
 inline Counted wrap_angle(Counted a) {
   flops.arith += 3;  // + pi, remainder, - pi
   return Counted{wrap_angle(a.v)};
+}
+
+template <int L>
+inline Vec<L> clamp(const Vec<L>& a, double lo, double hi) {
+  Vec<L> r;
+  for (int i = 0; i < L; ++i) r.v[i] = a.v[i] < lo ? lo : (a.v[i] > hi ? hi : a.v[i]);
+  return r;
+}
+template <int L>
+inline Vec<L> wrap_angle(const Vec<L>& a) {
+  Vec<L> r;
+  for (int i = 0; i < L; ++i) r.v[i] = wrap_angle(a.v[i]);
+  return r;
 }
 
 // ------------------------------------------------------------------ systems
@@ -295,7 +389,8 @@ template <class T>
 inline void double_pendulum_deriv(const double* p, const T* x, const T* u, T* dx) {
   const T &w1 = x[1], &th2 = x[2], &w2 = x[3];
   const double p2 = p[6], p3 = p[7];
-  const T c = cos(th2), s = sin(th2);
+  T c, s;
+  sin_cos(th2, s, c);
   const T m11 = p[4] + p[5] * c;
   const T m12 = p2 + p3 * c;
   const T m22 = make<T>(p2);
@@ -458,7 +553,7 @@ struct Grid {
 // as autograd gives it (zero where a clamp saturates).
 inline double interpolate(const Grid& g, const double* y, double* grad) {
   int64_t lo[8], hi[8];
-  double t[8], slope[8];
+  double t[8], slope[8];  // n <= 8: 256 corners at most
   for (int d = 0; d < g.n; ++d) {
     const double* e = g.ext + g.offsets[d];
     const int64_t k = g.shape[d];
@@ -497,7 +592,7 @@ inline double interpolate(const Grid& g, const double* y, double* grad) {
   }
   const int corners = 1 << g.n;
   double v = 0.0;
-  double dv[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  double vals[256];
   for (int c = 0; c < corners; ++c) {
     int64_t idx = 0;
     double w = 1.0;
@@ -506,24 +601,67 @@ inline double interpolate(const Grid& g, const double* y, double* grad) {
       idx = idx * g.shape[d] + (up ? hi[d] : lo[d]);
       w = w * (up ? t[d] : 1.0 - t[d]);
     }
-    const double val = g.values[idx];
-    v += val * w;
-    if (grad) {
-      for (int d = 0; d < g.n; ++d) {
-        double wd = 1.0;
-        for (int e = 0; e < g.n; ++e) {
-          if (e == d) continue;
-          const bool up = (c >> (g.n - 1 - e)) & 1;
-          wd *= up ? t[e] : 1.0 - t[e];
-        }
-        const bool up = (c >> (g.n - 1 - d)) & 1;
-        dv[d] += up ? val * wd : -val * wd;
-      }
+    vals[c] = g.values[idx];
+    v += vals[c] * w;
+  }
+  if (grad) {
+    // dV/dt_d: contract the corner values one dimension at a time, last first, by
+    // (1 - t_e, t_e) along e != d and by (-1, 1) along d: n 2^n operations
+    double buf[256];
+    for (int d = 0; d < g.n; ++d) {
+      for (int c = 0; c < corners; ++c) buf[c] = vals[c];
+      for (int e = g.n - 1, size = corners; e >= 0; --e, size /= 2)
+        for (int j = 0; j < size / 2; ++j)
+          buf[j] = e == d ? buf[2 * j + 1] - buf[2 * j]
+                          : (1.0 - t[e]) * buf[2 * j] + t[e] * buf[2 * j + 1];
+      grad[d] = buf[0] * slope[d];
     }
   }
-  if (grad)
-    for (int d = 0; d < g.n; ++d) grad[d] = dv[d] * slope[d];
   return v;
+}
+
+// The value-only transition of LANES rows at once, for the systems whose models have no
+// data-dependent branch but clamps and wraps; false for the others (the scalar path).
+inline bool has_lanes(int32_t system) {
+  return system == PENDULUM || system == DOUBLE_PENDULUM || system == GYM_PENDULUM;
+}
+
+inline void transition_lanes(const Model& md, const V4* x, const V4* u_raw, V4* out, V4& reward) {
+  V4 u[4];
+  for (int j = 0; j < md.m; ++j) u[j] = clamp(u_raw[j], md.low[j], md.high[j]);
+  const double* p = md.params;
+  switch (md.system) {
+    case PENDULUM:
+      pendulum_step(p, x, u, out);
+      reward = pendulum_reward(p, x, u);
+      return;
+    case DOUBLE_PENDULUM:
+      double_pendulum_step(p, x, u, out);
+      reward = double_pendulum_reward(p, x, u);
+      return;
+    case GYM_PENDULUM:
+      gym_pendulum_step(p, x, u, out);
+      reward = gym_pendulum_reward(p, x, u);
+      return;
+  }
+}
+
+// Rows [i, i + LANES) of a batch: gather states and candidates into lanes, step, scatter to
+// x_next (LANES, n) and reward (LANES,).
+inline void lanes_block(const Model& md, int64_t i, int64_t k, const double* x, const double* u,
+                        double* x_next, double* reward) {
+  const int n = md.n, m = md.m;
+  V4 xs[8], us[4], out[8], r;
+  for (int l = 0; l < LANES; ++l) {
+    const double* xi = x + ((i + l) / k) * n;
+    for (int a = 0; a < n; ++a) xs[a].v[l] = xi[a];
+    for (int j = 0; j < m; ++j) us[j].v[l] = u[(i + l) * m + j];
+  }
+  transition_lanes(md, xs, us, out, r);
+  for (int l = 0; l < LANES; ++l) {
+    for (int a = 0; a < n; ++a) x_next[l * n + a] = out[a].v[l];
+    reward[l] = r.v[l];
+  }
 }
 
 template <int M>
@@ -588,7 +726,13 @@ int pdtorch_transitions(int32_t system, int32_t n, int32_t m, const double* para
   const Model md{system, n, m, params, low, high};
   if (n > 8 || m > 4 || system < PENDULUM || system > GYM_MOUNTAIN_CAR) return -1;
   if (jac == nullptr) {
-    for (int64_t i = 0; i < states * k; ++i) {
+    int64_t i = 0;
+    if (has_lanes(system)) {  // these systems have no terminal states
+      for (; i + LANES <= states * k; i += LANES)
+        lanes_block(md, i, k, x, u, x_next + i * n, reward + i);
+      for (int64_t j = 0; j < i; ++j) done[j] = 0;
+    }
+    for (; i < states * k; ++i) {
       double r;
       const double flag = transition(md, x + (i / k) * n, u + i * m, x_next + i * n, r);
       if (flag < 0) return -1;
@@ -618,7 +762,15 @@ int pdtorch_objective(int32_t system, int32_t n, int32_t m, const double* params
   const Grid grid{n, shape, offsets, ext, periodic, values};
   if (n > 8 || m > 4 || system < PENDULUM || system > GYM_MOUNTAIN_CAR) return -1;
   if (dg == nullptr) {
-    for (int64_t i = 0; i < states * k; ++i) {
+    int64_t i = 0;
+    if (has_lanes(system)) {
+      double nx[8 * LANES], r[LANES];
+      for (; i + LANES <= states * k; i += LANES) {
+        lanes_block(md, i, k, x, u, nx, r);
+        for (int l = 0; l < LANES; ++l) g[i + l] = r[l] + gamma * interpolate(grid, nx + l * n, nullptr);
+      }
+    }
+    for (; i < states * k; ++i) {
       double nx[8], r;
       const double flag = transition(md, x + (i / k) * n, u + i * m, nx, r);
       if (flag < 0) return -1;
@@ -655,6 +807,13 @@ int pdtorch_count_flops(int32_t system, int32_t n, int32_t m, const double* para
 
 // A measured peak: `iters` rounds of 8 independent multiply-add chains (2 flops each) in
 // registers; returns the sum so that nothing is optimised away.
+double pdtorch_peak_sin(int64_t iters, double a) {
+  // `iters` independent sin calls (no chain between them): their throughput
+  double s = 0;
+  for (int64_t i = 0; i < iters; ++i) s += std::sin(a + 1e-9 * static_cast<double>(i));
+  return s;
+}
+
 double pdtorch_peak_loop(int64_t iters, double a, double b) {
   double acc[8] = {1, 2, 3, 4, 5, 6, 7, 8};
   for (int64_t i = 0; i < iters; ++i)
