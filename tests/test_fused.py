@@ -15,6 +15,7 @@ import math
 
 import pytest
 import torch
+from conftest import QUICK
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -280,3 +281,18 @@ def test_build_failure_is_one_line(monkeypatch, tmp_path):
         kernels.library()
     line = info.value.one_line()
     assert "objective: eager" in line and "long compiler output" not in line
+
+
+def test_config_key():
+    import yaml
+
+    from pdtorch import config as cfg
+    from pdtorch.evaluation import evaluation_settings
+
+    quick = yaml.safe_load(QUICK.read_text())
+    assert evaluation_settings(cfg.validate(quick), "pendulum")["objective"] == "fused"
+    quick["systems"]["pendulum"]["evaluation"]["objective"] = "eager"
+    assert evaluation_settings(cfg.validate(quick), "pendulum")["objective"] == "eager"
+    quick["systems"]["pendulum"]["evaluation"]["objective"] = "compiled"
+    with pytest.raises(cfg.ConfigError, match="systems.pendulum.evaluation.objective"):
+        cfg.validate(quick)

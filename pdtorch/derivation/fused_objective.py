@@ -95,6 +95,8 @@ class FusedObjective(Objective):
             type(vfunction.partition) is FuzzyPartition
         )
         self.grid = _Grid(vfunction) if self.model is not None and multilinear else None
+        if self.model is not None:
+            kernels.library()  # built (or loaded) now: a build failure is reported up front
 
     def _kernel_objective(self, x, u, k, *, gradient):
         u = u.detach().contiguous()

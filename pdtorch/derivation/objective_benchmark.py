@@ -2,15 +2,16 @@
 derive``, the second table).
 
 Per V-function and batch (``states`` x the candidates per state of a method), side by side in
-one process: microseconds per evaluation of G without and with its gradient in u, for the
-eager objective (torch ops) and the fused one (compiled kernels), as medians of interleaved
-repeats. The arithmetic bound of one evaluation is its flop count divided by a measured peak:
-the model's flops counted by running the kernel's model on a counting scalar type
-(``+ - * /`` and the transcendental calls separately), the multilinear interpolation's from its
-formula; the peaks are the same library's register-resident multiply-add chains (flop/s) and
-independent ``sin`` calls (calls/s), measured in the same run. ``first_call_s`` is the cost of
-the first use on a machine: building the kernels into an empty cache in a fresh process
-(``build_s``), and loading them from the cache in a fresh process (``load_s``).
+one process: microseconds per evaluation of G without and with its gradient in u, for the eager
+objective (torch ops) and the fused one (compiled kernels), as medians of interleaved repeats
+of the process's CPU time (one thread: on a loaded machine the time other processes take from
+it does not count). The arithmetic bound of one evaluation is its flop count divided by a
+measured peak: the model's flops counted by running the kernel's model on a counting scalar
+type (``+ - * /`` and the transcendental calls separately), the multilinear interpolation's
+from its formula; the peaks are the same library's register-resident multiply-add chains
+(flop/s) and independent ``sin`` calls (calls/s), measured in the same run. ``first_call_s`` is
+the cost of the first use on a machine: building the kernels into an empty cache in a fresh
+process (``build_s``), and loading them from the cache in a fresh process (``load_s``).
 """
 
 from __future__ import annotations
@@ -62,21 +63,26 @@ def peaks(repeats: int = 5) -> tuple[float, float]:
     arith, sin = [], []
     for _ in range(repeats):
         iters = 2_000_000
-        start = time.perf_counter()
+        start = time.process_time()
         lib.pdtorch_peak_loop(iters, 0.999999, 1e-7)
-        arith.append(16 * iters / (time.perf_counter() - start))
+        arith.append(16 * iters / (time.process_time() - start))
         calls = 500_000
-        start = time.perf_counter()
+        start = time.process_time()
         lib.pdtorch_peak_sin(calls, 0.3)
-        sin.append(calls / (time.perf_counter() - start))
+        sin.append(calls / (time.process_time() - start))
     return statistics.median(arith), statistics.median(sin)
 
 
 def first_call_costs() -> tuple[float, float]:
-    """(build seconds into an empty cache, load seconds from it), each in a fresh process."""
+    """(build CPU seconds into an empty cache, load CPU seconds from it), each in a fresh
+    process, the compiler's included."""
+    # CPU seconds of the process and of its children (ninja, the compiler): load-independent
     code = (
-        "import time, pdtorch.kernels as k; t = time.perf_counter(); k.library(); "
-        "print(time.perf_counter() - t)"
+        "import resource as r, time, pdtorch.kernels as k\n"
+        "def cpu():\n"
+        "    s, c = r.getrusage(r.RUSAGE_SELF), r.getrusage(r.RUSAGE_CHILDREN)\n"
+        "    return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime\n"
+        "t = cpu(); k.library(); print(cpu() - t)"
     )
     with tempfile.TemporaryDirectory() as cache:
         env = {**__import__("os").environ, "PDTORCH_KERNEL_CACHE": cache}
@@ -100,7 +106,7 @@ def objective_costs(
     log=print,
 ) -> list[dict]:
     """One row per V-function and candidate count (per state) in ``candidates[system]``."""
-    arith_peak, sin_peak = peaks()
+    arith_peak, sin_peak = peaks()  # again per row below, interleaved with the timings
     build_s, load_s = first_call_costs() if first_call else (float("nan"), float("nan"))
     log(
         f"peaks: {arith_peak / 1e9:.2f} Gflop/s (multiply-add chains), "
@@ -118,7 +124,6 @@ def objective_costs(
         flops, trans = (0, 0) if model is None else model.flops(x[0], 0.5 * (ulo + uhi))
         if fused.grid is not None:
             flops += interpolation_flops(system.state_dim, vf.partition.periodic)
-        bound_us = 1e6 * (flops / arith_peak + trans / sin_peak)
         for k in candidates.get(system.name, []):
             shape = (states, k, ulo.numel())
             u = ulo + (uhi - ulo) * torch.rand(*shape, generator=gen, dtype=DTYPE)
@@ -136,17 +141,22 @@ def objective_costs(
                 value(obj)
                 gradient(obj)
             times: dict[str, list[float]] = {}
+            peak_runs = []
             for _ in range(repeats):  # interleaved: the machine's load hits all four alike
+                peak_runs.append(peaks(1))
                 for name, fn, obj in (
                     ("eager_us", value, eager),
                     ("fused_us", value, fused),
                     ("eager_grad_us", gradient, eager),
                     ("fused_grad_us", gradient, fused),
                 ):
-                    start = time.perf_counter()
+                    start = time.process_time()
                     fn(obj)
-                    times.setdefault(name, []).append(1e6 * (time.perf_counter() - start) / n)
+                    times.setdefault(name, []).append(1e6 * (time.process_time() - start) / n)
             t = {name: statistics.median(v) for name, v in times.items()}
+            arith_peak = statistics.median(p[0] for p in peak_runs)
+            sin_peak = statistics.median(p[1] for p in peak_runs)
+            bound_us = 1e6 * (flops / arith_peak + trans / sin_peak)
             row = {
                 "system": system.name,
                 "candidates": k,
