@@ -350,6 +350,7 @@ enum SystemId : int32_t {
   MOUNTAIN_CAR_3D = 2,
   GYM_PENDULUM = 3,
   GYM_MOUNTAIN_CAR = 4,
+  MAGMAN = 5,
 };
 
 // pendulum: p = [h/2, h, h/6, substeps, m g l, b + K^2/R, K/R, J, max_speed]
@@ -496,6 +497,50 @@ inline bool gym_mountain_car_terminal(const double* p, double pos, double vel) {
   return pos >= p[5] && vel >= p[6];
 }
 
+// magman: p = [h/2, h, h/6, substeps, n_coils, -alpha, beta, b, mass, x_min, x_max, max_speed,
+//              goal_position, x_1, .., x_n]
+template <class T>
+inline void magman_deriv(const double* p, const T* x, const T* u, T* dx) {
+  const int coils = static_cast<int>(p[4]);
+  T force = make<T>(0.0);
+  for (int i = 0; i < coils; ++i) {
+    const T d = x[0] - p[13 + i];
+    const T q = d * d + p[6];
+    const T g = (p[5] * d) / ((q * q) * q);  // torch's pow(q, 3) is q * q * q
+    force = i == 0 ? u[0] * g : force + u[i] * g;
+  }
+  dx[0] = x[1];
+  dx[1] = (force - p[7] * x[1]) / p[8];
+}
+
+template <class T>
+inline void magman_step(const double* p, const T* x0, const T* u, T* out) {
+  const double half_h = p[0], h = p[1], sixth_h = p[2];
+  const int substeps = static_cast<int>(p[3]);
+  T x[2] = {x0[0], x0[1]};
+  for (int s = 0; s < substeps; ++s) {
+    T k1[2], k2[2], k3[2], k4[2], y[2];
+    magman_deriv(p, x, u, k1);
+    for (int i = 0; i < 2; ++i) y[i] = x[i] + half_h * k1[i];
+    magman_deriv(p, y, u, k2);
+    for (int i = 0; i < 2; ++i) y[i] = x[i] + half_h * k2[i];
+    magman_deriv(p, y, u, k3);
+    for (int i = 0; i < 2; ++i) y[i] = x[i] + h * k3[i];
+    magman_deriv(p, y, u, k4);
+    for (int i = 0; i < 2; ++i) x[i] = x[i] + sixth_h * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i]);
+  }
+  const double pos = value(x[0]);
+  const bool at_bound = pos <= p[9] || pos >= p[10];
+  out[1] = at_bound ? make<T>(0.0) : clamp(x[1], -p[11], p[11]);
+  out[0] = clamp(x[0], p[9], p[10]);
+}
+
+template <class T>
+inline T magman_reward(const double* p, const T* x, const T*) {
+  const T d = x[0] - p[12];
+  return -(d * d);
+}
+
 // ------------------------------------------------------------------ one transition
 struct Model {
   int32_t system;
@@ -528,6 +573,10 @@ inline double transition(const Model& md, const T* x, const T* u_raw, T* out, T&
     case GYM_PENDULUM:
       gym_pendulum_step(p, x, u, out);
       reward = gym_pendulum_reward(p, x, u);
+      return 0.0;
+    case MAGMAN:
+      magman_step(p, x, u, out);
+      reward = magman_reward(p, x, u);
       return 0.0;
     case GYM_MOUNTAIN_CAR: {
       gym_mountain_car_step(p, x, u, out);
@@ -724,7 +773,7 @@ int pdtorch_transitions(int32_t system, int32_t n, int32_t m, const double* para
                         const double* x, const double* u, double* x_next, double* reward,
                         uint8_t* done, double* jac, double* dreward) {
   const Model md{system, n, m, params, low, high};
-  if (n > 8 || m > 4 || system < PENDULUM || system > GYM_MOUNTAIN_CAR) return -1;
+  if (n > 8 || m > 4 || system < PENDULUM || system > MAGMAN) return -1;
   if (jac == nullptr) {
     int64_t i = 0;
     if (has_lanes(system)) {  // these systems have no terminal states
@@ -760,7 +809,7 @@ int pdtorch_objective(int32_t system, int32_t n, int32_t m, const double* params
                       const double* x, const double* u, double* g, double* dg) {
   const Model md{system, n, m, params, low, high};
   const Grid grid{n, shape, offsets, ext, periodic, values};
-  if (n > 8 || m > 4 || system < PENDULUM || system > GYM_MOUNTAIN_CAR) return -1;
+  if (n > 8 || m > 4 || system < PENDULUM || system > MAGMAN) return -1;
   if (dg == nullptr) {
     int64_t i = 0;
     if (has_lanes(system)) {
