@@ -349,13 +349,12 @@ def evaluation_settings(config: dict, system: str) -> dict:
 def cmd_evaluate(args: argparse.Namespace) -> None:
     from . import config as cfg
     from .io import atomic_write
+    from .representations.cli import load_value_function
 
     config = cfg.load(args.config)
     system = cfg.build_system(config, args.system)
     settings = evaluation_settings(config, args.system)
     method = cfg.build_method(config, args.method)
-    from .representations.cli import load_value_function
-
     vfunction = load_value_function(config, args.system, args.representation, args.vfunction)
     x0 = initial_states(system, settings["initial_states"], int(config["seed"]))
     rows = range(min(settings["trajectories"], settings["initial_states"]))
