@@ -171,7 +171,8 @@ class Push(Method):
 
 
 def test_terminal_rows_are_frozen():
-    objective = types.SimpleNamespace(system=Walk(), gamma=0.9)
+    walk = Walk()  # rollout needs of its objective the system, gamma and the step
+    objective = types.SimpleNamespace(system=walk, gamma=0.9, transition=walk.transition)
     method = Push()
     x0 = torch.tensor([[0.0], [0.6], [1.5], [-2.0]], dtype=torch.float64)
     roll = rollout(objective, method, x0, 5)
@@ -423,6 +424,7 @@ def test_evaluation_settings_defaults_and_validation():
         "horizon": 200,
         "initial_states": 100,
         "trajectories": 3,
+        "objective": "fused",
     }
     settings = evaluation_settings(
         cfg.validate(conf({"horizon": 1, "trajectories": 1})), "pendulum"
