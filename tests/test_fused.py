@@ -296,3 +296,30 @@ def test_config_key():
     quick["systems"]["pendulum"]["evaluation"]["objective"] = "compiled"
     with pytest.raises(cfg.ConfigError, match="systems.pendulum.evaluation.objective"):
         cfg.validate(quick)
+
+
+def test_stale_build_lock_is_removed(monkeypatch, tmp_path):
+    # a build killed while holding torch's lock file would make every later job wait on it
+    import os
+    import time
+
+    from torch.utils import cpp_extension
+
+    directory = tmp_path / kernels.library_name()
+    directory.mkdir()
+    lock = directory / "lock"
+    lock.write_text("")
+    old = time.time() - 2 * kernels.STALE_LOCK_SECONDS
+    os.utime(lock, (old, old))
+    seen = []
+
+    def load(**_):
+        seen.append(lock.exists())
+        raise RuntimeError("no compiler")
+
+    monkeypatch.setattr(kernels, "_LIB", None)
+    monkeypatch.setenv("PDTORCH_KERNEL_CACHE", str(tmp_path))
+    monkeypatch.setattr(cpp_extension, "load", load)
+    with pytest.raises(kernels.KernelBuildError):
+        kernels.library()
+    assert seen == [False]

@@ -68,33 +68,52 @@ def library() -> ctypes.CDLL:
     name = library_name()
     directory = cache_dir() / name
     path = directory / f"{name}.so"
-    if not path.exists() or (directory / "lock").exists():  # absent, or being built
-        directory.mkdir(parents=True, exist_ok=True)
-        from torch.utils import cpp_extension
-
-        start = time.perf_counter()
+    lib = None
+    if path.exists() and not (directory / "lock").exists():  # built before: the common case
         try:
-            cpp_extension.load(
-                name=name,
-                sources=[str(SOURCE)],
-                extra_cflags=FLAGS,
-                build_directory=str(directory),
-                is_python_module=False,
-                verbose=False,
-            )
-        except (RuntimeError, OSError, ImportError) as exc:
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise KernelBuildError(
-                f"building the fused objective's kernels in {directory} failed ({first}); "
-                "set `evaluation: {objective: eager}` in the config to run without them"
-            ) from exc
-        build_seconds = time.perf_counter() - start
-    lib = ctypes.CDLL(str(path))
+            lib = ctypes.CDLL(str(path))
+        except OSError:  # unreadable: rebuild
+            lib = None
+    if lib is None:
+        lib = _build(name, directory, path)
     for fn, args in SIGNATURES.items():
         getattr(lib, fn).argtypes = args
         getattr(lib, fn).restype = _F64 if fn.startswith("pdtorch_peak") else ctypes.c_int
     _LIB = lib
     return lib
+
+
+# A build lock older than this was left by a killed build (torch's loader would wait on it).
+STALE_LOCK_SECONDS = 600
+
+
+def _build(name: str, directory: Path, path: Path) -> ctypes.CDLL:
+    """Build the library with torch's loader (which serialises concurrent builds) and load it."""
+    global build_seconds
+    directory.mkdir(parents=True, exist_ok=True)
+    lock = directory / "lock"
+    if lock.exists() and time.time() - lock.stat().st_mtime > STALE_LOCK_SECONDS:
+        lock.unlink(missing_ok=True)
+    from torch.utils import cpp_extension
+
+    start = time.perf_counter()
+    try:
+        cpp_extension.load(
+            name=name,
+            sources=[str(SOURCE)],
+            extra_cflags=FLAGS,
+            build_directory=str(directory),
+            is_python_module=False,
+            verbose=False,
+        )
+    except (RuntimeError, OSError, ImportError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise KernelBuildError(
+            f"building the fused objective's kernels in {directory} failed ({first}); "
+            "set `evaluation: {objective: eager}` in the config to run without them"
+        ) from exc
+    build_seconds = time.perf_counter() - start
+    return ctypes.CDLL(str(path))
 
 
 def pointer(t: torch.Tensor | None) -> int | None:
