@@ -33,11 +33,15 @@ from pdtorch.vfunction import VFunction
 
 RTOL = 1e-12
 # every registered system with a kernel, and the variants of the default config's systems
-SYSTEMS = [systems.make(name) for name in systems.names()] + [
-    systems.make("double_pendulum", action_cost=0.05),
-    systems.make("mountain_car_3d", distance="quadratic"),
-    systems.make("mountain_car_3d", distance="huber", huber_width=0.05),
-]
+SYSTEMS = (
+    [systems.make(name) for name in systems.names()]
+    + [
+        systems.make("double_pendulum", action_cost=0.05),
+        systems.make("mountain_car_3d", distance="quadratic"),
+        systems.make("mountain_car_3d", distance="huber", huber_width=0.05),
+    ]
+    + [systems.make("magman", n_coils=k) for k in (1, 2, 3) if "magman" in systems.names()]
+)
 IDS = [f"{s.name}-{i}" for i, s in enumerate(SYSTEMS)]
 
 
@@ -111,7 +115,7 @@ def test_every_registered_system_has_a_kernel():
     # names the registered ones that would silently lose the fused path
     missing = [n for n in systems.names() if fused_model(systems.make(n)) is None]
     assert not missing, f"no fused kernel for {missing} (pdtorch/systems/fused.py KERNELS)"
-    assert set(KERNELS) == {type(systems.make(n)) for n in systems.names()}
+    assert set(systems.names()) <= set(KERNELS)
 
 
 @pytest.mark.parametrize("system", SYSTEMS, ids=IDS)
@@ -220,11 +224,9 @@ finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 @settings(max_examples=60, deadline=None)
 @given(
-    name=st.sampled_from(
-        ["pendulum", "double_pendulum", "gym_pendulum", "mountain_car_3d", "gym_mountain_car"]
-    ),
-    xs=st.lists(st.floats(-1.2, 1.2), min_size=4, max_size=4),
-    us=st.lists(st.floats(-1.5, 1.5), min_size=2, max_size=2),
+    name=st.sampled_from(systems.names()),
+    xs=st.lists(st.floats(-1.2, 1.2), min_size=8, max_size=8),
+    us=st.lists(st.floats(-1.5, 1.5), min_size=4, max_size=4),
 )
 def test_property_single_points(name, xs, us):
     """At any state and action (fractions of the boxes, beyond them too): same G and dG/du."""

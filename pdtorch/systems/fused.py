@@ -92,13 +92,31 @@ def _gym_mountain_car(s: GymMountainCar) -> list[float]:
     ]
 
 
-# system class -> (kernel id of fused.cpp's SystemId, parameter packing)
+def _magman(s) -> list[float]:
+    coils = [float(c) for c in s.coil_positions]  # coil_spacing * i, as the torch model
+    return _rk4(s.dt, s.substeps) + [
+        float(s.n_coils),
+        -s.alpha,
+        s.beta,
+        s.b,
+        s.mass,
+        s.x_min,
+        s.x_max,
+        s.max_speed,
+        s.goal_position,
+        *coils,
+    ]
+
+
+# registry name -> (kernel id of fused.cpp's SystemId, parameter packing); a kernel applies
+# to the registered class itself only, never to a subclass (which may change the model)
 KERNELS = {
-    Pendulum: (0, _pendulum),
-    DoublePendulum: (1, _double_pendulum),
-    MountainCar3D: (2, _mountain_car_3d),
-    GymPendulum: (3, _gym_pendulum),
-    GymMountainCar: (4, _gym_mountain_car),
+    "pendulum": (0, _pendulum),
+    "double_pendulum": (1, _double_pendulum),
+    "mountain_car_3d": (2, _mountain_car_3d),
+    "gym_pendulum": (3, _gym_pendulum),
+    "gym_mountain_car": (4, _gym_mountain_car),
+    "magman": (5, _magman),
 }
 
 
@@ -172,8 +190,10 @@ class FusedModel:
 
 def fused_model(system: System) -> FusedModel | None:
     """The kernel form of ``system``, or ``None`` if no kernel mirrors its class exactly."""
-    entry = KERNELS.get(type(system))
-    if entry is None:
+    from . import REGISTRY
+
+    entry = KERNELS.get(system.name)
+    if entry is None or type(system) is not REGISTRY.get(system.name):
         return None
     kernel, pack = entry
     low, high = (b.to(DTYPE).contiguous() for b in system.action_bounds())
