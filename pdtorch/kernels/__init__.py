@@ -2,7 +2,8 @@
 
 :func:`library` builds ``fused.cpp`` with torch's extension loader
 (:func:`torch.utils.cpp_extension.load`, the installed C++ compiler and ninja) into a cache
-directory keyed by the source, the flags and the torch version, and loads it with
+directory keyed by the source, the flags and the torch version (ninja is a dependency of the
+package; the compiler is the system's), and loads it with
 :mod:`ctypes`. The source includes no torch header, so the build takes about a second; every
 later process finds the library in the cache and only loads it. Concurrent first builds are
 serialised by the loader's lock file. ``PDTORCH_KERNEL_CACHE`` moves the cache (default
@@ -14,6 +15,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -96,6 +98,10 @@ def _build(name: str, directory: Path, path: Path) -> ctypes.CDLL:
         lock.unlink(missing_ok=True)
     from torch.utils import cpp_extension
 
+    # the loader runs `ninja` from PATH: put this interpreter's scripts (the ninja package's)
+    # first, for a pdtorch started by its full path without an activated venv
+    scripts = str(Path(sys.executable).parent)
+    os.environ["PATH"] = os.pathsep.join([scripts, os.environ.get("PATH", "")])
     start = time.perf_counter()
     try:
         cpp_extension.load(
