@@ -34,9 +34,9 @@ COLUMNS = [
 ]
 
 
-def problems(states: int, seed: int, vfunctions: list[str], kind: str = "fused"):
+def problems(states: int, seed: int, vfunctions: list[str], objective_kind: str = "fused"):
     """(name, objective, states) for the synthetic landscapes and the given V-functions
-    (their G ``kind``: fused or eager)."""
+    (their G ``objective_kind``: fused or eager)."""
     for m in (1, 2, 3):
         land = Landscape(m)
         for kind in ("interior", "boundary", "mixed"):
@@ -49,7 +49,7 @@ def problems(states: int, seed: int, vfunctions: list[str], kind: str = "fused")
         low, high = vf.system.state_bounds()
         gen = torch.Generator().manual_seed(seed)
         x = low + torch.rand(states, low.numel(), generator=gen, dtype=low.dtype) * (high - low)
-        yield vf.system.name, make_objective(vf, kind), x
+        yield vf.system.name, make_objective(vf, objective_kind), x
 
 
 def benchmark(
@@ -59,11 +59,11 @@ def benchmark(
     repeats: int = 3,
     seed: int = 0,
     vfunctions: list[str] = (),
-    kind: str = "fused",
+    objective_kind: str = "fused",
     log=print,
 ) -> pd.DataFrame:
     rows = []
-    for name, objective, x in problems(states, seed, list(vfunctions), kind):
+    for name, objective, x in problems(states, seed, list(vfunctions), objective_kind):
         _, g_true = true_maximum(objective, x)
         for method_name, params in methods.items():
             counting = CountingObjective(objective)
@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> pd.DataFrame:
             repeats=args.repeats,
             seed=args.seed,
             vfunctions=args.vfunction,
-            kind=args.objective,
+            objective_kind=args.objective,
         )
         with pd.option_context("display.width", 200, "display.max_rows", 500):
             print(table.drop(columns=["params"]).to_string(index=False, float_format="%.3g"))
