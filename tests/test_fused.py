@@ -325,3 +325,29 @@ def test_stale_build_lock_is_removed(monkeypatch, tmp_path):
     with pytest.raises(kernels.KernelBuildError):
         kernels.library()
     assert seen == [False]
+
+
+def test_flop_count_by_hand():
+    # pendulum, per RK4 sub-step: 4 derivatives of 6 flops and a sin each, 3 stage inputs of
+    # 2 flops per component, the update of 7 per component: 50 flops; x 20 sub-steps, plus
+    # the step's wrap (3) and the reward's wrap (3) and 8 flops
+    s = systems.make("pendulum")
+    x, u = torch.tensor([0.3, -1.0], dtype=DTYPE), torch.tensor([1.0], dtype=DTYPE)
+    assert fused_model(s).flops(x, u) == (20 * 50 + 3 + 3 + 8, 20 * 4)
+    from pdtorch.derivation.objective_benchmark import interpolation_flops
+
+    # 2 dimensions, one periodic: 4 * 2 + 3, a corner tree of 2 + 4, a sum of 2 * 4, r + g v
+    assert interpolation_flops(2, (True, False)) == 8 + 3 + 6 + 8 + 2
+
+
+def test_objective_costs_table():
+    from pdtorch.derivation.objective_benchmark import COLUMNS, objective_costs
+
+    vf = small_vfunction(systems.make("double_pendulum"))
+    rows = objective_costs(
+        [vf], {"double_pendulum": [3]}, states=4, repeats=1, first_call=False, log=lambda _: None
+    )
+    assert len(rows) == 1 and set(rows[0]) == set(COLUMNS)
+    row = rows[0]
+    assert row["batch"] == 12 and row["flops"] > 1000 and row["transcendental"] == 80
+    assert all(row[k] > 0 for k in ("eager_us", "fused_us", "eager_grad_us", "bound_us"))
