@@ -188,7 +188,12 @@ def test_load_fills_every_default_the_commands_read(tmp_path):
         "layout": "csr",
         "require_convergence": False,
     }
-    assert sc["evaluation"] == {"horizon": 200, "initial_states": 100, "trajectories": 3}
+    assert sc["evaluation"] == {
+        "horizon": 200,
+        "initial_states": 100,
+        "trajectories": 3,
+        "objective": "fused",
+    }
     assert config["gym_eval"] == {
         "envs": {"Pendulum-v1": {"system": "gym_pendulum", "episodes": 100}},
         "methods": ["discrete", "fine_grid"],
