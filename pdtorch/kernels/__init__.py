@@ -4,7 +4,7 @@
 (:func:`torch.utils.cpp_extension.load`, the installed C++ compiler and ninja) into a cache
 directory keyed by the source, the flags and the torch version (ninja is a dependency of the
 package; the compiler is the system's), and loads it with
-:mod:`ctypes`. The source includes no torch header, so the build takes about a second; every
+:mod:`ctypes`. The source includes no torch header, so the build takes a few seconds; every
 later process finds the library in the cache and only loads it. Concurrent first builds are
 serialised by the loader's lock file. ``PDTORCH_KERNEL_CACHE`` moves the cache (default
 ``$XDG_CACHE_HOME/pdtorch/kernels``, else ``~/.cache/pdtorch/kernels``).

@@ -8,7 +8,7 @@
 //                       through every RK4 sub-step (the Jacobian that autograd's backward
 //                       would give, with the same masks at clamps and wraps);
 //   T = Counted         counts the flops of one evaluation (pdtorch bench derive).
-// No torch header is included: the library builds in about a second.
+// No torch header is included: the library builds in a few seconds.
 
 #include <cmath>
 #include <cstdint>
