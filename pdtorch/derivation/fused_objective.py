@@ -85,7 +85,8 @@ class FusedObjective(Objective):
     """``G(x, u) = r(x, u) + gamma V_hat(f(x, u))`` by the compiled kernels (module docstring).
 
     ``model`` is the system's kernel (``None``: eager); ``grid`` the multilinear tables
-    (``None``: V_hat by torch).
+    (``None``: V_hat by torch), which hold the V-function's core values tensor as it was at
+    construction: build a new objective after assigning new values (in-place updates show).
     """
 
     def __init__(self, vfunction: ValueFunction, *, chunk_size: int = 1 << 18):
