@@ -181,9 +181,9 @@ def objective_table(args: argparse.Namespace, config_path, methods: dict) -> pd.
     """The eager-vs-fused cost of G (:mod:`.objective_benchmark`) on the given V-functions, or
     on V-functions over the config's grids of the three paper systems, at the candidate counts
     of the config's ``fine_grid`` and ``chebyshev``."""
+    from ..derivation.objective_benchmark import COLUMNS as COST_COLUMNS
+    from ..derivation.objective_benchmark import objective_costs
     from ..vfunction import VFunction
-    from .objective_benchmark import COLUMNS as COST_COLUMNS
-    from .objective_benchmark import objective_costs
 
     if args.vfunction:
         vfs = [VFunction.load(p) for p in args.vfunction]
