@@ -49,6 +49,11 @@ onsuccess:
     warn_unconverged()
 
 
+onerror:
+    # each failed job's error where the user looks, and its kept outputs marked out of date
+    on_error()
+
+
 wildcard_constraints:
     system=alternation(SYSTEMS),
     method=alternation(METHODS),
@@ -79,3 +84,4 @@ rule all:
         rules.stats.output.tests,
         rules.gym_eval.output.table if GYM else [],
         rules.report.output.html,
+        rules.report.output.figures,

@@ -6,15 +6,23 @@ Loading checks, in this order, so that the first failure names the true cause: t
 exists; it is readable (else it is *corrupt*: moved aside to ``<name>.corrupt`` so that a
 rerun of Snakemake remakes it); its kind and version; its system; its config hash. Every
 failure is one line naming the path and the rule that remakes the artifact.
+
+A readable artifact that fails a later check is *wrong* for its place. A workflow job (the
+environment variable :data:`MOVE_WRONG_ASIDE` is set by the Snakefile) moves it aside to
+``<name>.rejected`` as well, so that the next run remakes it instead of failing the same way;
+a command run by hand or a library call leaves it where it is (it may be a good file handed to
+the wrong use).
 """
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
+import shutil
 import tempfile
 import zipfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +36,10 @@ FORMAT_VERSION = 1
 # stage makes every artifact of the kind; a caller names it otherwise (``stage=``: the
 # V-function of a representation is made by its own stage, see pdtorch.vfunction).
 STAGE = {"transitions": "sample", "vfunction": "viterate"}
+
+# Set (to 1) in the environment of the workflow's jobs: a wrong artifact or table at a path of
+# the run's layout is moved aside, so that rerunning Snakemake remakes it.
+MOVE_WRONG_ASIDE = "PDTORCH_MOVE_WRONG_ASIDE"
 
 
 class ArtifactError(UserError, RuntimeError):
@@ -126,6 +138,39 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write(path, lambda tmp: Path(tmp).write_text(text))
 
 
+@contextlib.contextmanager
+def staged_directory(path: str | os.PathLike) -> Iterator[Path]:
+    """A fresh directory to fill; on success it replaces ``path``, on failure it is removed.
+
+    The previous ``path`` stays whole until the new one is complete (a failed report keeps
+    the last good figures). The swap is two renames: a crash between them leaves the old
+    directory as ``.<name>.old-*`` beside it and no ``path``.
+    """
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    except OSError as exc:
+        raise _write_error(path, exc) from None
+    try:
+        yield staging
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    try:
+        os.chmod(staging, 0o777 & ~_umask())  # mkdtemp makes 0700
+        old = None
+        if path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=path.parent))
+            os.replace(path, old / path.name)
+        os.replace(staging, path)
+    except OSError as exc:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise _write_error(path, exc) from None
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
 def save_artifact(
     path: str | os.PathLike, kind: str, payload: dict[str, Any], *, version: int = FORMAT_VERSION
 ) -> None:
@@ -171,31 +216,64 @@ def load_artifact(
     if found != expected:
         older = isinstance(found, str) and found.startswith(f"pdtorch.{kind}/")
         why = (
-            f"it was written by another pdtorch version (delete it and rerun snakemake to remake "
-            f"it with {remake})"
+            "it was written by another pdtorch version"
             if older
-            else f"it is not a {kind} artifact of this pdtorch version; remake it with {remake}"
+            else f"it is not a {kind} artifact of this pdtorch version"
         )
-        raise ArtifactError(f"{path} has format {found!r}, expected {expected!r}: {why}")
+        raise wrong(path, f"{path} has format {found!r}, expected {expected!r}: {why}", remake)
     for key, want in (expect or {}).items():
         if data.get(key) != want:
-            raise ArtifactError(
+            raise wrong(
+                path,
                 f"{path} holds a {kind} of {key} {data.get(key)!r}, not {want!r}: wrong file "
-                f"for this use; remake it with {remake}"
+                f"for this use",
+                remake,
             )
     if system is not None and data.get("system") != system:
-        raise ArtifactError(
+        raise wrong(
+            path,
             f"{path} holds a {kind} of system {data.get('system')!r}, not {system!r}: "
-            f"wrong file for this system; remake it with {remake}"
+            f"wrong file for this system",
+            remake,
         )
     if callable(config_hash):
         config_hash = config_hash(data.get("system"))
     if config_hash is not None and data.get("config_hash") != config_hash:
-        raise ArtifactError(
+        raise wrong(
+            path,
             f"{path} was made from config hash {data.get('config_hash')!r} but the current "
-            f"config gives {config_hash!r}: it is stale; remake it with {remake}"
+            f"config gives {config_hash!r}: it is stale",
+            remake,
         )
     return data
+
+
+def moving_wrong_aside() -> bool:
+    """Whether this process is a workflow job, which moves a wrong artifact aside."""
+    return os.environ.get(MOVE_WRONG_ASIDE, "") not in ("", "0")
+
+
+def wrong(path: Path, problem: str, remade: str) -> ArtifactError:
+    """The error for the readable but wrong ``path``: ``problem``, then what remakes it. In a
+    workflow job the file is moved aside to ``<path>.rejected`` first (and the message says
+    so), so that the next run remakes it instead of failing the same way."""
+    if not moving_wrong_aside():
+        return ArtifactError(f"{problem}; remake it with {remade}")
+    return ArtifactError(f"{problem}; {move_aside(path, '.rejected', remade)}")
+
+
+def move_aside(path: Path, suffix: str, remade: str) -> str:
+    """Rename ``path`` to ``<path><suffix>`` (kept for inspection, out of the way so that
+    rerunning Snakemake remakes ``path``); what happened, as the end of a message."""
+    aside = path.with_name(path.name + suffix)
+    remake = f"rerun snakemake to remake it with {remade}"
+    try:
+        os.replace(path, aside)
+        return f"moved it to {aside.name}; {remake}"
+    except FileNotFoundError:  # a concurrent job moved it first
+        return f"moved to {aside.name}; {remake}"
+    except OSError:  # e.g. a read-only directory
+        return f"delete it and {remake}"
 
 
 def _corrupt(path: Path, kind: str, remade: str) -> CorruptArtifactError:
@@ -207,13 +285,5 @@ def _corrupt(path: Path, kind: str, remade: str) -> CorruptArtifactError:
         what = f"not a torch file, {size} bytes (truncated or overwritten)"
     else:
         what = f"a damaged torch file, {size} bytes"
-    aside = path.with_name(path.name + ".corrupt")
-    remake = f"rerun snakemake to remake it with {remade}"
-    try:
-        os.replace(path, aside)
-        moved = f"moved it to {aside.name}; {remake}"
-    except FileNotFoundError:  # a concurrent job moved it first
-        moved = f"moved to {aside.name}; {remake}"
-    except OSError:  # e.g. a read-only directory
-        moved = f"delete it and {remake}"
+    moved = move_aside(path, ".corrupt", remade)
     return CorruptArtifactError(f"{kind} artifact {path} is corrupt: {what}; {moved}")

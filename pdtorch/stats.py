@@ -115,21 +115,14 @@ def load_tables(
     system_order: Sequence[str] | None = None,
     method_order: Sequence[str] | None = None,
 ) -> pd.DataFrame:
-    """The episode tables concatenated and sorted by system, vfunction, method, initial state."""
+    """The episode tables concatenated and sorted by system, vfunction, method, initial state
+    (each checked by :func:`pdtorch.tables.read_table`: missing, cut off, another version's)."""
     from .errors import InputError
+    from .tables import read_table
 
     if not paths:
         raise InputError("no episode tables given")
-    frames = []
-    for path in paths:
-        frame = pd.read_csv(path)
-        if list(frame.columns) != TABLE_COLUMNS:
-            raise InputError(
-                f"{path}: columns {list(frame.columns)} are not the episode table's "
-                f"{TABLE_COLUMNS} (written by another pdtorch version? remake it: snakemake "
-                f"--forcerun {path})"
-            )
-        frames.append(frame)
+    frames = [read_table(path, "evaluation") for path in paths]
     return sort_episodes(pd.concat(frames, ignore_index=True), system_order, method_order)
 
 

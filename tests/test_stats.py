@@ -556,7 +556,9 @@ def test_tost_and_load_tables_refuse_bad_input(tmp_path):
         load_tables([])
     bad = tmp_path / "bad.csv"
     _episodes().drop(columns="chattering").to_csv(bad, index=False)
-    with pytest.raises(ValueError, match="are not the episode table's"):
+    from pdtorch.errors import UserError
+
+    with pytest.raises(UserError, match="are not the episode table's"):
         load_tables([str(bad)])
     good = tmp_path / "good.csv"
     _episodes().to_csv(good, index=False)

@@ -26,8 +26,9 @@ import yaml
 
 from .. import config as cfg
 from ..derivation.base import Objective
-from ..io import ArtifactError, atomic_write_text
+from ..io import atomic_write_text, staged_directory
 from ..systems.base import DTYPE
+from ..tables import read_table, read_trajectories
 from ..vfunction import VFunction
 from . import claims as claims_mod
 from . import convergence, figures
@@ -98,19 +99,15 @@ class Inputs:
 
 
 # ---------------------------------------------------------------------------- loading
-def _read_csv(path: Path) -> pd.DataFrame:
-    if not path.exists():
-        raise ArtifactError(f"report input {path} does not exist (run `pdtorch stats` first)")
-    return pd.read_csv(path)
 
 
 def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     """Load the config, tables and artifacts of the run in ``results``."""
     results = Path(results)
     config = cfg.load(config_path)
-    summary = _read_csv(results / "summary.csv")
-    tests = _read_csv(results / "tests.csv")
-    episodes = _read_csv(results / "episodes.csv")
+    summary = read_table(results / "summary.csv", "summary")
+    tests = read_table(results / "tests.csv", "tests")
+    episodes = read_table(results / "episodes.csv", "episodes")
     reference = summary["vfunction"] == "multilinear"
     reference_tests = (tests["vfunction"] == "multilinear") & (
         tests["baseline_vfunction"] == "multilinear"
@@ -137,10 +134,7 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         trajectories[system] = {}
         for method in cfg.representation_methods(config, system, "multilinear"):
             path = results / system / "eval" / f"{method}.npz"
-            if not path.exists():
-                raise ArtifactError(f"report input {path} does not exist (run `pdtorch evaluate`)")
-            with np.load(path) as data:
-                trajectories[system][method] = {k: data[k] for k in data.files}
+            trajectories[system][method] = read_trajectories(path)
     rep_trajectories: dict[str, dict[str, dict[str, dict[str, np.ndarray]]]] = {}
     for system in eval_systems:
         rep_trajectories[system] = {"multilinear": trajectories[system]}
@@ -150,12 +144,7 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
             rep_trajectories[system][rep] = {}
             for method in cfg.representation_methods(config, system, rep):
                 path = results / system / "eval" / rep / f"{method}.npz"
-                if not path.exists():
-                    raise ArtifactError(
-                        f"report input {path} does not exist (run `pdtorch evaluate`)"
-                    )
-                with np.load(path) as data:
-                    rep_trajectories[system][rep][method] = {k: data[k] for k in data.files}
+                rep_trajectories[system][rep][method] = read_trajectories(path)
     from ..gain import gain_systems, skipped_systems
 
     anchored = gain_systems(config)
@@ -163,7 +152,7 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         results, [(s, r) for s in anchored for r in config["systems"][s]["representations"]]
     )
     gym_path = results / "gym_eval.csv"
-    gym = pd.read_csv(gym_path) if config.get("gym_eval") and gym_path.exists() else None
+    gym = read_table(gym_path, "gym") if config.get("gym_eval") else None
     return Inputs(
         config=config,
         config_text=Path(config_path).read_text(),
@@ -476,8 +465,13 @@ def build(
 ) -> Path:
     """Load a run's outputs and write its report to ``out`` (and the PNGs to ``figures_dir``)."""
     inputs = load_inputs(config_path, results)
-    html = render(inputs, Path(figures_dir) if figures_dir else None)
-    atomic_write_text(out, html)  # with ordinary (umask) permissions, as every artifact
+    if figures_dir is None:
+        atomic_write_text(out, render(inputs))  # with ordinary (umask) permissions
+        return Path(out)
+    # the figures go to a fresh directory that replaces the old one once the report is
+    # written: a failure anywhere leaves the last good report and figures as they were
+    with staged_directory(figures_dir) as staging:
+        atomic_write_text(out, render(inputs, staging))
     return Path(out)
 
 

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..io import ArtifactError
 from ..stats import REFERENCE
+from ..tables import read_table
 from .claims import Claim, verdict
 
 GAIN_TOLERANCE = 0.10  # chebyshev's gain error on the best smooth V_hat: at most this
@@ -31,10 +31,7 @@ def load_gains(results: Path, pairs: Sequence[tuple[str, str]]) -> pd.DataFrame 
     """The gain tables of ``pairs`` (system, representation) concatenated (None: no pairs)."""
     frames = []
     for system, rep in pairs:
-        path = Path(results) / system / "gain" / f"{rep}.csv"
-        if not path.exists():
-            raise ArtifactError(f"report input {path} does not exist (run `pdtorch gain`)")
-        frames.append(pd.read_csv(path, keep_default_na=True))
+        frames.append(read_table(Path(results) / system / "gain" / f"{rep}.csv", "gain"))
     return pd.concat(frames, ignore_index=True) if frames else None
 
 

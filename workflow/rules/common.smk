@@ -6,6 +6,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import yaml
@@ -91,8 +92,87 @@ def write_effective_config(path: Path) -> None:
 
 
 def on_start(path: Path) -> None:
-    """Before the first job: write the effective config."""
+    """Before the first job: check that the run's directories can be written (else no job
+    starts, and none deletes an output it cannot replace), then write the effective config."""
+    for directory in (LAYOUT.results, LAYOUT.reports):
+        check_writable(directory)
     write_effective_config(path)
+
+
+def check_writable(directory: Path) -> None:
+    """Stop with one line if ``directory`` (or, before the first run, its nearest existing
+    parent) cannot be written: a read-only mount, or no permission."""
+    existing = next(d for d in (directory, *directory.parents) if d.exists())
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        raise WorkflowError(
+            f"cannot write to {existing}: {exc.strerror or exc}; nothing was run and nothing "
+            f"was removed (make {existing} writable, or run elsewhere with --directory)"
+        ) from None
+
+
+# Snakemake >= 9: an output flagged `update` is not deleted when its job starts, and a failed
+# job's is restored from Snakemake's backup, so a failure never costs the last good report,
+# figure or table (pdtorch writes every output atomically, so a job leaves old or new). The
+# onerror hook then marks the restored files out of date, so that the next run remakes them.
+try:
+    keep_last_good = update
+except NameError:  # an older Snakemake: outputs are deleted when their job starts, as before
+
+    def keep_last_good(path):
+        return path
+
+
+def failed_jobs() -> list:
+    """The jobs of this run that failed (Snakemake's scheduler; [] if it cannot tell)."""
+    scheduler = getattr(workflow, "scheduler", None)
+    return sorted(getattr(scheduler, "failed", ()) or (), key=str)
+
+
+def on_error() -> None:
+    """After a failed run: each failed job's error in one line (its log's first ERROR line,
+    else its last line), and its restored outputs marked out of date."""
+    from snakemake.io import is_flagged
+
+    for job in failed_jobs():
+        for sub in getattr(job, "jobs", None) or [job]:  # a group job's members
+            print(f"{job_name(sub)}: {log_error(sub.log)}", file=sys.stderr)
+            for out in sub.output:
+                if is_flagged(out, "update"):
+                    mark_out_of_date(Path(out))
+
+
+def job_name(job) -> str:
+    wildcards = ", ".join(f"{k}={v}" for k, v in dict(job.wildcards_dict).items())
+    return f"rule {job.rule.name}" + (f" ({wildcards})" if wildcards else "")
+
+
+def log_error(logs) -> str:
+    """The first ``ERROR`` line of a job's logs (pdtorch's one-line message), else the last line
+    (a traceback's exception, or the shell's own complaint), and where the log is."""
+    for log in map(Path, logs):
+        try:
+            lines = [line.strip() for line in log.read_text(errors="replace").splitlines()]
+        except OSError as exc:
+            return f"no log ({log}: {exc.strerror or exc})"
+        lines = [line for line in lines if line]
+        errors = [line for line in lines if " ERROR " in line]
+        if errors:
+            return f"{errors[0].split(': ', 1)[-1]} (log: {log})"
+        if lines:
+            return f"{lines[-1]} (log: {log})"
+    return "no log; see the messages above"
+
+
+def mark_out_of_date(path: Path) -> None:
+    """Give a restored output the oldest modification time, so that Snakemake remakes it."""
+    for target in (path, path / ".snakemake_timestamp"):
+        try:
+            os.utime(target, (0, 0))
+        except OSError:
+            pass  # absent (a file output has no timestamp inside), or not ours to touch
 
 
 def as_key(obj) -> str:
@@ -141,9 +221,13 @@ use_this_environment()  # the rules run the `pdtorch` of the environment Snakema
 sys.path.insert(0, workflow.basedir)  # validate with this checkout's pdtorch ...
 import pdtorch.config  # noqa: E402
 import pdtorch.gain  # noqa: E402
+import pdtorch.io  # noqa: E402
 import pdtorch.plan  # noqa: E402
 
 check_jobs_run_this_checkout()  # ... which must be the one the jobs run
+# the jobs move a wrong artifact or table of the run's layout aside (pdtorch.io), so that the
+# next run remakes it instead of failing the same way
+os.environ[pdtorch.io.MOVE_WRONG_ASIDE] = "1"
 _config = validated(config)
 config.clear()
 config.update(_config)

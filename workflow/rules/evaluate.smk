@@ -14,8 +14,9 @@ rule evaluate:
         # the artifact's own key is the input's business (rule viterate's or represent's params)
         vfunction=lambda wc: LAYOUT.vfunction(wc.system, evaluation_part(0)(wc)),
     output:
-        table=LAYOUT.evaluation_dir("{system}") / "{evaluation}.csv",
-        trajectories=LAYOUT.evaluation_dir("{system}") / "{evaluation}.npz",
+        # keep_last_good: a failing job leaves the last good table (common.smk)
+        table=keep_last_good(LAYOUT.evaluation_dir("{system}") / "{evaluation}.csv"),
+        trajectories=keep_last_good(LAYOUT.evaluation_dir("{system}") / "{evaluation}.npz"),
     params:
         representation=evaluation_part(0),
         method=evaluation_part(1),

@@ -8,7 +8,7 @@ rule gain:
     input:
         vfunction=lambda wc: LAYOUT.vfunction(wc.system, wc.vfunction),
     output:
-        table=LAYOUT.gain("{system}", "{vfunction}"),
+        table=keep_last_good(LAYOUT.gain("{system}", "{vfunction}")),
     params:
         # the gain block, the methods on this representation, seed and bootstrap settings; the
         # V-function's own key is the input's business

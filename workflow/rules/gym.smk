@@ -11,8 +11,8 @@ rule gym_eval:
     input:
         vfunctions=[LAYOUT.vfunction(s) for s in pdtorch.plan.gym_systems(config)],
     output:
-        table=LAYOUT.gym_table(),
-        episodes=LAYOUT.gym_episodes(),
+        table=keep_last_good(LAYOUT.gym_table()),
+        episodes=keep_last_good(LAYOUT.gym_episodes()),
     params:
         # the resolved gym_eval block (envs, episodes, methods with parameters, seed): a
         # change there re-runs this rule only; the V-functions are inputs

@@ -12,8 +12,11 @@ rule report:
         gains=gain_outputs(),
         gym=rules.gym_eval.output.table if GYM else [],
     output:
-        html=in_report(LAYOUT.report(), "report"),
-        figures=in_report(directory(LAYOUT.figures()), "figures", patterns=["{name}.png"]),
+        # keep_last_good (common.smk): a failing report leaves the last good one and its figures
+        html=in_report(keep_last_good(LAYOUT.report()), "report"),
+        figures=in_report(
+            keep_last_good(directory(LAYOUT.figures())), "figures", patterns=["{name}.png"]
+        ),
     params:
         # the report shows the whole config (provenance), so any config change re-renders it
         config_key=as_key(config),

@@ -6,7 +6,7 @@ rule represent:
     input:
         vfunction=rules.viterate.output.vfunction,
     output:
-        vfunction=LAYOUT.vfunction("{system}", "{representation}"),
+        vfunction=keep_last_good(LAYOUT.vfunction("{system}", "{representation}")),
     params:
         # the V-function's key + this representation's parameters: a change re-runs its jobs only
         key=lambda wc: as_key(

@@ -5,9 +5,9 @@ rule stats:
     input:
         tables=evaluation_outputs("csv"),
     output:
-        episodes=LAYOUT.episodes(),
-        summary=in_report(LAYOUT.summary(), "summary"),
-        tests=in_report(LAYOUT.tests(), "tests"),
+        episodes=keep_last_good(LAYOUT.episodes()),
+        summary=in_report(keep_last_good(LAYOUT.summary()), "summary"),
+        tests=in_report(keep_last_good(LAYOUT.tests()), "tests"),
     params:
         seed=config["seed"],
         resamples=config["stats"]["resamples"],

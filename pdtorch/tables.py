@@ -1,0 +1,190 @@
+"""The run's CSV tables, read with the checks of an artifact: one reader for every stage.
+
+``stats`` reads the evaluate jobs' episode tables; ``report`` reads ``episodes.csv``,
+``summary.csv``, ``tests.csv``, the gain tables, the Gymnasium table and the trajectories.
+Each goes through :func:`read_table` (or :func:`read_trajectories`), which checks, in the order
+that names the true cause, and says in one line which file and which rule remakes it:
+
+1. the file exists;
+2. it is complete: not empty, its last line ends (a cut file's does not), it parses as CSV,
+   no row lacks a value in a key column, and an episode table holds, per system, the same
+   initial states ``0 .. n-1`` for every method (a file cut at a line end loses the end of
+   its last method's episodes) -- else it is *corrupt* and moved aside to ``<name>.corrupt``,
+   as a corrupt artifact is (:mod:`pdtorch.io`), so that rerunning Snakemake remakes it;
+3. its columns are this pdtorch's -- else it was written by another pdtorch version (or is
+   another table), and a workflow job moves it aside to ``<name>.rejected``
+   (:func:`pdtorch.io.wrong`).
+
+Whether the tables together hold the config's whole plan is a question about the set of
+tables, not about one file, and not this module's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import os
+import zipfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .io import ArtifactError, CorruptArtifactError, move_aside, remade_by, wrong
+
+
+@dataclasses.dataclass(frozen=True)
+class TableKind:
+    """What a table of one kind holds and which stage writes it."""
+
+    title: str
+    stage: str
+    columns: Callable[[], Sequence[str]]  # the columns, in order (``exact``) or at least
+    keys: tuple[str, ...]  # columns that have a value in every row
+    exact: bool = True
+    episodes: bool = False  # one row per (system, vfunction, method, initial_state)
+
+
+def _columns(module: str, name: str) -> Callable[[], Sequence[str]]:
+    """The column list ``module.name``, imported when first needed (a job imports only what it
+    uses: an evaluate job never pays for scipy)."""
+    return lambda: getattr(importlib.import_module(module), name)
+
+
+_EPISODE_KEYS = ("system", "method", "vfunction", "initial_state", "avg_reward")
+KINDS: dict[str, TableKind] = {
+    "evaluation": TableKind(
+        "episode table",
+        "evaluate",
+        _columns("pdtorch.evaluation", "TABLE_COLUMNS"),
+        _EPISODE_KEYS,
+        episodes=True,
+    ),
+    "episodes": TableKind(
+        "episode table",
+        "stats",
+        _columns("pdtorch.evaluation", "TABLE_COLUMNS"),
+        _EPISODE_KEYS,
+        episodes=True,
+    ),
+    "summary": TableKind(
+        "summary table",
+        "stats",
+        _columns("pdtorch.stats", "SUMMARY_COLUMNS"),
+        ("system", "method", "vfunction", "n", "mean_avg_reward"),
+    ),
+    "tests": TableKind(
+        "test table",
+        "stats",
+        _columns("pdtorch.stats", "TEST_COLUMNS"),
+        ("system", "outcome", "method", "baseline", "vfunction", "baseline_vfunction", "n"),
+    ),
+    "gain": TableKind(
+        "gain table",
+        "gain",
+        lambda: ("system", "vfunction", "method", "ball_states", "gain_error"),
+        ("system", "vfunction", "method", "ball_states"),
+        exact=False,  # the gain and state columns are named after the system's variables
+    ),
+    "gym": TableKind(
+        "Gymnasium table",
+        "gym_eval",
+        _columns("pdtorch.gym.evaluate", "GYM_EVAL_COLUMNS"),
+        ("env_id", "method", "episodes"),
+    ),
+}
+
+
+def read_table(path: str | os.PathLike, kind: str) -> pd.DataFrame:
+    """The table at ``path``, checked as a table of ``kind`` (a key of :data:`KINDS`).
+
+    Raises :class:`~pdtorch.io.ArtifactError` (:class:`~pdtorch.io.CorruptArtifactError` for an
+    incomplete file, moved aside) naming ``path`` and the rule that remakes it.
+    """
+    path = Path(path)
+    spec = KINDS[kind]
+    remake = remade_by(kind, spec.stage)
+    if not path.exists():
+        raise ArtifactError(f"{spec.title} {path} does not exist; {remake} makes it")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:  # an I/O error is not corruption: leave the file alone
+        raise ArtifactError(f"cannot read {spec.title} {path}: {exc.strerror or exc}") from None
+    if not raw.strip():
+        raise _corrupt(path, spec, "the file is empty", remake)
+    if not raw.endswith(b"\n"):
+        raise _corrupt(path, spec, f"its last line is cut off ({len(raw)} bytes)", remake)
+    try:
+        table = pd.read_csv(path)
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        cause = " ".join(str(exc).split())[:120]
+        raise _corrupt(path, spec, f"not a CSV table ({cause})", remake) from None
+    expected = list(spec.columns())
+    found = list(table.columns)
+    if (found != expected) if spec.exact else not set(expected) <= set(found):
+        raise wrong(
+            path,
+            f"{path}: columns {found[:8]}{' ...' if len(found) > 8 else ''} are not the "
+            f"{spec.title}'s {expected}: written by another pdtorch version, or another file",
+            remake,
+        )
+    empty = table[list(spec.keys)].isna().any(axis=1).to_numpy()
+    if empty.any():
+        row = int(np.flatnonzero(empty)[0]) + 2  # the file's line: header is line 1
+        raise _corrupt(path, spec, f"line {row} lacks a value in a key column", remake)
+    if spec.episodes:
+        short = _short_episodes(table)
+        if short:
+            raise _corrupt(path, spec, short, remake)
+    return table
+
+
+def _short_episodes(table: pd.DataFrame) -> str | None:
+    """Why an episode table is incomplete, or None: per system every (vfunction, method) must
+    hold the initial states 0 .. n-1, with the same n."""
+    for system, rows in table.groupby("system", sort=False):
+        counts = {}
+        for (vfunction, method), group in rows.groupby(["vfunction", "method"], sort=False):
+            states = np.sort(group["initial_state"].to_numpy())
+            if not np.array_equal(states, np.arange(len(states))):
+                return f"{system}/{vfunction}/{method} lacks some of its initial states"
+            counts[(vfunction, method)] = len(states)
+        n = max(counts.values())
+        for (vfunction, method), k in counts.items():
+            if k != n:
+                return (
+                    f"{system}/{vfunction}/{method} has {k} episodes, the system's other "
+                    f"methods {n}"
+                )
+    return None
+
+
+def read_trajectories(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """The arrays of an evaluate job's ``.npz`` trajectories, checked as an artifact."""
+    path = Path(path)
+    remake = remade_by("trajectories", "evaluate")
+    if not path.exists():
+        raise ArtifactError(f"trajectories {path} do not exist; {remake} makes them")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except OSError as exc:
+        if exc.errno is not None:  # an I/O error is not corruption: leave the file alone
+            raise ArtifactError(f"cannot read trajectories {path}: {exc}") from None
+        arrays = None
+    except (ValueError, EOFError, KeyError, zipfile.BadZipFile):
+        arrays = None
+    if arrays is None or "states" not in arrays:
+        size = path.stat().st_size
+        moved = move_aside(path, ".corrupt", remake)
+        raise CorruptArtifactError(
+            f"trajectories {path} are corrupt: not a complete .npz file, {size} bytes; {moved}"
+        )
+    return arrays
+
+
+def _corrupt(path: Path, spec: TableKind, what: str, remake: str) -> CorruptArtifactError:
+    return CorruptArtifactError(
+        f"{spec.title} {path} is corrupt: {what}; {move_aside(path, '.corrupt', remake)}"
+    )
