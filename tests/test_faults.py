@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import argparse
 import errno
+import io
 import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import pandas as pd
 import pytest
 import torch
 import yaml
@@ -299,3 +301,98 @@ def test_snakemake_prints_unconverged_systems_on_the_terminal(tmp_path):
     smk = (ROOT / "workflow" / "rules" / "common.smk").read_text()
     assert "unconverged_warnings(summaries)" in smk  # the onsuccess hook prints these
     assert len(lines) == 1 and "V-iteration of b did not converge" in lines[0], lines
+
+
+# -- a failing re-run keeps the last good results ----------------------------------------------
+
+
+def _snapshot(work: Path) -> dict[str, bytes]:
+    """The report, its figures and the run's tables, by path."""
+    files = [work / "reports" / "quick" / "report.html"]
+    files += sorted((work / "reports" / "quick" / "figures").glob("*.png"))
+    files += sorted((work / "results" / "quick").glob("*.csv"))
+    files += sorted((work / "results" / "quick").glob("*/eval/**/*.csv"))
+    return {str(f.relative_to(work)): f.read_bytes() for f in files}
+
+
+@pytest.fixture
+def readonly_results(quick_run, tmp_path):
+    """A copy of the quick run whose results/quick is a read-only bind mount (needs root and
+    mount permission; skipped, saying why, elsewhere)."""
+    work = tmp_path / "copy"
+    shutil.copytree(quick_run.workdir, work, symlinks=True)
+    results = work / "results" / "quick"
+    proc = subprocess.run(["mount", "--bind", str(results), str(results)], capture_output=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot bind-mount here: {proc.stderr.decode().strip()}")
+    try:
+        subprocess.run(["mount", "-o", "remount,bind,ro", str(results)], check=True)
+        yield work
+    finally:
+        subprocess.run(["umount", str(results)], check=False)
+
+
+@pytest.mark.slow
+def test_a_read_only_results_directory_stops_before_any_job(readonly_results):
+    """Snakemake removed reports/quick/ (a job's outputs, then failed on its log) before."""
+    work = readonly_results
+    before = _snapshot(work)
+    proc = snakemake(work, "--cores", "2", "--forcerun", "report", check=False)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0
+    assert "cannot write to results/quick: Read-only file system" in out, out[-3000:]
+    assert "Traceback" not in out
+    assert _snapshot(work) == before
+
+
+@pytest.mark.slow
+def test_a_failing_rerun_keeps_the_last_good_report_and_tables_and_heals(quick_run, tmp_path):
+    """A cut episodes.csv, then a V-function of another system: each failing job says why on
+    the terminal, no report, figure or table is lost, and one plain rerun heals. Before, the
+    report crashed with a traceback and Snakemake deleted reports/quick/; the V-function's
+    evaluations were deleted and every rerun failed the same way."""
+    work = tmp_path / "copy"
+    shutil.copytree(quick_run.workdir, work, symlinks=True)
+    results = work / "results" / "quick"
+    good = _snapshot(work)
+    # rule all asks for the figures too
+    shutil.rmtree(work / "reports" / "quick" / "figures")
+    dry = snakemake(work, "-n", check=False)
+    assert "reports/quick/figures" in dry.stdout + dry.stderr and "report" in dry.stdout
+    shutil.copytree(
+        quick_run.workdir / "reports" / "quick" / "figures", work / "reports" / "quick" / "figures"
+    )
+
+    episodes = results / "episodes.csv"
+    episodes.write_bytes(episodes.read_bytes()[: episodes.stat().st_size // 2])
+    cut = _snapshot(work)
+    first = snakemake(work, "--cores", "2", check=False)
+    out = first.stdout + first.stderr
+    assert first.returncode != 0
+    assert "rule report: episode table results/quick/episodes.csv is corrupt" in out, out[-3000:]
+    assert "moved it to episodes.csv.corrupt" in out
+    assert _snapshot(work) == {k: v for k, v in cut.items() if k != "results/quick/episodes.csv"}
+    snakemake(work, "--cores", "2")  # stats and report
+    healed = _snapshot(work)
+    assert healed.keys() == good.keys()
+    assert healed["results/quick/episodes.csv"] == good["results/quick/episodes.csv"]
+
+    vf = results / "pendulum" / "vfunction.pt"
+    shutil.copy(results / "double_pendulum" / "vfunction.pt", vf)
+    table = "results/quick/pendulum/eval/fine_grid.csv"
+    second = snakemake(work, "--cores", "1", table, check=False)
+    out = second.stdout + second.stderr
+    assert second.returncode != 0
+    assert (
+        "rule evaluate (system=pendulum, evaluation=fine_grid): results/quick/pendulum/"
+        "vfunction.pt holds a vfunction of system 'double_pendulum', not 'pendulum'" in out
+    ), out[-3000:]
+    assert _snapshot(work) == healed  # the table is kept ...
+    assert not vf.exists() and vf.with_name("vfunction.pt.rejected").exists()  # ... the wrong V not
+    snakemake(work, "--cores", "1", table)
+    VFunction.load(vf, system="pendulum")
+    remade, before = (
+        pd.read_csv(io.BytesIO(t)) for t in ((work / table).read_bytes(), good[table])
+    )
+    wall = ["ms_per_decision"]  # the one machine-dependent column
+    pd.testing.assert_frame_equal(remade.drop(columns=wall), before.drop(columns=wall))

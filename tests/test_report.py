@@ -570,6 +570,30 @@ def test_direction_is_the_hodges_lehmann_shift_not_the_mean():
     claim_1 = claims.check_claims(summary, tests, episodes, ["a"], **CLAIM_SETTINGS)[0]
     row = next(r for r in claim_1.rows if r["method"] == "chebyshev")
     assert row["holds"] and row["value"] < row["baseline_value"]
+    # the row is flagged, the note names it and the criterion says which statistic decides
+    assert row["disagrees"] and not any(r["disagrees"] for r in claim_1.rows if r is not row)
+    assert "⚑ a: chebyshev" in claim_1.note and "the shift decides" in claim_1.note
+    assert "Hodges–Lehmann shift of the paired differences decides" in claim_1.criterion
+
+
+def test_an_underpowered_claim_is_not_testable_not_a_failure():
+    """n = 6 pairs, 5 comparisons per Holm family: the smallest adjusted p is 5 * 2 / 2**6 =
+    0.156 >= 0.05, so claims 1-3 can neither hold nor fail; claim 4's one-sided tests reach
+    2**-6 = 0.016 and still decide. Before, claims 1-3 read 'not reproduced'."""
+    summary, tests, episodes = _tables({"a": {}}, n=6)
+    result = claims.check_claims(summary, tests, episodes, ["a"], **CLAIM_SETTINGS)
+    expected = "not testable (underpowered: n = 6, smallest p = 0.16)"
+    assert [c.verdict for c in result] == [expected] * 3 + ["reproduced"]
+    assert all(c.css == "not-testable" and "Underpowered on a (n = 6" in c.note for c in result[:3])
+    assert all(r["p_holm"] >= claims.ALPHA for c in result[:3] for r in c.rows)
+    # beside a system that decides, the underpowered one counts as not holding
+    summary, tests, episodes = _tables({"a": {}}, n=30)
+    small = _tables({"b": {}}, n=6)
+    big = (summary, tests, episodes)
+    both = [pd.concat([x, y], ignore_index=True) for x, y in zip(big, small, strict=True)]
+    result = claims.check_claims(*both, ["a", "b"], **CLAIM_SETTINGS)
+    assert result[0].verdict == "partly reproduced (1 of 2 systems)"
+    assert "Underpowered on b" in result[0].note and "Counted as not holding" in result[0].note
 
 
 def test_claim_verdict_rule():

@@ -7,7 +7,12 @@ nothing is hard-coded. A claim is checked per evaluated system and is
 - *partly reproduced (k of n systems)* when it holds on some,
 - *not reproduced* when it holds on none of the systems where it could be checked,
 - *not testable* when on no system every method it is about was run (a system missing one of
-  them is listed as not testable and counts as not holding).
+  them is listed as not testable and counts as not holding), or
+- *not testable (underpowered: n = 8, smallest p = 0.1)* when on no system a significant
+  result is reachable at all: with n pairs and m comparisons in a Holm family the smallest
+  adjusted p is ``m * 2 / 2**n`` (every difference of one sign), and if that is at least
+  ``ALPHA`` no policy could pass or fail the claim there (such a system, too, counts as not
+  holding when others decide).
 
 The paper's continuous-action methods are ``fine_grid`` (Alg. 1) and ``chebyshev`` (§3.3);
 the other continuous methods are listed for context but do not decide the verdicts.
@@ -16,6 +21,9 @@ One rule for every claim: a comparison is *significant* when its Holm-corrected 
 ``tests.csv`` is below ``ALPHA`` (two-sided exact paired Wilcoxon signed-rank test; one Holm
 family per system and outcome, each pair of methods once), and its *direction* is the sign of
 the Hodges-Lehmann shift of the paired differences (the estimate that goes with that test).
+A row whose mean difference has the other sign is flagged (``disagrees``) and named in the
+claim's note: there the mean and the median-type shift tell different stories, and the
+criterion says that the shift decides.
 Claim 4 is an equivalence claim: the two one-sided exact signed-rank tests (TOST) of the paired
 differences chebyshev - fine_grid against a margin of ``margin`` x |fine_grid's mean|, each at
 ``ALPHA``, plus the ratio of model evaluations per decision.
@@ -49,6 +57,8 @@ class Claim:
     columns: list[tuple[str, str]] = dataclasses.field(default_factory=list)
     untestable: list[str] = dataclasses.field(default_factory=list)
     missing: dict[str, list[str]] = dataclasses.field(default_factory=dict)
+    # system -> (pairs n, smallest reachable p) where no comparison can be significant
+    underpowered: dict[str, tuple[int, float]] = dataclasses.field(default_factory=dict)
     note: str = ""
 
     @property
@@ -56,9 +66,19 @@ class Claim:
         return self.verdict.split(" (")[0].replace(" ", "-")
 
 
-def verdict(per_system: dict[str, bool | None]) -> str:
-    """The verdict from per-system results (``None``: not testable on that system)."""
+def verdict(
+    per_system: dict[str, bool | None], underpowered: dict[str, tuple[int, float]] | None = None
+) -> str:
+    """The verdict from per-system results (``None``: not testable on that system;
+    ``underpowered``: those of them where no result could be significant, with n and the
+    smallest reachable p)."""
     tested = [v for v in per_system.values() if v is not None]
+    if not tested and underpowered:
+        ns = sorted({n for n, _ in underpowered.values()})
+        floor = min(p for _, p in underpowered.values())
+        return (
+            f"not testable (underpowered: n = {', '.join(map(str, ns))}, smallest p = {floor:.2g})"
+        )
     if not tested:
         return "not testable"
     k, n = sum(tested), len(per_system)
@@ -92,6 +112,20 @@ def _paired(
     return both["x"].to_numpy(float), both["y"].to_numpy(float)
 
 
+def holm_floor(
+    tests: pd.DataFrame, system: str, outcome: str, vfunction: str = REFERENCE
+) -> tuple[int, float]:
+    """``(n, floor)``: the pairs of the (system, representation, outcome) Holm family and the
+    smallest Holm-adjusted p it allows, ``min(1, m * 2 / 2**n)`` for m comparisons."""
+    fam = tests[(tests["system"] == system) & (tests["outcome"] == outcome)]
+    if "vfunction" in fam:
+        fam = fam[(fam["vfunction"] == vfunction) & (fam["baseline_vfunction"] == vfunction)]
+    if fam.empty:
+        return 0, 1.0
+    n = int(fam["n"].max())
+    return n, min(1.0, len(fam) * 2.0 ** (1 - n))
+
+
 def _directional(
     claim: Claim,
     tests: pd.DataFrame,
@@ -103,9 +137,15 @@ def _directional(
     vfunction: str = REFERENCE,
 ) -> dict[str, list[bool]]:
     """Rows for (system, method, baseline, decides): holds when ``sign * hl_shift > 0`` and the
-    Holm-corrected p < ALPHA (``sign`` = +1: higher is better, -1: lower is better)."""
+    Holm-corrected p < ALPHA (``sign`` = +1: higher is better, -1: lower is better). A system
+    whose Holm family cannot reach ALPHA goes to ``claim.underpowered`` and not into the
+    result (its rows are shown all the same)."""
     per_system: dict[str, list[bool]] = {}
     for system, method, baseline, decides in pairs:
+        n, floor = holm_floor(tests, system, outcome, vfunction)
+        blocked = floor >= ALPHA
+        if blocked:
+            claim.underpowered[system] = (n, floor)
         t = find_test(tests, system, method, baseline, outcome, vfunction)
         m = _lookup(summary, system, method, vfunction)
         b = _lookup(summary, system, baseline, vfunction)
@@ -113,8 +153,9 @@ def _directional(
         hl = float(t["hl_shift"]) if t else nan
         ph = float(t["p_holm"]) if t else nan
         holds = bool(sign * hl > 0 and significant(ph))
-        if decides:
+        if decides and not blocked:
             per_system.setdefault(system, []).append(holds)
+        md = float(t["mean_diff"]) if t else nan
         claim.rows.append(
             {
                 "system": system,
@@ -122,7 +163,7 @@ def _directional(
                 "baseline": baseline,
                 "value": float(m[summary_column]),
                 "baseline_value": float(b[summary_column]),
-                "mean_diff": float(t["mean_diff"]) if t else nan,
+                "mean_diff": md,
                 "mean_diff_ci_low": float(t["mean_diff_ci_low"]) if t else nan,
                 "mean_diff_ci_high": float(t["mean_diff_ci_high"]) if t else nan,
                 "hl_shift": hl,
@@ -130,6 +171,7 @@ def _directional(
                 "p_holm": ph,
                 "holds": holds,
                 "decides": decides,
+                "disagrees": bool(md * hl < 0),  # the mean and the HL shift differ in sign
             }
         )
     return per_system
@@ -182,13 +224,15 @@ def check_claims(
             pairs += [(s, m, "discrete", m in PAPER_METHODS) for m in order[s] if m != "discrete"]
         claim.columns = [(label, "value"), ("discrete", "baseline_value"), *_EFFECT_COLUMNS]
         res = _directional(claim, tests, summary, pairs, outcome, column, sign, vfunction)
-        for s, holds in res.items():
-            per_system[s] = all(holds)
-        return verdict({s: per_system[s] for s in systems})
+        for s in systems:
+            per_system.setdefault(s, all(res[s]) if s in res else None)
+        return verdict({s: per_system[s] for s in systems}, claim.underpowered)
 
     direction = (
-        "direction by the Hodges–Lehmann shift of the paired differences, significance by the "
-        f"Holm-corrected exact paired Wilcoxon test (p < {ALPHA})"
+        "the Hodges–Lehmann shift of the paired differences decides the direction (not the "
+        "mean; a row where the mean difference has the other sign is flagged ⚑), the "
+        f"Holm-corrected exact paired Wilcoxon test (p < {ALPHA}) the significance; a system "
+        f"where no comparison can reach p < {ALPHA} is underpowered, not a failure"
     )
     # (1) continuous methods beat discrete in average reward
     c1 = Claim(
@@ -230,11 +274,10 @@ def check_claims(
             c3.missing[s] = sorted({"chebyshev", *BASELINES} - present[s])
             continue
         pairs += [(s, "chebyshev", b, True) for b in BASELINES]
-    for s, holds in _directional(
-        c3, tests, summary, pairs, "chattering", "mean_chattering", -1.0, vfunction
-    ).items():
-        per3[s] = all(holds)
-    c3.verdict = verdict({s: per3[s] for s in systems})
+    res3 = _directional(c3, tests, summary, pairs, "chattering", "mean_chattering", -1.0, vfunction)
+    for s in systems:
+        per3.setdefault(s, all(res3[s]) if s in res3 else None)
+    c3.verdict = verdict({s: per3[s] for s in systems}, c3.underpowered)
     claims.append(c3)
 
     # (4) Chebyshev reaches fine_grid's average reward with far fewer evaluations
@@ -287,7 +330,10 @@ def check_claims(
                 uninformative.append(system)
         ratio = float(ch["evals_per_decision"]) / float(fg["evals_per_decision"])
         holds = bool(equivalent and ratio * FEWER_FACTOR <= 1.0)
-        per4[system] = holds
+        floor = 2.0 ** -len(x)  # each one-sided exact test's smallest p
+        if floor >= ALPHA:
+            c4.underpowered[system] = (len(x), floor)
+        per4[system] = None if floor >= ALPHA else holds
         c4.rows.append(
             {
                 "system": system,
@@ -312,16 +358,35 @@ def check_claims(
                 "decides": True,
             }
         )
-    c4.verdict = verdict({s: per4[s] for s in systems})
+    c4.verdict = verdict({s: per4[s] for s in systems}, c4.underpowered)
     claims.append(c4)
     for c in claims:
+        notes = []
         if c.verdict == "not testable":
-            c.note = "The methods this claim is about were not all evaluated in this run."
+            notes.append("The methods this claim is about were not all evaluated in this run.")
         elif c.untestable:
-            c.note = (
+            notes.append(
                 f"Not testable on {', '.join(c.untestable)} (a method it is about was not run "
                 f"there); counted as not holding."
             )
+        if c.underpowered:
+            where = ", ".join(f"{s} (n = {n}, smallest p = {p:.2g})" for s, (n, p) in
+                              c.underpowered.items())  # fmt: skip
+            notes.append(
+                f"Underpowered on {where}: no comparison there can reach p < {ALPHA}, whatever "
+                f"the policies do; more initial states (evaluation.initial_states) make it "
+                f"testable."
+                + (" Counted as not holding." if not c.verdict.startswith("not testable") else "")
+            )
+        flagged = [f"{r['system']}: {r['method']}" for r in c.rows if r.get("disagrees")
+                   and r.get("decides")]  # fmt: skip
+        if flagged:
+            notes.append(
+                f"⚑ {', '.join(flagged)}: the mean difference and the Hodges–Lehmann shift "
+                f"disagree in sign; the shift decides (most initial states move one way, a few "
+                f"large differences pull the mean the other)."
+            )
+        c.note = " ".join(notes)
     if uninformative:
         c4.note = " ".join(
             filter(
