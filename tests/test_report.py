@@ -655,3 +655,54 @@ def test_claims_on_a_representation_without_a_needed_method_are_not_testable():
     on_rep = claims.check_claims(*mixed, ["a"], **CLAIM_SETTINGS, vfunction="pchip")
     assert [c.verdict for c in on_rep] == ["not testable"] * 3 + ["reproduced"]
     assert all(c.missing == {"a": ["discrete"]} for c in on_rep[:3]) and on_rep[3].missing == {}
+
+
+def test_trajectory_figure_reads_as_a_figure_should():
+    """Units on every label, angles on [-π, π] without the wrap's vertical jump, a map's time
+    axis in steps, and the paper's methods drawn in front of the others."""
+    from pdtorch import systems
+    from pdtorch.report import figures
+
+    methods = ["cem", "discrete", "monte_carlo", "fine_grid", "chebyshev"]
+    t = np.arange(41)
+    angle = np.angle(np.exp(1j * (3.0 + 0.05 * t)))  # crosses +π -> -π once
+    runs = {
+        m: {"states": np.stack([angle, np.ones(41)], 1), "actions": np.zeros((40, 1))}
+        for m in methods
+    }
+    pend = systems.make("pendulum")
+    fig = figures.trajectories(
+        "pendulum", pend.state_names, pend.periodic, pend.action_names, pend.dt, runs,
+        figures.palette(methods), state_units=pend.state_units,
+        action_units=pend.action_units, time_unit=pend.time_unit,
+    )  # fmt: skip
+    axes = fig.axes
+    assert [a.get_ylabel() for a in axes] == ["θ (rad)", "θ̇ (rad/s)", "voltage (V)"]
+    assert axes[-1].get_xlabel() == "time (s)" and axes[0].get_ylim()[1] < 3.5
+    line = axes[0].get_lines()[0]
+    y = np.asarray(line.get_ydata(), float)
+    finite = np.isfinite(y)
+    assert not finite.all() and np.nanmax(np.abs(np.diff(y))) < 1.0  # no jump drawn
+    drawn = [ln.get_label() for ln in axes[0].get_lines()]
+    assert drawn[-3:] == ["discrete", "fine_grid", "chebyshev"]  # in front
+    width = {ln.get_label(): ln.get_linewidth() for ln in axes[0].get_lines()}
+    assert min(width[m] for m in figures.FRONT) > max(width["cem"], width["monte_carlo"])
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend[:3] == ["discrete", "fine_grid", "chebyshev"]
+    car = systems.make("mountain_car_3d")
+    runs = {"discrete": {"states": np.zeros((11, 4)), "actions": np.zeros((10, 2))}}
+    fig = figures.trajectories(
+        "mountain_car_3d", car.state_names, car.periodic, car.action_names, car.dt, runs,
+        figures.palette(["discrete"]), state_units=car.state_units,
+        action_units=car.action_units, time_unit=car.time_unit,
+    )  # fmt: skip
+    assert fig.axes[-1].get_xlabel() == "time (steps)"
+    assert [a.get_ylabel() for a in fig.axes][:4] == [
+        "x",
+        "y",
+        "x\u0307 (1/step)",
+        "y\u0307 (1/step)",
+    ]
+    import matplotlib.pyplot as plt
+
+    plt.close("all")

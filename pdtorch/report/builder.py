@@ -236,7 +236,16 @@ def _trajectory_figure(
         for n, v in zip(s.state_names, s.canonical_start().tolist(), strict=True)
     )
     fig = figures.trajectories(
-        system, s.state_names, s.periodic, s.action_names, s.dt, runs, colors
+        system,
+        s.state_names,
+        s.periodic,
+        s.action_names,
+        s.dt,
+        runs,
+        colors,
+        state_units=s.state_units,
+        action_units=s.action_units,
+        time_unit=s.time_unit,
     )
     reference = rep == "multilinear"
     on = "" if reference else f" on the {rep} V̂"

@@ -54,12 +54,15 @@ def png_bytes(fig: plt.Figure) -> bytes:
 
 
 def _label(name: str) -> str:
-    """``theta1_dot`` -> ``θ̇1``, ``tau2`` -> ``τ2``; other names unchanged."""
+    """``theta1_dot`` -> ``θ̇1``, ``tau2`` -> ``τ2``, ``x_dot`` -> ``ẋ``, ``a_x`` -> ``a_x``;
+    other names unchanged."""
     dot = name.endswith("_dot")
     base = name.removesuffix("_dot")
     for word, sym in {"theta": "θ", "omega": "ω", "tau": "τ"}.items():
         if base.startswith(word):
             return sym + ("\u0307" if dot else "") + base[len(word) :]
+    if dot and len(base) == 1:
+        return base + "\u0307"
     return name
 
 
@@ -133,6 +136,10 @@ def objective_landscape(
     return fig
 
 
+# The methods drawn in front of the others in the trajectory figures: the paper's.
+FRONT = ("discrete", "fine_grid", "chebyshev")
+
+
 def trajectories(
     system_name: str,
     state_names: Sequence[str],
@@ -141,37 +148,66 @@ def trajectories(
     dt: float,
     runs: Mapping[str, Mapping[str, np.ndarray]],
     colors: Mapping[str, tuple],
+    *,
+    state_units: Sequence[str] = (),
+    action_units: Sequence[str] = (),
+    time_unit: str = "s",
+    front: Sequence[str] = FRONT,
 ) -> plt.Figure:
-    """States and actions vs time from the canonical start, one line per method."""
+    """States and actions vs time from the canonical start, one line per method.
+
+    Labels carry the units (``state_units``/``action_units``, as the system gives them);
+    angles (``periodic``) are drawn on [-π, π] without the vertical jump where they wrap; the
+    time axis is in seconds, or in steps for a map (``time_unit="step"``). The ``front``
+    methods are drawn last and bold, the others thin behind them, so that nine lines stay
+    legible.
+    """
     n, m = len(state_names), len(action_names)
     rows = n + m
+    order = [k for k in runs if k not in front] + [k for k in front if k in runs]
     with plt.rc_context(STYLE):
         fig, axes = plt.subplots(
             rows, 1, figsize=(7.6, 1.3 * rows + 0.9), sharex=True, layout="constrained"
         )
         axes = np.atleast_1d(axes)
-        for method, run in runs.items():
+        for method in order:
+            run = runs[method]
             states, actions = run["states"], run["actions"]
-            t_x = np.arange(states.shape[0]) * dt
-            t_u = np.arange(actions.shape[0]) * dt
+            scale = dt if time_unit == "s" else 1.0
+            t_x = np.arange(states.shape[0]) * scale
+            t_u = np.arange(actions.shape[0]) * scale
+            style = {"color": colors.get(method), "label": method, "lw": 0.8, "alpha": 0.55}
+            if method in front:
+                style.update(lw=1.5, alpha=1.0, zorder=3)
             for d in range(n):
                 y, t = states[:, d], t_x
                 if periodic[d]:
                     jumps = np.flatnonzero(np.abs(np.diff(y)) > np.pi) + 1
                     y, t = np.insert(y.astype(float), jumps, np.nan), np.insert(t_x, jumps, np.nan)
-                axes[d].plot(t, y, color=colors.get(method), lw=1.1, label=method)
+                axes[d].plot(t, y, **style)
             for d in range(m):
-                axes[n + d].step(t_u, actions[:, d], where="post", color=colors.get(method), lw=1.0)
+                axes[n + d].step(t_u, actions[:, d], where="post", **style)
         for d, name in enumerate(state_names):
-            axes[d].set_ylabel(_label(name))
+            axes[d].set_ylabel(_with_unit(name, state_units, d))
+            if periodic[d]:
+                axes[d].set_ylim(-np.pi * 1.05, np.pi * 1.05)
+                axes[d].set_yticks([-np.pi, 0.0, np.pi], ["−π", "0", "π"])
         for d, name in enumerate(action_names):
-            axes[n + d].set_ylabel(_label(name))
-        axes[-1].set_xlabel("time (s)")
+            axes[n + d].set_ylabel(_with_unit(name, action_units, d))
+        axes[-1].set_xlabel("time (s)" if time_unit == "s" else f"time ({time_unit}s)")
+        handles, labels = axes[0].get_legend_handles_labels()
+        by_label = dict(zip(labels, handles, strict=True))
+        shown = [k for k in front if k in by_label] + [k for k in runs if k not in front]
         fig.legend(
-            *axes[0].get_legend_handles_labels(), loc="outside upper center", ncol=min(len(runs), 4)
+            [by_label[k] for k in shown], shown, loc="outside upper center", ncol=min(len(runs), 5)
         )
         fig.align_ylabels(axes)
     return fig
+
+
+def _with_unit(name: str, units: Sequence[str], d: int) -> str:
+    unit = units[d] if d < len(units) else ""
+    return f"{_label(name)} ({unit})" if unit else _label(name)
 
 
 def slice_dims(vfunction: VFunction) -> tuple[int, int]:

@@ -53,7 +53,10 @@ class System(abc.ABC):
     Class attributes (not overridable, they define the task):
 
     - ``name``: registry name.
-    - ``state_names`` / ``action_names``: one label per dimension.
+    - ``state_names`` / ``action_names``: one label per dimension; ``state_units`` /
+      ``action_units`` their units for figures (``""``: none; empty: none given).
+    - ``time_unit``: what ``dt`` counts, ``"s"`` for a sampled continuous model, ``"step"``
+      for a discrete map whose ``dt`` is one step (the figures' time axis says it).
     - ``periodic``: which state dimensions are angles wrapped to [-pi, pi).
     - ``goal``: the state the task drives to (on a core of the default grids: the grids
       are centred on it). A system whose goal is a parameter (a dataclass field) defines
@@ -68,6 +71,9 @@ class System(abc.ABC):
     name: ClassVar[str] = "system"
     state_names: ClassVar[tuple[str, ...]] = ()
     action_names: ClassVar[tuple[str, ...]] = ()
+    state_units: ClassVar[tuple[str, ...]] = ()
+    action_units: ClassVar[tuple[str, ...]] = ()
+    time_unit: ClassVar[str] = "s"
     periodic: ClassVar[tuple[bool, ...]] = ()
     goal: ClassVar[tuple[float, ...]] = ()
     error_dims: ClassVar[tuple[int, ...]] = ()

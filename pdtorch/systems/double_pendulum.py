@@ -32,6 +32,8 @@ class DoublePendulum(System):
     name = "double_pendulum"
     state_names = ("theta1", "theta1_dot", "theta2", "theta2_dot")
     action_names = ("tau1", "tau2")
+    state_units = ("rad", "rad/s", "rad", "rad/s")
+    action_units = ("N m", "N m")
     periodic = (True, False, True, False)
     goal = (0.0, 0.0, 0.0, 0.0)
     error_dims = (0, 2)

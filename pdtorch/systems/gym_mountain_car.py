@@ -33,6 +33,9 @@ class GymMountainCar(System):
     name = "gym_mountain_car"
     state_names = ("position", "velocity")
     action_names = ("force",)
+    state_units = ("", "1/step")
+    action_units = ("",)
+    time_unit = "step"
     periodic = (False, False)
     error_dims = (0,)
     success_tolerance = 0.05

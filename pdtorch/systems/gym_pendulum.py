@@ -34,6 +34,8 @@ class GymPendulum(System):
     name = "gym_pendulum"
     state_names = ("theta", "theta_dot")
     action_names = ("torque",)
+    state_units = ("rad", "rad/s")
+    action_units = ("N m",)
     periodic = (True, False)
     goal = (0.0, 0.0)
     error_dims = (0,)

@@ -35,6 +35,9 @@ class MountainCar3D(System):
     name = "mountain_car_3d"
     state_names = ("x", "y", "x_dot", "y_dot")
     action_names = ("a_x", "a_y")
+    state_units = ("", "", "1/step", "1/step")  # positions in the map's own units
+    action_units = ("", "")  # thrust in [-1, 1]
+    time_unit = "step"
     periodic = (False, False, False, False)
     error_dims = (0, 1)
     success_tolerance = 0.05

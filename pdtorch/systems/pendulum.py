@@ -27,6 +27,8 @@ class Pendulum(System):
     name = "pendulum"
     state_names = ("theta", "theta_dot")
     action_names = ("voltage",)
+    state_units = ("rad", "rad/s")
+    action_units = ("V",)
     periodic = (True, False)
     goal = (0.0, 0.0)
     error_dims = (0,)
