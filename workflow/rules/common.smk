@@ -141,7 +141,7 @@ def on_error() -> None:
             print(f"{job_name(sub)}: {log_error(sub.log)}", file=sys.stderr)
             for out in sub.output:
                 if is_flagged(out, "update"):
-                    mark_out_of_date(Path(out))
+                    mark_out_of_date(out)
 
 
 def job_name(job) -> str:
@@ -166,13 +166,22 @@ def log_error(logs) -> str:
     return "no log; see the messages above"
 
 
-def mark_out_of_date(path: Path) -> None:
-    """Give a restored output the oldest modification time, so that Snakemake remakes it."""
+def mark_out_of_date(out) -> None:
+    """Make Snakemake remake a restored output: the oldest modification time, and no metadata
+    record (Snakemake recorded the failed job as finished; without the record it cannot tell
+    that the inputs' checksums are unchanged, so every input counts as newer)."""
+    path = Path(out)
+    if not path.exists():
+        return
     for target in (path, path / ".snakemake_timestamp"):
         try:
-            os.utime(target, (0, 0))
+            os.utime(target, (1, 1))  # 0 would read as "no time" to Snakemake
         except OSError:
             pass  # absent (a file output has no timestamp inside), or not ours to touch
+    try:
+        workflow.persistence.cleanup_metadata(out)
+    except Exception:  # noqa: BLE001 - another Snakemake's persistence: the mtime must do
+        pass
 
 
 def as_key(obj) -> str:
