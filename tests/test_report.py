@@ -223,13 +223,13 @@ def _expected_verdicts(quick_run) -> dict[int, str]:
         confidence=conf["stats"]["confidence"],
     )
     out = {c.number: c.verdict for c in result}
-    from pdtorch.gain import gain_systems, skipped_systems
+    from pdtorch.plan import gain_skipped, gain_systems
     from pdtorch.report import local_optimality as lo
 
     anchored = gain_systems(conf)
     pairs = [(s, r) for s in anchored for r in conf["systems"][s]["representations"]]
     gains = lo.load_gains(quick_run.results, pairs)
-    out[lo.NUMBER] = lo.lqr_claim(gains, anchored, skipped_systems(conf)).verdict
+    out[lo.NUMBER] = lo.lqr_claim(gains, anchored, gain_skipped(conf)).verdict
     return out
 
 
@@ -661,7 +661,7 @@ def test_trajectory_figure_reads_as_a_figure_should():
     """Units on every label, angles on [-π, π] without the wrap's vertical jump, a map's time
     axis in steps, and the paper's methods drawn in front of the others."""
     from pdtorch import systems
-    from pdtorch.report import figures
+    from pdtorch.report import plots as figures
 
     methods = ["cem", "discrete", "monte_carlo", "fine_grid", "chebyshev"]
     t = np.arange(41)

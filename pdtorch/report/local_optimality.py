@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .. import plan
 from ..stats import REFERENCE
 from ..tables import read_table
 from .claims import Claim, verdict
@@ -31,7 +32,7 @@ def load_gains(results: Path, pairs: Sequence[tuple[str, str]]) -> pd.DataFrame 
     """The gain tables of ``pairs`` (system, representation) concatenated (None: no pairs)."""
     frames = []
     for system, rep in pairs:
-        frames.append(read_table(Path(results) / system / "gain" / f"{rep}.csv", "gain"))
+        frames.append(read_table(plan.Layout.at(results).gain(system, rep), "gain"))
     return pd.concat(frames, ignore_index=True) if frames else None
 
 
@@ -211,7 +212,7 @@ def section(
 
 def gain_figure(gains: pd.DataFrame, systems: Sequence[str], colors):
     """Gain error per representation x method with its bootstrap CI, one panel per system."""
-    from .figures import STYLE, plt
+    from .plots import STYLE, plt
 
     systems = [s for s in systems if (gains["system"] == s).any()]
     k = len(systems)
