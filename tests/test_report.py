@@ -299,7 +299,15 @@ _PROBE = (
     "return Math.sqrt(Math.max(0,s2/n-(s/n)**2))<5;}).map(i=>i.alt);"
     "const shown=imgs.filter(i=>{const r=i.getBoundingClientRect();"
     "return r.width>50&&r.height>50;}).length;"
-    "const r={errors:__errors,images:imgs.length,shown:shown,blank:blank,"
+    # a table overflows its card (the claim card, else the main column) when its right edge
+    # passes the card's content box: a table inside a scroll box counts too (it is cut off)
+    "const over=[...document.querySelectorAll('table')].map(t=>{"
+    "const card=t.closest('.claim')||t.closest('main');const cs=getComputedStyle(card);"
+    "const right=card.getBoundingClientRect().right-parseFloat(cs.paddingRight)"
+    "-parseFloat(cs.borderRightWidth);const r=t.getBoundingClientRect();"
+    "return r.width>0&&r.right>right+0.5?(card.id||card.tagName)+':'+Math.round(r.right-right)"
+    "+'px':null;}).filter(x=>x);"
+    "const r={errors:__errors,images:imgs.length,shown:shown,blank:blank,overflow:over,"
     "broken:imgs.filter(i=>!(i.complete&&i.naturalWidth>0)).map(i=>i.alt)};"
     "const p=document.createElement('pre');p.id='__probe';p.textContent=JSON.stringify(r);"
     "document.body.appendChild(p);});</script>"
@@ -327,7 +335,7 @@ def test_report_renders_in_headless_chromium(quick_run, tmp_path):
             "--disable-gpu",
             "--enable-logging=stderr",
             "--virtual-time-budget=10000",
-            "--window-size=1280,2000",
+            "--window-size=1400,2000",  # where claim 4's table was 407 px wider than its card
             "--dump-dom",
             probed.as_uri(),
         ],
@@ -344,6 +352,7 @@ def test_report_renders_in_headless_chromium(quick_run, tmp_path):
     assert result["broken"] == []
     assert result["blank"] == []
     assert result["shown"] == result["images"]
+    assert result["overflow"] == []  # no table wider than its card (claims, set-up, results)
     console = [line for line in proc.stderr.splitlines() if "CONSOLE" in line and "rror" in line]
     assert console == []
     # what the browser rendered: the verdicts recomputed from the CSVs, and every table cell
