@@ -271,6 +271,10 @@ def test_report_states_every_claim(quick_run):
     verdicts = parsed.verdicts
     assert sorted(verdicts) == [1, 2, 3, 4, 5]
     assert verdicts == _expected_verdicts(quick_run)
+    # the four-line summary above the methods prose: the paper's claims' verdicts, in order
+    summary = re.findall(r'<strong class="summary-verdict">(.*?)</strong>', html)
+    assert summary == [verdicts[k] for k in (1, 2, 3, 4)]
+    assert html.index('id="verdict-summary"') < html.index('id="methods"')
     assert parsed.rep_verdicts == _expected_representation_verdicts(quick_run)
     assert ("pchip", 1) in parsed.rep_verdicts  # quick.yaml evaluates pchip on the pendulum
     for v in parsed.rep_verdicts.values():
