@@ -377,6 +377,8 @@ def test_a_failing_rerun_keeps_the_last_good_report_and_tables_and_heals(quick_r
     assert healed.keys() == good.keys()
     assert healed["results/quick/episodes.csv"] == good["results/quick/episodes.csv"]
 
+    # a V-function of another system copied over one: the job that reads it names it, moves
+    # it aside and keeps its table
     vf = results / "pendulum" / "vfunction.pt"
     shutil.copy(results / "double_pendulum" / "vfunction.pt", vf)
     table = "results/quick/pendulum/eval/fine_grid.csv"
@@ -389,10 +391,26 @@ def test_a_failing_rerun_keeps_the_last_good_report_and_tables_and_heals(quick_r
     ), out[-3000:]
     assert _snapshot(work) == healed  # the table is kept ...
     assert not vf.exists() and vf.with_name("vfunction.pt.rejected").exists()  # ... the wrong V not
-    snakemake(work, "--cores", "1", table)
-    VFunction.load(vf, system="pendulum")
+    shutil.copy2(quick_run.results / "pendulum" / "vfunction.pt", vf)  # (saves a V-iteration)
+    snakemake(work, "--cores", "1", table)  # the kept table was marked out of date: remade
     remade, before = (
         pd.read_csv(io.BytesIO(t)) for t in ((work / table).read_bytes(), good[table])
     )
     wall = ["ms_per_decision"]  # the one machine-dependent column
     pd.testing.assert_frame_equal(remade.drop(columns=wall), before.drop(columns=wall))
+
+    # the same at gym_pendulum's place (gym-eval used to take any system's file there and
+    # fail on every rerun): one plain rerun fails and moves it aside, the next heals
+    gvf = results / "gym_pendulum" / "vfunction.pt"
+    shutil.copy(quick_run.results / "pendulum" / "vfunction.pt", gvf)
+    third = snakemake(work, "--cores", "2", check=False)
+    out = third.stdout + third.stderr
+    assert third.returncode != 0
+    assert (
+        "rule gym_eval: results/quick/gym_pendulum/vfunction.pt holds a vfunction of system "
+        "'pendulum', not 'gym_pendulum'" in out
+    ), out[-3000:]
+    assert _snapshot(work).keys() == good.keys()  # nothing lost
+    snakemake(work, "--cores", "2")
+    assert _snapshot(work).keys() == good.keys()
+    VFunction.load(gvf, system="gym_pendulum")

@@ -13,6 +13,7 @@ import dataclasses
 import logging
 import time
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import gymnasium
@@ -160,8 +161,13 @@ def cmd_gym_eval(args: argparse.Namespace) -> None:
             env["episodes"] = args.episodes
     needed = {env["system"] for env in settings["envs"].values()}
     vfunctions: dict[str, VFunction] = {}
-    for path in args.vfunctions:  # each read once: the artifact names its system
-        vf = load_value_function(config, None, DEFAULT, path)
+    for path in args.vfunctions:  # each read once
+        # at the layout's place of a system's V-function (results/<run>/<system>/vfunction.pt)
+        # it must be that system's: another system's copied there is wrong, and moved aside in
+        # a workflow job; elsewhere the artifact names its system
+        place = Path(path).parent.name
+        system = place if Path(path).name == "vfunction.pt" and place in config["systems"] else None
+        vf = load_value_function(config, system, DEFAULT, path)
         if vf.system.name in needed:
             vfunctions[vf.system.name] = vf
     missing = sorted(needed - set(vfunctions))
