@@ -45,6 +45,7 @@ EVALUATIONS = [
 REPRESENTATIONS = sorted({r for _, r, _ in EVALUATIONS} - {"multilinear"})
 # (system, representation) of every gain job: evaluated systems with an LQR anchor at the goal
 import pdtorch.gain  # noqa: E402
+import pdtorch.method_budget  # noqa: E402
 
 GAINS = [
     (s, r)

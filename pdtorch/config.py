@@ -167,8 +167,11 @@ def build_system(config: dict[str, Any], name: str) -> System:
         raise ConfigError(f"systems.{name}.params: {exc}") from exc
 
 
-def method_spec(config: dict[str, Any], name: str) -> tuple[str, dict[str, Any]]:
-    """The registered method and its parameters of ``methods.<name>``.
+def method_spec(
+    config: dict[str, Any], name: str, system: str | None = None
+) -> tuple[str, dict[str, Any]]:
+    """The registered method and its parameters of ``methods.<name>`` (on ``system``: with
+    its ``systems.<system>.method_params.<name>`` on top, :mod:`pdtorch.method_budget`).
 
     ``methods.<name>.method`` names the registered method (default: ``name`` itself), so that
     one method can run under several names with other parameters, e.g.
@@ -179,6 +182,10 @@ def method_spec(config: dict[str, Any], name: str) -> tuple[str, dict[str, Any]]
         raise ConfigError(
             f"methods.{name}: not in this config; it has: {', '.join(methods) or '(none)'}"
         )
+    if system is not None:
+        from .method_budget import method_entry
+
+        return split_method(name, method_entry(config, system, name))
     return split_method(name, methods[name])
 
 
@@ -188,9 +195,9 @@ def split_method(name: str, params: dict[str, Any] | None) -> tuple[str, dict[st
     return params.pop("method", None) or name, params
 
 
-def build_method(config: dict[str, Any], name: str):
-    """The method of ``methods.<name>`` (see :func:`method_spec`), named ``name``."""
-    registered, params = method_spec(config, name)
+def build_method(config: dict[str, Any], name: str, system: str | None = None):
+    """The method of ``methods.<name>`` (on ``system``, see :func:`method_spec`), named ``name``."""
+    registered, params = method_spec(config, name, system)
     return check_method(f"methods.{name}", registered, params, label=name)
 
 
@@ -409,10 +416,17 @@ def check(config: dict[str, Any]) -> None:
                     f"{key}.methods: {', '.join(unknown)} not in the methods block (it has: "
                     f"{', '.join(config.get('methods') or {})})"
                 )
+    from . import method_budget
+
     for method in config.get("methods") or {}:
         built = build_method(config, method)
-        _check_fits_systems(f"methods.{method}", built, config, evaluated)
+        plain = [s for s in evaluated if method not in method_budget.overrides(config, s)]
+        _check_fits_systems(f"methods.{method}", built, config, plain)
+    method_budget.check(config)
     check_studies(config)
+    from .action_study import check_action_studies
+
+    check_action_studies(config)
     gym = config.get("gym_eval") or {}
     from .gym import lookup_env  # the gym catalog (light: no gymnasium)
 

@@ -352,7 +352,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     config = cfg.load(args.config)
     system = cfg.build_system(config, args.system)
     settings = evaluation_settings(config, args.system)
-    method = cfg.build_method(config, args.method)
+    method = cfg.build_method(config, args.method, args.system)
     from .representations.cli import load_value_function
 
     vfunction = load_value_function(config, args.system, args.representation, args.vfunction)

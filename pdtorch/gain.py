@@ -286,7 +286,7 @@ def cmd_gain(args: argparse.Namespace) -> None:
         raise ConfigError(f"systems.{args.system}: no LQR anchor at the goal ({reason})")
     settings = config["systems"][args.system]["gain"]
     names = cfg.representation_methods(config, args.system, args.representation)
-    methods = {m: cfg.build_method(config, m) for m in names}
+    methods = {m: cfg.build_method(config, m, args.system) for m in names}
     vf = load_value_function(config, args.system, args.representation, args.vfunction)
     partition = cfg.build_partition(config, args.system, system)
     table = gain_table(

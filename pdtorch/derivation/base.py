@@ -96,6 +96,12 @@ class Method(abc.ABC):
     def params(self) -> dict:
         return dataclasses.asdict(self)
 
+    def evaluations_per_decision(self, action_dim: int, discrete_actions: int) -> int | None:
+        """Model evaluations of G one decision makes on an ``action_dim``-dimensional box with
+        ``discrete_actions`` actions in U (the ``evaluations`` of :meth:`derive`), known before
+        running; ``None`` when the method cannot say (then no budget check applies)."""
+        return None
+
     def _init_generator(self) -> None:
         """Validate ``self.seed`` and attach the generator of a randomised method.
 

@@ -50,3 +50,6 @@ class BinarySearch(Method):
                 u = u.clone()
                 u[:, i] = torch.where(left, q1, q3)
         return Derivation(u, 2 * self.levels * m)
+
+    def evaluations_per_decision(self, action_dim, discrete_actions):
+        return 2 * self.levels * action_dim

@@ -60,3 +60,6 @@ class CEM(Method):
             mean = elite.mean(dim=1)
             std = elite.std(dim=1, unbiased=False)
         return Derivation(best_u, self.population * self.iterations)
+
+    def evaluations_per_decision(self, action_dim, discrete_actions):
+        return self.population * self.iterations

@@ -137,3 +137,9 @@ class Chebyshev(Method):
             )
             evaluations += 2 * self.refine_steps
         return Derivation(actions.detach(), evaluations)
+
+    def evaluations_per_decision(self, action_dim, discrete_actions):
+        nodes = 1
+        for d in degrees_for(self.degree, action_dim):
+            nodes *= d + 1
+        return nodes + 1 + 2 * self.refine_steps

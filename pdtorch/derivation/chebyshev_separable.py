@@ -79,3 +79,7 @@ class ChebyshevSeparable(Method):
             u = torch.where((g_final > best_g)[:, None], u, best_u)
             evaluations += 1
         return Derivation(u.detach(), evaluations)
+
+    def evaluations_per_decision(self, action_dim, discrete_actions):
+        start = discrete_actions if self.start == "discrete" else 0
+        return self.sweeps * action_dim * (self.degree + 1) + start + int(self.safeguard)

@@ -17,3 +17,6 @@ class Discrete(Method):
         actions = objective.actions.to(x.dtype)
         u, _ = best_of(objective, x, actions)
         return Derivation(u, actions.shape[0])
+
+    def evaluations_per_decision(self, action_dim, discrete_actions):
+        return discrete_actions

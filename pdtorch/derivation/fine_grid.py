@@ -25,3 +25,6 @@ class FineGrid(Method):
         grid = box_grid(objective.low.to(x.dtype), objective.high.to(x.dtype), self.points)
         u, _ = best_of(objective, x, grid)
         return Derivation(u, grid.shape[0])
+
+    def evaluations_per_decision(self, action_dim, discrete_actions):
+        return self.points**action_dim

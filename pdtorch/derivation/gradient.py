@@ -48,6 +48,9 @@ class Gradient(Method):
         )
         return Derivation(best_u, actions.shape[0] + 2 * self.steps)
 
+    def evaluations_per_decision(self, action_dim, discrete_actions):
+        return discrete_actions + 2 * self.steps
+
 
 def ascend(
     objective,

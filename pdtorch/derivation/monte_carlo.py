@@ -36,3 +36,6 @@ class MonteCarlo(Method):
         cand = torch.minimum(low + r * (high - low), high)
         u, _ = best_of(objective, x, cand)
         return Derivation(u, self.samples)
+
+    def evaluations_per_decision(self, action_dim, discrete_actions):
+        return self.samples

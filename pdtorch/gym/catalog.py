@@ -46,6 +46,7 @@ RECORDS: tuple[GymSystem, ...] = (
     GymSystem("pendulum", "pdtorch/PendulumSwingUp-v0"),
     GymSystem("double_pendulum", "pdtorch/DoublePendulumSwingUp-v0"),
     GymSystem("mountain_car_3d", "pdtorch/MountainCar3D-v0"),
+    GymSystem("magman", "pdtorch/Magman-v0"),
     GymSystem(
         "gym_pendulum",
         "pdtorch/GymPendulum-v0",

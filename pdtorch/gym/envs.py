@@ -157,6 +157,11 @@ class MountainCar3DEnv(SystemEnv):
     system_name = "mountain_car_3d"
 
 
+class MagmanEnv(SystemEnv):
+    # gymnasium.make("pdtorch/Magman-v0", n_coils=2): the spaces follow the system's params
+    system_name = "magman"
+
+
 class GymPendulumEnv(SystemEnv):
     system_name = "gym_pendulum"
 

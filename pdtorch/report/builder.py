@@ -29,8 +29,8 @@ from ..derivation.base import Objective
 from ..io import ArtifactError, atomic_write_text
 from ..systems.base import DTYPE
 from ..vfunction import VFunction
+from . import action_scaling, convergence, figures
 from . import claims as claims_mod
-from . import convergence, figures
 from . import local_optimality as lqr_report
 from .provenance import git_commit, load_benchmarks, package_versions, runtime_tables
 from .tables import (
@@ -211,7 +211,7 @@ def fig2(inputs: Inputs, colors, figures_dir: Path | None) -> Figure | None:
     objective = Objective(vf)
     chosen = {}
     for method in cfg.representation_methods(inputs.config, system, "multilinear"):
-        m = cfg.build_method(inputs.config, method)
+        m = cfg.build_method(inputs.config, method, system)
         with torch.enable_grad():
             chosen[method] = m.derive(objective, state.unsqueeze(0)).actions[0].detach().numpy()
     fig = figures.objective_landscape(
@@ -387,6 +387,12 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         margin=margin,
         confidence=confidence,
     )
+    action_studies = action_scaling.section(
+        inputs,
+        lambda fig, name, caption: _embed(fig, name, caption, figures_dir),
+        margin=margin,
+        confidence=confidence,
+    )
     representation_claims = []
     rep_summary = inputs.representation_summary
     for rep in dict.fromkeys(rep_summary["vfunction"]) if rep_summary is not None else []:
@@ -451,6 +457,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         figs=figs,
         claims=claim_list,
         studies=studies,
+        action_studies=action_studies,
         representation_claims=representation_claims,
         lqr_claim=lqr_claim,
         lqr=lqr_section,

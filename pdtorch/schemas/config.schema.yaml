@@ -61,6 +61,29 @@ properties:
         exclusiveMinimum: 0
         maximum: 1
         default: 0.01
+  max_candidates:
+    description: >-
+      Cap on the model evaluations of G (candidate actions) one decision of a method may make
+      on an evaluated system (Method.evaluations_per_decision): parameters that would need
+      more are a config error; set smaller ones for that system under
+      systems.<s>.method_params.
+    type: integer
+    minimum: 1
+    default: 100000
+  action_scaling:
+    description: >-
+      Action-dimension studies for the report's "Scaling with action dimension" section:
+      study name -> the system entries that are its levels (at least two; every entry
+      evaluated, all of one model with the same initial states, action dimensions strictly
+      increasing), e.g. {magman: [magman_1, magman_2, magman_3, magman_4]}.
+    type: object
+    minProperties: 1
+    propertyNames: {$ref: "#/$defs/identifier"}
+    additionalProperties:
+      type: array
+      minItems: 2
+      uniqueItems: true
+      items: {$ref: "#/$defs/identifier"}
   resolution:
     description: >-
       Resolution studies for the report's convergence section: study name -> the system
@@ -224,6 +247,14 @@ $defs:
               written); false: a warning in the log and on the terminal, and a flag in the report.
             type: boolean
             default: false
+      method_params:
+        description: >-
+          Per-method parameter overrides on this system, merged over the methods block's entry
+          (pdtorch.method_budget), e.g. {fine_grid: {points: 15}} where 31 points per action
+          dimension are too many candidates; the method keeps its name.
+        type: object
+        propertyNames: {$ref: "#/$defs/identifier"}
+        additionalProperties: {$ref: "#/$defs/method"}
       representations:
         description: >-
           V-function representations to evaluate on (pdtorch.representations): name ->

@@ -11,6 +11,7 @@ from .base import DTYPE, System, wrap_angle
 from .double_pendulum import DoublePendulum
 from .gym_mountain_car import GymMountainCar
 from .gym_pendulum import GymPendulum
+from .magman import Magman
 from .mountain_car_3d import MountainCar3D
 from .pendulum import Pendulum
 
@@ -20,6 +21,7 @@ REGISTRY: dict[str, type[System]] = {
     "mountain_car_3d": MountainCar3D,
     "gym_pendulum": GymPendulum,
     "gym_mountain_car": GymMountainCar,
+    "magman": Magman,
 }
 
 

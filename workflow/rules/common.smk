@@ -127,13 +127,14 @@ def viterate_threads(wildcards) -> int:
 
 
 def evaluation_priority(base: int):
-    """The priority of an evaluate job: ``base``, plus 1 on a 4-D system, whose evaluations
-    are the run's long ones (20-50 s against at most 25 s on the pendulum): started first,
-    they do not leave one core idle at the end (longest jobs first)."""
+    """The priority of an evaluate job: ``base``, plus 1 on a 4-D system or a 3-D or 4-D
+    action box, whose evaluations are the run's long ones (20-50 s against at most 25 s on
+    the pendulum; magman's fine grids at m = 3, 4 minutes): started first, they do not leave
+    one core idle at the end (longest jobs first)."""
 
     def priority(wildcards) -> int:
         model = pdtorch.config.build_system(config, wildcards.system)
-        return base + (model.state_dim >= 4)
+        return base + (model.state_dim >= 4 or model.action_dim >= 3)
 
     return priority
 

@@ -10,7 +10,7 @@ rule evaluate:
         table=RESULTS / "{system}/eval/{method}.csv",
         trajectories=RESULTS / "{system}/eval/{method}.npz",
     params:
-        method=lambda wc: as_key(config["methods"][wc.method]),
+        method=lambda wc: as_key(pdtorch.method_budget.method_entry(config, wc.system, wc.method)),
         evaluation=lambda wc: as_key(config["systems"][wc.system]["evaluation"]),
         seed=config["seed"],
         config=CONFIG,
@@ -39,7 +39,7 @@ rule evaluate_representation:
         table=RESULTS / "{system}/eval/{representation}/{method}.csv",
         trajectories=RESULTS / "{system}/eval/{representation}/{method}.npz",
     params:
-        method=lambda wc: as_key(config["methods"][wc.method]),
+        method=lambda wc: as_key(pdtorch.method_budget.method_entry(config, wc.system, wc.method)),
         evaluation=lambda wc: as_key(config["systems"][wc.system]["evaluation"]),
         # the artifact's own key is the input's business (rule represent's params)
         seed=config["seed"],
