@@ -12,9 +12,9 @@
 # the goal after 0.4 s.
 #
 # fine_grid: 31 points per axis is 31^4 = 923,521 candidates per decision at m = 4, over
-# max_candidates; magman_4 sets 13 points (28,561 evaluations per decision, 0.05 A apart, the
-# coarse currents on the grid): the largest grid this run's 25-minute budget on two cores
-# holds (measured about 0.1 s per decision on a loaded machine, 5,000 decisions).
+# max_candidates (100,000); magman_4 sets 17 points, the largest grid under the cap (17^4 =
+# 83,521 evaluations per decision, 0.0375 A apart; 18^4 = 104,976 is over it), so that the
+# tensor Chebyshev's 9^4 + 1 = 6,562 evaluations are within 1/10 of the reference's.
 run: actions
 seed: 2016
 systems:
@@ -49,7 +49,7 @@ systems:
     viteration: *viteration
     evaluation: *evaluation
     method_params:
-      fine_grid: {points: 13}       # 13^4 = 28,561 (31^4 = 923,521 is over max_candidates)
+      fine_grid: {points: 17}       # 17^4 = 83,521 (31^4 = 923,521 is over max_candidates)
 methods:
   discrete: {}
   fine_grid: {points: 31}
