@@ -37,20 +37,22 @@ def test_actions_config_runs_every_method_on_one_to_four_coils():
         assert cfg.representation_methods(config, e, "multilinear") == list(config["methods"])
     # every method, with the default run's parameters
     assert config["methods"] == default["methods"]
-    # 31^4 fine-grid points are over the cap: magman_4 alone sets the largest grid under it
+    # 31^4 fine-grid points are over the cap: magman_4 sets a grid under it, and magman_3 a
+    # smaller one than 31^3 (the run's time); odd counts keep the coarse currents on them
     fine = cfg.build_method(config, "fine_grid", "magman_4")
-    assert fine.points**4 <= config["max_candidates"] < (fine.points + 1) ** 4
-    assert cfg.build_method(config, "fine_grid", "magman_3").points == 31
-    # the tensor Chebyshev is within 1/10 of that reference's evaluations at m = 4
-    cheb = cfg.build_method(config, "chebyshev", "magman_4")
-    assert 10 * cheb.evaluations_per_decision(4, 81) <= fine.evaluations_per_decision(4, 81)
+    assert fine.points**4 <= config["max_candidates"] < 31**4
+    assert cfg.build_method(config, "fine_grid", "magman_3").points == 21
+    assert cfg.build_method(config, "fine_grid", "magman_2").points == 31
+    for e in ("magman_3", "magman_4"):
+        assert cfg.build_method(config, "fine_grid", e).points % 2 == 1
 
 
 def test_per_system_parameters_change_only_that_systems_evaluate_key():
     config = cfg.load(ACTIONS)
     keys = {e: method_budget.method_entry(config, e, "fine_grid") for e in LEVELS}
-    assert keys["magman_1"] == keys["magman_3"] == config["methods"]["fine_grid"]
-    assert keys["magman_4"] == {**config["methods"]["fine_grid"], "points": 17}
+    assert keys["magman_1"] == keys["magman_2"] == config["methods"]["fine_grid"]
+    assert keys["magman_3"] == {**config["methods"]["fine_grid"], "points": 21}
+    assert keys["magman_4"] == {**config["methods"]["fine_grid"], "points": 15}
     # a system without method_params: the entry is the methods block's, as before
     default = cfg.load(DEFAULT)
     for system in default["systems"]:

@@ -68,6 +68,9 @@ def test_in_bounds_shape_and_honest_count(name, pendulum_vfunction):
         assert res.actions.shape == (x.shape[0], m), label
         assert isinstance(res.evaluations, int)
         assert res.evaluations == count(m, objective.actions.shape[0]), label
+        # the count the config's candidate cap is checked with, before any run
+        method = make(name, **params)
+        assert method.evaluations_per_decision(m, objective.actions.shape[0]) == res.evaluations
         assert counting.total == res.evaluations * x.shape[0], (label, counting.total)
         low, high = objective.low.to(DT), objective.high.to(DT)
         assert ((res.actions >= low) & (res.actions <= high)).all(), label

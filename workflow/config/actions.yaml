@@ -12,9 +12,11 @@
 # the goal after 0.4 s.
 #
 # fine_grid: 31 points per axis is 31^4 = 923,521 candidates per decision at m = 4, over
-# max_candidates (100,000); magman_4 sets 17 points, the largest grid under the cap (17^4 =
-# 83,521 evaluations per decision, 0.0375 A apart; 18^4 = 104,976 is over it), so that the
-# tensor Chebyshev's 9^4 + 1 = 6,562 evaluations are within 1/10 of the reference's.
+# max_candidates (100,000). The largest grid under the cap, 17^4 = 83,521, took 35-67 s per
+# step of 50 states on the loaded machine (about 1 us of CPU per evaluation of G, at a tenth
+# of a core): over an hour, past the run's budget; magman_4 sets 15 points (15^4 = 50,625
+# evaluations per decision, 0.043 A apart) and magman_3 21 (21^3 = 9,261 instead of 31^3 =
+# 29,791), odd counts, so the coarse currents 0, 0.3, 0.6 A are on both grids.
 run: actions
 seed: 2016
 systems:
@@ -41,6 +43,8 @@ systems:
     actions: null
     viteration: *viteration
     evaluation: *evaluation
+    method_params:
+      fine_grid: {points: 21}       # 21^3 = 9,261 (31^3 = 29,791: the run's budget)
   magman_4:
     model: magman
     params: {n_coils: 4}
@@ -49,7 +53,7 @@ systems:
     viteration: *viteration
     evaluation: *evaluation
     method_params:
-      fine_grid: {points: 17}       # 17^4 = 83,521 (31^4 = 923,521 is over max_candidates)
+      fine_grid: {points: 15}       # 15^4 = 50,625 (31^4 = 923,521 is over max_candidates)
 methods:
   discrete: {}
   fine_grid: {points: 31}
