@@ -14,10 +14,9 @@ from conftest import ROOT
 from test_report import CLAIM_SETTINGS, _tables
 
 from pdtorch import config as cfg
-from pdtorch import method_budget
-from pdtorch.action_study import action_studies
+from pdtorch.config import action_studies, method_budget
 from pdtorch.errors import ConfigError
-from pdtorch.report import action_scaling, builder
+from pdtorch.report import action_scaling, render
 
 ACTIONS = ROOT / "workflow" / "config" / "actions.yaml"
 DEFAULT = ROOT / "workflow" / "config" / "default.yaml"
@@ -209,7 +208,7 @@ def test_section_tables_growth_and_the_answer_at_m4():
         {"level": "magman_4", "method": "fine_grid", "params": {"points": 17}}
     ]
     html = (
-        builder.environment()
+        render.environment()
         .get_template("action_scaling.html")
         .render(action_studies=[s], alpha=0.05, fewer=10.0, confidence=0.95)
     )
@@ -223,7 +222,7 @@ def test_the_answer_is_no_when_chebyshev_needs_more_than_a_tenth():
     assert variants["chebyshev"]["equivalent"] and not variants["chebyshev"]["reaches"]
     assert s["answer"]["reached"] == []
     html = (
-        builder.environment()
+        render.environment()
         .get_template("action_scaling.html")
         .render(action_studies=[s], alpha=0.05, fewer=10.0, confidence=0.95)
     )

@@ -1,7 +1,7 @@
 """The report's "Scaling with action dimension" section: every method's cost and results as m grows.
 
 A config's ``action_scaling`` block names studies, each a list of system entries of one model
-with growing action dimension m (checked by :func:`pdtorch.action_study.check_action_studies`).
+with growing action dimension m (checked by :func:`pdtorch.config.check_action_studies`).
 Per study this module tabulates, per method on the multilinear V̂ and per m: model evaluations
 and wall time per decision, mean average reward, steady-state error and chattering with
 bootstrap CIs (over the same seeded initial states), and the claims read on each level alone.
@@ -28,10 +28,10 @@ import numpy as np
 import pandas as pd
 
 from .. import config as cfg
-from ..action_study import action_studies
+from ..config import action_studies
 from ..estimators import bootstrap_ci, tost_paired
 from . import claims as claims_mod
-from . import figures as report_figures
+from . import plots as report_figures
 
 CHEBYSHEV_METHODS = ("chebyshev", "chebyshev_separable")  # registered methods of the variants
 COST = (
@@ -160,7 +160,7 @@ def answer_at(
 
 
 def _params_key(config: dict[str, Any], system: str, method: str) -> str:
-    from ..method_budget import params_key
+    from ..config.method_budget import params_key
 
     return params_key(config, system, method)
 
@@ -168,7 +168,7 @@ def _params_key(config: dict[str, Any], system: str, method: str) -> str:
 def overridden(config: dict[str, Any], levels: list[str]) -> list[dict[str, Any]]:
     """The per-level method parameters that differ from the methods block (what the report
     states beside the evaluations)."""
-    from ..method_budget import overrides
+    from ..config.method_budget import overrides
 
     return [
         {"level": e, "method": m, "params": p}
@@ -232,7 +232,7 @@ def section(
 ) -> list[dict] | None:
     """The section's content per study, or None without an ``action_scaling`` block.
 
-    ``inputs``: :class:`pdtorch.report.builder.Inputs` (multilinear rows); ``embed(fig, name,
+    ``inputs``: :class:`pdtorch.report.inputs.Inputs` (multilinear rows); ``embed(fig, name,
     caption)`` turns a figure into the report's embedded figure.
     """
     config = inputs.config

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 
 def action_studies(config: dict[str, Any]) -> dict[str, list[str]]:
@@ -21,7 +21,7 @@ def action_studies(config: dict[str, Any]) -> dict[str, list[str]]:
 def check_action_studies(config: dict[str, Any]) -> None:
     """Each study: entries that exist, are evaluated, run one model from the same seeded
     initial states (the same count and horizon), with strictly increasing action dimensions."""
-    from . import config as cfg
+    from . import builders as cfg
 
     for study, levels in action_studies(config).items():
         key = f"action_scaling.{study}"

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 DEFAULT_MAX_CANDIDATES = 100_000
 
@@ -47,7 +47,8 @@ def max_candidates(config: dict[str, Any]) -> int:
 
 def check(config: dict[str, Any]) -> None:
     """Every system's method overrides and every evaluated method's candidates per decision."""
-    from . import config as cfg
+    from . import builders, keys
+    from .params import check_method
 
     methods = config.get("methods") or {}
     cap = max_candidates(config)
@@ -65,17 +66,17 @@ def check(config: dict[str, Any]) -> None:
                 )
         if not sc.get("evaluation"):
             continue
-        model = cfg.build_system(config, system)
-        discrete = int(cfg.build_actions(config, system, model).shape[0])
+        model = builders.build_system(config, system)
+        discrete = int(builders.build_actions(config, system, model).shape[0])
         evaluated = {
             m
             for rep in sc["representations"]
-            for m in cfg.representation_methods(config, system, rep)
+            for m in keys.representation_methods(config, system, rep)
         }
         for method in [m for m in methods if m in evaluated or m in overrides(config, system)]:
             key = params_key(config, system, method)
-            registered, params = cfg.split_method(method, method_entry(config, system, method))
-            built = cfg.check_method(key, registered, params, label=method)
+            registered, params = builders.split_method(method, method_entry(config, system, method))
+            built = check_method(key, registered, params, label=method)
             check_dim = getattr(built, "check_action_dim", None)
             if check_dim is not None:
                 try:
