@@ -56,9 +56,12 @@ def test_per_system_parameters_change_only_that_systems_evaluate_key():
     default = cfg.load(DEFAULT)
     for system in default["systems"]:
         for method in default["methods"]:
-            assert method_budget.method_entry(default, system, method) == (
-                default["methods"][method] or {}
-            )
+            entry = method_budget.method_entry(default, system, method)
+            assert entry is default["methods"][method]
+    # a null entry stays null (its evaluate jobs' key as before method_params existed)
+    nulls = cfg.validate({**_config(), "methods": {"discrete": None, "fine_grid": None}})
+    assert method_budget.method_entry(nulls, "magman_1", "discrete") is None
+    assert method_budget.method_entry(nulls, "magman_4", "fine_grid") == {"points": 17}
 
 
 def _config(**change) -> dict:

@@ -26,12 +26,16 @@ def overrides(config: dict[str, Any], system: str) -> dict[str, dict[str, Any]]:
     return {name: dict(params or {}) for name, params in block.items()}
 
 
-def method_entry(config: dict[str, Any], system: str, method: str) -> dict[str, Any]:
+def method_entry(config: dict[str, Any], system: str, method: str) -> dict[str, Any] | None:
     """The entry of ``method`` on ``system``: ``methods.<method>`` with the system's overrides
-    on top (what the evaluate jobs of ``system`` run, and their rerun trigger)."""
-    entry = dict(config["methods"].get(method) or {})
-    entry.update(overrides(config, system).get(method, {}))
-    return entry
+    on top (what the evaluate jobs of ``system`` run, and their rerun trigger). Without
+    overrides it is the methods block's entry itself (``null`` stays ``null``), so the rerun
+    trigger of a system without ``method_params`` is what it was before they existed."""
+    base = config["methods"].get(method)
+    extra = overrides(config, system).get(method)
+    if not extra:
+        return base
+    return {**(base or {}), **extra}
 
 
 def params_key(config: dict[str, Any], system: str, method: str) -> str:
