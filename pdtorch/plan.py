@@ -294,7 +294,9 @@ def viterate_threads(config: dict[str, Any], system: str) -> int:
 
 def evaluation_priority(config: dict[str, Any], system: str, representation: str) -> int:
     """An evaluate job's priority: +1 on a representation other than DEFAULT (dearer to
-    evaluate), +1 on a 4-D system (20-50 s against at most 25 s on the pendulum), so that
-    short jobs fill the end instead of one long job leaving a core idle."""
-    state_dim = cfg.build_system(config, system).state_dim
-    return PRIORITY["evaluate"] + (representation != DEFAULT) + (state_dim >= 4)
+    evaluate), +1 on a 4-D system (20-50 s against at most 25 s on the pendulum) or a 3-D or
+    4-D action box (magman's fine grids: minutes), so that short jobs fill the end instead of
+    one long job leaving a core idle."""
+    model = cfg.build_system(config, system)
+    long_job = model.state_dim >= 4 or model.action_dim >= 3
+    return PRIORITY["evaluate"] + (representation != DEFAULT) + long_job

@@ -42,8 +42,11 @@ def build_system(config: dict[str, Any], name: str) -> System:
         raise ConfigError(f"systems.{name}.params: {exc}") from exc
 
 
-def method_spec(config: dict[str, Any], name: str) -> tuple[str, dict[str, Any]]:
-    """The registered method and its parameters of ``methods.<name>``.
+def method_spec(
+    config: dict[str, Any], name: str, system: str | None = None
+) -> tuple[str, dict[str, Any]]:
+    """The registered method and its parameters of ``methods.<name>`` (on ``system``: with
+    its ``systems.<system>.method_params.<name>`` on top, :mod:`pdtorch.config.method_budget`).
 
     ``methods.<name>.method`` names the registered method (default: ``name`` itself), so that
     one method can run under several names with other parameters, e.g.
@@ -54,6 +57,10 @@ def method_spec(config: dict[str, Any], name: str) -> tuple[str, dict[str, Any]]
         raise ConfigError(
             f"methods.{name}: not in this config; it has: {', '.join(methods) or '(none)'}"
         )
+    if system is not None:
+        from .method_budget import method_entry
+
+        return split_method(name, method_entry(config, system, name))
     return split_method(name, methods[name])
 
 
@@ -63,9 +70,9 @@ def split_method(name: str, params: dict[str, Any] | None) -> tuple[str, dict[st
     return params.pop("method", None) or name, params
 
 
-def build_method(config: dict[str, Any], name: str):
-    """The method of ``methods.<name>`` (see :func:`method_spec`), named ``name``."""
-    registered, params = method_spec(config, name)
+def build_method(config: dict[str, Any], name: str, system: str | None = None):
+    """The method of ``methods.<name>`` (on ``system``, see :func:`method_spec`), named ``name``."""
+    registered, params = method_spec(config, name, system)
     return check_method(f"methods.{name}", registered, params, label=name)
 
 

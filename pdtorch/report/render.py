@@ -20,8 +20,8 @@ import jinja2
 import numpy as np
 
 from ..io import atomic_write_text, staged_directory
+from . import action_scaling, convergence
 from . import claims as claims_mod
-from . import convergence
 from . import local_optimality as lqr_report
 from .figures import all_figures, embed
 from .inputs import Inputs, load_inputs
@@ -128,6 +128,11 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
                 inputs.summary, inputs.tests, inputs.episodes, inputs.eval_systems, **stats
             ),
             studies=convergence.section(
+                inputs,
+                lambda fig, name, caption: embed(fig, name, caption, figures_dir),
+                **stats,
+            ),
+            action_studies=action_scaling.section(
                 inputs,
                 lambda fig, name, caption: embed(fig, name, caption, figures_dir),
                 **stats,
