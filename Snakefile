@@ -1,6 +1,7 @@
 """pdtorch: the reproduction pipeline.
 
-    config -> sample (per system) -> viterate (per system) -> represent (system x representation)
+    config -> sample (per system) -> viterate (per system) [-> improve (per system with an
+           improvement block)] -> represent (system x representation)
            -> evaluate (system x representation x method)
            -> gain (system with an LQR anchor x representation)
            -> stats (per run) -> report (reports/<run>/report.html)
@@ -72,6 +73,7 @@ wildcard_constraints:
 
 include: "workflow/rules/sample.smk"
 include: "workflow/rules/viterate.smk"
+include: "workflow/rules/improve.smk"
 include: "workflow/rules/represent.smk"
 include: "workflow/rules/evaluate.smk"
 include: "workflow/rules/gain.smk"

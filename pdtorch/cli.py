@@ -210,6 +210,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 # that an `evaluate` job does not pay for scipy, matplotlib or gymnasium at start-up.
 COMMAND_MODULES = {
     "represent": "pdtorch.representations.cli",
+    "improve": "pdtorch.improvement",
     "evaluate": "pdtorch.evaluation",
     "gain": "pdtorch.gain",
     "stats": "pdtorch.stats",

@@ -291,6 +291,58 @@ def viteration_hash(config: dict[str, Any], name: str) -> str:
     return stable_hash(viteration_key(config, name))
 
 
+def improvement_block(config: dict[str, Any], name: str) -> dict[str, Any] | None:
+    """``systems.<name>.improvement`` (defaults filled) or None: the critic improvement."""
+    return system_config(config, name).get("improvement")
+
+
+def improvement_method(config: dict[str, Any], name: str):
+    """(config name, method) of the improvement's ``method``: an entry of the methods block
+    (its parameters) or a registered method, with the block's ``params`` on top."""
+    block = improvement_block(config, name) or {}
+    label = block.get("method", "chebyshev_refined")
+    key = f"systems.{name}.improvement"
+    top = config.get("methods") or {}
+    registered, params = split_method(label, top.get(label))
+    params.update(block.get("params") or {})
+    from . import derivation
+
+    if label not in top and registered not in derivation.REGISTRY:
+        raise ConfigError(
+            f"{key}.method: unknown method {label!r}; give an entry of the methods block "
+            f"({', '.join(top) or 'none'}) or a registered method ({', '.join(derivation.names())})"
+        )
+    return label, check_method(key, registered, params, label=label)
+
+
+def improvement_key(config: dict[str, Any], name: str) -> dict[str, Any]:
+    """What the improved critic of ``name`` depends on: the V-function's key, the resolved
+    method and the block (rounds, tolerance, epsilon, chunk size)."""
+    block = dict(improvement_block(config, name) or {})
+    label, method = improvement_method(config, name)
+    block.pop("params", None)
+    return {
+        **viteration_key(config, name),
+        "improvement": {**block, "method": label, "method_params": method.params()},
+    }
+
+
+def improvement_hash(config: dict[str, Any], name: str) -> str:
+    return stable_hash(improvement_key(config, name))
+
+
+def critic_key(config: dict[str, Any], name: str) -> dict[str, Any]:
+    """The key of the V-function that feeds ``name``'s representations, evaluations and
+    gains: the improved critic's when the system has an improvement block, else V-iteration's."""
+    if improvement_block(config, name) is not None:
+        return improvement_key(config, name)
+    return viteration_key(config, name)
+
+
+def critic_hash(config: dict[str, Any], name: str) -> str:
+    return stable_hash(critic_key(config, name))
+
+
 def representation_params(config: dict[str, Any], name: str, representation: str) -> dict:
     """The parameters of ``systems.<name>.representations.<representation>`` (no ``methods``)."""
     reps = system_config(config, name).get("representations") or {"multilinear": {}}
@@ -317,7 +369,7 @@ def representation_methods(config: dict[str, Any], name: str, representation: st
 def representation_key(config: dict[str, Any], name: str, representation: str) -> dict:
     """What a representation's artifact of ``name`` depends on: the V-function's key + params."""
     return {
-        **viteration_key(config, name),
+        **critic_key(config, name),
         "representation": representation,
         "representation_params": representation_params(config, name, representation),
     }
@@ -377,6 +429,8 @@ def check(config: dict[str, Any]) -> None:
         from .gain import check_gain_config  # the gain block's ball needs the state dimension
 
         check_gain_config(config, name, system)
+        if improvement_block(config, name) is not None:
+            improvement_method(config, name)
     evaluated = [s for s, c in config["systems"].items() if c.get("evaluation")]
     for name in evaluated:
         # the report's tables, figures and claims are about the paper's V-function

@@ -219,6 +219,114 @@ def sample_transitions(
     return Transitions(base, frac, reward, terminal, actions, partition.shape, partition.periodic)
 
 
+def sample_core_actions(
+    system: System,
+    partition: FuzzyPartition,
+    actions: torch.Tensor,
+    *,
+    chunk_size: int = 4096,
+) -> Transitions:
+    """One transition per core under its own action: ``actions`` ``(N, m)``, row i at core i.
+
+    The lean layout of :func:`sample_transitions` with one column (``M = 1``): the next
+    state's base cell and fractions, reward and terminal flag of ``(c_i, actions[i])``, by
+    the same arithmetic, in fixed chunks, one thread (bitwise reproducible). Its
+    ``actions`` field holds the per-core actions ``(N, m)``.
+    """
+    n_states, n = partition.num_cores, partition.ndim
+    if actions.shape != (n_states, system.action_dim):
+        raise ValueError(
+            f"per-core actions must have shape ({n_states}, {system.action_dim}), "
+            f"got {tuple(actions.shape)}"
+        )
+    _check_inputs(system, partition, actions[:1], chunk_size)
+    states = partition.core_states()
+    ext_shape = [k + p for k, p in zip(partition.shape, partition.periodic, strict=True)]
+    ext_strides = torch.tensor(
+        [math.prod(ext_shape[d + 1 :]) for d in range(n)], dtype=torch.long
+    ).unsqueeze(1)
+    base = torch.empty(n_states, 1, dtype=torch.int32)
+    frac = torch.empty(n, n_states, 1, dtype=DTYPE)
+    reward = torch.empty(n_states, 1, dtype=DTYPE)
+    terminal = torch.empty(n_states, 1, dtype=torch.bool)
+    with one_thread():
+        for s in range(0, n_states, chunk_size):
+            e = min(s + chunk_size, n_states)
+            x_next, r, done = system.transition(states[s:e], actions[s:e].to(DTYPE))
+            if not torch.isfinite(x_next).all() or not torch.isfinite(r).all():
+                raise FloatingPointError(
+                    f"{system.name}: non-finite transition from a core under its own action"
+                )
+            lo, t = partition.cells(x_next)
+            base[s:e, 0] = (lo * ext_strides).sum(0).to(torch.int32)
+            frac[:, s:e, 0] = t
+            reward[s:e, 0] = r
+            terminal[s:e, 0] = done
+    return Transitions(
+        base, frac, reward, terminal, actions.to(DTYPE), partition.shape, partition.periodic
+    )
+
+
+def append_columns(transitions: Transitions, extra: Transitions) -> Transitions:
+    """The transitions with the columns (actions) of ``extra`` appended, per core: the
+    action set of every core grows. ``actions`` stays that of ``transitions``."""
+    tr = transitions
+    if extra.base.shape[0] != tr.base.shape[0] or extra.grid_shape != tr.grid_shape:
+        raise ValueError(
+            f"cannot append transitions of {extra.base.shape[0]} cores on grid "
+            f"{extra.grid_shape} to {tr.base.shape[0]} cores on grid {tr.grid_shape}"
+        )
+    return Transitions(
+        torch.cat([tr.base, extra.base], 1),
+        torch.cat([tr.frac, extra.frac], 2),
+        torch.cat([tr.reward, extra.reward], 1),
+        torch.cat([tr.terminal, extra.terminal], 1),
+        tr.actions,
+        tr.grid_shape,
+        tr.periodic,
+    )
+
+
+def sample_dense_core_actions(
+    system: System, partition, actions: torch.Tensor, *, chunk_size: int = 4096
+) -> DenseTransitions:
+    """Like :func:`sample_core_actions` for any partition with ``memberships`` (e.g. the
+    B-spline basis): ``actions`` ``(N, K, m)``, K actions per core, one column each."""
+    n_states, k = partition.num_cores, actions.shape[1]
+    if actions.ndim != 3 or actions.shape[0] != n_states or actions.shape[2] != system.action_dim:
+        raise ValueError(
+            f"per-core actions must have shape ({n_states}, K, {system.action_dim}), "
+            f"got {tuple(actions.shape)}"
+        )
+    states = partition.core_states()
+    width = partition.num_memberships
+    next_idx = torch.empty(n_states, k, width, dtype=torch.int32)
+    next_w = torch.empty(n_states, k, width, dtype=DTYPE)
+    reward = torch.empty(n_states, k, dtype=DTYPE)
+    terminal = torch.empty(n_states, k, dtype=torch.bool)
+    with one_thread():
+        for j in range(k):  # the rounds' columns, a handful
+            for s in range(0, n_states, chunk_size):
+                e = min(s + chunk_size, n_states)
+                x_next, r, done = system.transition(states[s:e], actions[s:e, j].to(DTYPE))
+                idx, w = partition.memberships(x_next)
+                next_idx[s:e, j], next_w[s:e, j] = idx.to(torch.int32), w
+                reward[s:e, j], terminal[s:e, j] = r, done
+    return DenseTransitions(next_idx, next_w, reward, terminal, actions.to(DTYPE))
+
+
+def append_dense_columns(transitions: DenseTransitions, extra: DenseTransitions):
+    """:func:`append_columns` for the dense layout."""
+    tr = transitions
+    return DenseTransitions(
+        torch.cat([tr.next_idx, extra.next_idx], 1),
+        torch.cat([tr.next_w, extra.next_w], 1),
+        torch.cat([tr.reward, extra.reward], 1),
+        torch.cat([tr.terminal, extra.terminal], 1),
+        tr.actions,
+    )
+
+
 def sample_dense_transitions(
     system: System,
     partition,

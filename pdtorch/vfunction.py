@@ -43,7 +43,9 @@ class VFunction:
     :class:`ValueFunction`.
 
     ``actions`` is the discrete set U it was computed for; ``residuals`` the
-    ``||dV||_inf`` of every V-iteration sweep.
+    ``||dV||_inf`` of every V-iteration sweep; ``info`` what else made it (empty for plain
+    V-iteration; the critic improvement's rounds and per-core actions,
+    :mod:`pdtorch.improvement`).
     """
 
     system: System
@@ -57,6 +59,7 @@ class VFunction:
     converged: bool
     wall_time: float
     config_hash: str = ""
+    info: dict = dataclasses.field(default_factory=dict)
 
     @classmethod
     def from_iteration(
@@ -100,6 +103,7 @@ class VFunction:
                 "converged": bool(self.converged),
                 "wall_time": float(self.wall_time),
                 "config_hash": self.config_hash,
+                **({"info": self.info} if self.info else {}),
             },
         )
 
@@ -127,4 +131,5 @@ class VFunction:
             converged=data["converged"],
             wall_time=data["wall_time"],
             config_hash=data["config_hash"],
+            info=data.get("info", {}),
         )

@@ -267,6 +267,8 @@ def make_operator(transitions: Transitions | DenseTransitions, layout: str = "cs
         return CSROperator(transitions.dense(), dtype=transitions.reward.dtype)
     if isinstance(transitions, DenseTransitions):
         return CSROperator(transitions, dtype=transitions.reward.dtype)
+    if hasattr(transitions, "operator"):  # a layout with its own sweep: lean B-spline
+        return transitions.operator()
     raise TypeError(f"expected Transitions or DenseTransitions, got {type(transitions).__name__}")
 
 
@@ -284,9 +286,7 @@ def check_parameters(
     if max_iterations < 1:
         raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
     if algorithm not in ALGORITHMS:
-        raise ValueError(
-            f"unknown V-iteration algorithm {algorithm!r}; expected one of {ALGORITHMS}"
-        )
+        raise ValueError(f"unknown V-iteration algorithm {algorithm!r}; expected {ALGORITHMS}")
     if evaluation_sweeps < 0:
         raise ValueError(f"evaluation_sweeps must be >= 0, got {evaluation_sweeps}")
 

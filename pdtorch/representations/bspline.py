@@ -24,7 +24,7 @@ from collections.abc import Sequence
 
 import torch
 
-from ..sampling import sample_dense_transitions
+from ..sampling import append_dense_columns, sample_dense_core_actions, sample_dense_transitions
 from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from ..viteration import fuzzy_v_iteration
@@ -90,6 +90,13 @@ class BSplinePartition:
 
     def _dim_weights(self, x: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Core indices ``(3, B)`` and B-spline weights ``(3, B)`` along dimension ``d``."""
+        e, w = self._block(x, d)
+        fold = self._tables[d][2]
+        return torch.stack([fold.index_select(0, e + s) for s in (-1, 0, 1)]), w
+
+    def _block(self, x: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Padded index of the nearest core ``(B,)`` and the weights ``(3, B)`` of it and its
+        two neighbours along dimension ``d``."""
         pos, mids, fold = self._tables[d]
         pos, mids = pos.to(x.dtype), mids.to(x.dtype)
         c, k = self.cores[d], self.shape[d]
@@ -112,8 +119,7 @@ class BSplinePartition:
                 (xd - b) / (dd - b) * n1b,
             ]
         ).clamp_min(0.0)  # rounding at a knot: tiny negatives
-        idx = torch.stack([fold.index_select(0, e + s) for s in (-1, 0, 1)])
-        return idx, w
+        return e, w
 
     def _corners(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         if x.ndim != 2 or x.shape[1] != self.ndim:
@@ -173,6 +179,8 @@ class BSpline(Representation):
 
     ``epsilon`` (None: the base's) and ``max_iterations`` of the V-iteration, which
     starts from the base's core values (``warm_start``; the fixed point is the same).
+    From an improved critic (:mod:`pdtorch.improvement`) the per-core actions it found
+    join U at every core, as in its own iteration.
     """
 
     name = "bspline"
@@ -195,6 +203,10 @@ class BSpline(Representation):
         transitions = sample_dense_transitions(
             base.system, partition, base.actions, chunk_size=self.chunk_size, progress=progress
         )
+        core_actions = base.info.get("core_actions")
+        if core_actions is not None:  # an improved critic: its per-core actions join U
+            extra = sample_dense_core_actions(base.system, partition, core_actions)
+            transitions = append_dense_columns(transitions, extra)
         sampling_time = time.perf_counter() - start
         epsilon = float(base.epsilon if self.epsilon is None else self.epsilon)
         result = fuzzy_v_iteration(

@@ -12,7 +12,8 @@ log = logging.getLogger("pdtorch.representations")
 def load_value_function(config: dict, system: str, representation: str, path):
     """The value function of ``representation`` at ``path``, its config hash checked.
 
-    ``multilinear`` is the V-iteration artifact itself (the V-function's hash); every other
+    ``multilinear`` is the V-iteration artifact itself (the V-function's hash; the improved
+    critic's, :func:`pdtorch.config.critic_hash`, when the system has one); every other
     representation is a ``pdtorch represent`` artifact (:func:`pdtorch.config.representation_hash`).
     """
     from .. import config as cfg
@@ -22,7 +23,7 @@ def load_value_function(config: dict, system: str, representation: str, path):
     recipe = make(representation, **params)
     model = cfg.model_name(config, system)  # the artifact names its registered system
     if representation == DEFAULT:
-        return recipe.load(path, config_hash=cfg.viteration_hash(config, system), system=model)
+        return recipe.load(path, config_hash=cfg.critic_hash(config, system), system=model)
     return recipe.load(
         path, config_hash=cfg.representation_hash(config, system, representation), system=model
     )
@@ -45,7 +46,7 @@ def cmd_represent(args: argparse.Namespace) -> None:
     )
     base = VFunction.load(
         args.vfunction,
-        config_hash=cfg.viteration_hash(config, args.system),
+        config_hash=cfg.critic_hash(config, args.system),
         system=cfg.model_name(config, args.system),
     )
     start = time.perf_counter()

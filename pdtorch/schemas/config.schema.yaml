@@ -224,6 +224,46 @@ $defs:
               written); false: a warning in the log and on the terminal, and a flag in the report.
             type: boolean
             default: false
+      improvement:
+        description: >-
+          Continuous-action improvement of the critic (pdtorch improve,
+          results/<run>/<system>/vfunction.improved.pt): from the V-iteration fixed point,
+          rounds of deriving an action at every core with method, adding that one transition
+          per core to the action set, and V-iterating again (warm-started). When present, the
+          system's representations, evaluations and gains use the improved V-function.
+        type: object
+        additionalProperties: false
+        properties:
+          method:
+            description: >-
+              An entry of the methods block (with its parameters) or a registered derivation
+              method.
+            $ref: "#/$defs/identifier"
+            default: chebyshev_refined
+          params:
+            description: Parameters on top of the method's (checked against its dataclass).
+            type: object
+            default: {}
+          rounds:
+            description: At most this many rounds.
+            type: integer
+            minimum: 1
+            default: 1
+          tolerance:
+            description: Stop earlier when a round moves V by at most this (sup-norm).
+            type: number
+            minimum: 0
+            default: 0
+          epsilon:
+            description: Each round's V-iteration epsilon; null - the viteration block's.
+            type: [number, "null"]
+            exclusiveMinimum: 0
+            default: null
+          chunk_size:
+            description: Cores per derivation call (bounds memory).
+            type: integer
+            minimum: 1
+            default: 2048
       representations:
         description: >-
           V-function representations to evaluate on (pdtorch.representations): name ->

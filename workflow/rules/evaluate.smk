@@ -5,7 +5,7 @@
 
 rule evaluate:
     input:
-        vfunction=rules.viterate.output.vfunction,
+        vfunction=lambda wc: critic_vfunction(wc.system),
     output:
         table=RESULTS / "{system}/eval/{method}.csv",
         trajectories=RESULTS / "{system}/eval/{method}.npz",

@@ -6,9 +6,11 @@
 
 rule gain:
     input:
-        vfunction=lambda wc: RESULTS
-        / wc.system
-        / ("vfunction.pt" if wc.vfunction == "multilinear" else f"vfunction.{wc.vfunction}.pt"),
+        vfunction=lambda wc: (
+            critic_vfunction(wc.system)
+            if wc.vfunction == "multilinear"
+            else RESULTS / wc.system / f"vfunction.{wc.vfunction}.pt"
+        ),
     output:
         table=RESULTS / "{system}/gain/{vfunction}.csv",
     params:

@@ -4,7 +4,7 @@
 
 rule represent:
     input:
-        vfunction=rules.viterate.output.vfunction,
+        vfunction=lambda wc: critic_vfunction(wc.system),
     output:
         vfunction=RESULTS / "{system}/vfunction.{representation}.pt",
     params:
