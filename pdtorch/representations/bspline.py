@@ -27,7 +27,7 @@ import torch
 from ..sampling import append_dense_columns, sample_dense_core_actions, sample_dense_transitions
 from ..systems.base import DTYPE
 from ..vfunction import VFunction
-from ..viteration import fuzzy_v_iteration
+from ..viteration import check_parameters, fuzzy_v_iteration
 from .base import TWO_PI, CoreValueFunction, Representation, base_info, wrap
 
 _PAD = 3  # ghost cores on each side of a dimension
@@ -180,7 +180,10 @@ class BSpline(Representation):
     ``epsilon`` (None: the base's) and ``max_iterations`` of the V-iteration, which
     starts from the base's core values (``warm_start``; the fixed point is the same).
     From an improved critic (:mod:`pdtorch.improvement`) the per-core actions it found
-    join U at every core, as in its own iteration.
+    join U at every core, as in its own iteration. ``layout``: ``dense`` (3^n stored
+    memberships per pair, a CSR sweep) or ``lean`` (:mod:`.bspline_lean`: 1-D weights,
+    the 3^n formed in the sweep; 9x less memory for n = 4, slower per sweep);
+    ``algorithm``/``evaluation_sweeps`` as in :func:`pdtorch.viteration.fuzzy_v_iteration`.
     """
 
     name = "bspline"
@@ -188,8 +191,14 @@ class BSpline(Representation):
     max_iterations: int = 10_000
     warm_start: bool = True
     chunk_size: int = 2048
+    layout: str = "dense"
+    algorithm: str = "plain"
+    evaluation_sweeps: int = 40
 
     def __post_init__(self):
+        if self.layout not in ("dense", "lean"):
+            raise ValueError(f"layout must be 'dense' or 'lean', got {self.layout!r}")
+        check_parameters(0.5, 1.0, 1, self.algorithm, self.evaluation_sweeps)
         if self.epsilon is not None and not self.epsilon > 0:
             raise ValueError(f"epsilon must be > 0 or null (the base's), got {self.epsilon}")
         if self.max_iterations < 1:
@@ -200,13 +209,23 @@ class BSpline(Representation):
     def build(self, base: VFunction, *, progress: bool = False) -> BSplineVFunction:
         partition = BSplinePartition(base.partition.cores, base.partition.periodic)
         start = time.perf_counter()
-        transitions = sample_dense_transitions(
-            base.system, partition, base.actions, chunk_size=self.chunk_size, progress=progress
-        )
-        core_actions = base.info.get("core_actions")
-        if core_actions is not None:  # an improved critic: its per-core actions join U
-            extra = sample_dense_core_actions(base.system, partition, core_actions)
-            transitions = append_dense_columns(transitions, extra)
+        core_actions = base.info.get("core_actions")  # an improved critic's: they join U
+        if self.layout == "lean":
+            from .bspline_lean import append_lean_columns, sample_lean_bspline_transitions
+
+            transitions = sample_lean_bspline_transitions(
+                base.system, partition, base.actions, chunk_size=self.chunk_size
+            )
+            if core_actions is not None:
+                extra = sample_lean_bspline_transitions(base.system, partition, core_actions)
+                transitions = append_lean_columns(transitions, extra)
+        else:
+            transitions = sample_dense_transitions(
+                base.system, partition, base.actions, chunk_size=self.chunk_size, progress=progress
+            )
+            if core_actions is not None:
+                extra = sample_dense_core_actions(base.system, partition, core_actions)
+                transitions = append_dense_columns(transitions, extra)
         sampling_time = time.perf_counter() - start
         epsilon = float(base.epsilon if self.epsilon is None else self.epsilon)
         result = fuzzy_v_iteration(
@@ -216,6 +235,8 @@ class BSpline(Representation):
             max_iterations=self.max_iterations,
             initial=base.values.clone() if self.warm_start else None,
             progress=progress,
+            algorithm=self.algorithm,
+            evaluation_sweeps=self.evaluation_sweeps,
         )
         info = {
             **base_info(base),

@@ -86,12 +86,16 @@ def sample_lean_bspline_transitions(
     chunk_size: int = 4096,
 ) -> LeanBSplineTransitions:
     """Like :func:`pdtorch.sampling.sample_dense_transitions`, in the lean layout; the same
-    next states (fixed chunks, one thread: bitwise reproducible)."""
-    _check_inputs(system, partition, actions, chunk_size)
-    states = partition.core_states()
-    n_states, n_actions, n = states.shape[0], actions.shape[0], partition.ndim
+    next states (fixed chunks, one thread: bitwise reproducible). ``actions``: the set U
+    ``(M, m)`` shared by every core, or ``(N, M, m)``, per core (an improved critic's)."""
+    per_core = actions.ndim == 3
+    _check_inputs(system, partition, actions[0] if per_core else actions, chunk_size)
     if math.prod(f.numel() for f in _padded_folds(partition)) >= 2**31:
         raise ValueError(f"grid {partition.shape} exceeds the int32 padded index range")
+    states = partition.core_states()
+    n_states, n_actions, n = states.shape[0], actions.shape[-2], partition.ndim
+    if per_core and actions.shape[0] != n_states:
+        raise ValueError(f"per-core actions for {actions.shape[0]} cores, not {n_states}")
     base = torch.empty(n_states, n_actions, dtype=torch.int32)
     weights = torch.empty(n, 3, n_states, n_actions, dtype=DTYPE)
     reward = torch.empty(n_states, n_actions, dtype=DTYPE)
@@ -100,7 +104,11 @@ def sample_lean_bspline_transitions(
         for s in range(0, n_states, chunk_size):
             e = min(s + chunk_size, n_states)
             x = states[s:e].repeat_interleave(n_actions, dim=0)
-            u = actions.repeat(e - s, 1)
+            u = (
+                actions[s:e].reshape(-1, actions.shape[-1])
+                if per_core
+                else actions.repeat(e - s, 1)
+            )
             x_next, r, done = system.transition(x, u)
             b, w = _block_corners(partition, x_next)
             base[s:e] = b.view(e - s, n_actions).to(torch.int32)
@@ -109,6 +117,21 @@ def sample_lean_bspline_transitions(
             terminal[s:e] = done.view(e - s, n_actions)
     return LeanBSplineTransitions(
         base, weights, reward, terminal, actions, _padded_folds(partition)
+    )
+
+
+def append_lean_columns(
+    transitions: LeanBSplineTransitions, extra: LeanBSplineTransitions
+) -> LeanBSplineTransitions:
+    """The transitions with ``extra``'s columns (per-core actions) appended."""
+    tr = transitions
+    return LeanBSplineTransitions(
+        torch.cat([tr.base, extra.base], 1),
+        torch.cat([tr.weights, extra.weights], 3),
+        torch.cat([tr.reward, extra.reward], 1),
+        torch.cat([tr.terminal, extra.terminal], 1),
+        tr.actions,
+        tr.folds,
     )
 
 
@@ -124,7 +147,8 @@ class LeanBSplineOperator:
         strides = torch.tensor([math.prod(sizes[d + 1 :]) for d in range(self.ndim)])
         k = torch.arange(3**self.ndim)
         digits = torch.stack([(k // 3**p) % 3 for p in range(self.ndim - 1, -1, -1)], 1)
-        self.offsets = (digits * strides).sum(1)  # (3^n,), C order: the last dim fastest
+        # (3^n,), C order (the last dim fastest); int32 like the bases: half the index bytes
+        self.offsets = (digits * strides).sum(1).to(torch.int32)
         self.chunk_states = max(1, chunk_rows // self.num_actions)
 
     def nbytes(self) -> int:
@@ -139,10 +163,14 @@ class LeanBSplineOperator:
 
     def _future(self, v_pad, base, weights):
         b = base.numel()
-        idx = base.long().unsqueeze(0) + self.offsets.unsqueeze(1)  # (3^n, B)
+        idx = base.unsqueeze(0) + self.offsets.unsqueeze(1)  # (3^n, B) int32
         vals = v_pad.index_select(0, idx.view(-1)).view(-1, b)
         for d in range(self.ndim - 1, -1, -1):  # the last dimension is the fastest digit
-            vals = (vals.view(-1, 3, b) * weights[d]).sum(1)
+            vals, w = vals.view(-1, 3, b), weights[d]
+            # w0 v0 + w1 v1 + w2 v2 by two fused addcmuls: ~2x faster than (v * w).sum(1)
+            vals = torch.addcmul(
+                torch.addcmul(vals[:, 0] * w[0], vals[:, 1], w[1]), vals[:, 2], w[2]
+            )
         return vals.view(b)
 
     def _q(self, v_pad, gamma, base, weights, reward, terminal):
