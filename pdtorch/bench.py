@@ -49,17 +49,27 @@ def config_with_counts(config: dict[str, Any], system: str, counts: list[int] | 
 
 
 VARIANTS = ("plain-csr", "plain-lean", "mpi-csr", "mpi-lean")
+# the B-spline representation's V-iteration (3^n memberships): dense (CSR) or lean layout
+BSPLINE_VARIANTS = (
+    "bspline-plain-dense",
+    "bspline-plain-lean",
+    "bspline-mpi-dense",
+    "bspline-mpi-lean",
+)
 
 
 def parse_variant(variant: str, evaluation_sweeps: int) -> tuple[str, str, int]:
-    """``"mpi-csr"`` or ``"mpi-csr/50"`` (50 evaluation sweeps) -> (algorithm, layout, sweeps)."""
+    """``"mpi-csr"`` or ``"mpi-csr/50"`` (50 evaluation sweeps) -> (algorithm, layout, sweeps);
+    a B-spline variant's layout is ``bspline-dense`` or ``bspline-lean``."""
     name, _, sweeps = variant.partition("/")
-    if name not in VARIANTS or (sweeps and not (sweeps.isdigit() and name.startswith("mpi"))):
+    known = name in VARIANTS or name in BSPLINE_VARIANTS
+    if not known or (sweeps and not (sweeps.isdigit() and "mpi" in name)):
         raise ValueError(
-            f"unknown variant {variant!r}; expected one of {VARIANTS}, an mpi one optionally "
-            "with /SWEEPS (e.g. mpi-csr/50)"
+            f"unknown variant {variant!r}; expected one of {VARIANTS + BSPLINE_VARIANTS}, an mpi "
+            "one optionally with /SWEEPS (e.g. mpi-csr/50)"
         )
-    algorithm, layout = name.split("-")
+    *family, algorithm, layout = name.split("-")
+    layout = "-".join([*family, layout])
     return algorithm, layout, int(sweeps) if sweeps else evaluation_sweeps
 
 
@@ -101,12 +111,17 @@ def worker(task: dict[str, Any]) -> dict[str, Any]:
         }
     vconf = cfg.system_config(config, name).get("viteration", {})
     algorithm, layout, sweeps = parse_variant(task["variant"], int(task["evaluation_sweeps"]))
-    tr = Transitions.load(task["transitions"])
-    pairs = tr.reward.numel()
-    if layout == "csr":  # column indices, weights, row pointer, reward: as the CSR path reads
-        nbytes = pairs * (2 ** len(tr.grid_shape) * (4 + 8) + 4 + tr.reward.element_size())
+    sampling = 0.0
+    if layout.startswith("bspline"):  # sample the B-spline memberships here: part of the cost
+        tr, sampling = _bspline_transitions(config, name, layout)
+        layout, nbytes = "csr", tr.nbytes()  # dense ones take the CSR sweep, lean their own
     else:
-        nbytes = tr.nbytes()
+        tr = Transitions.load(task["transitions"])
+        if layout == "csr":  # column indices, weights, row pointer, reward: as CSR reads
+            nbytes = tr.reward.numel() * (2 ** len(tr.grid_shape) * 12 + 4 + 8)
+        else:
+            nbytes = tr.nbytes()
+    pairs = tr.reward.numel()
     cpu = time.process_time()
     res = fuzzy_v_iteration(
         tr,
@@ -120,6 +135,7 @@ def worker(task: dict[str, Any]) -> dict[str, Any]:
     cpu = time.process_time() - cpu
     torch.save(res.values, task["values"])
     return {
+        "sampling_seconds": sampling,  # B-spline variants: their own sampling, before the timing
         "seconds": res.wall_time,  # includes building the layout (CSR: expanding the cells)
         "cpu_seconds": cpu,  # all threads: on a loaded machine closer to the work than wall
         "peak_rss": _peak_rss(),
@@ -128,6 +144,24 @@ def worker(task: dict[str, Any]) -> dict[str, Any]:
         "converged": res.converged,
         "bytes_per_pair": nbytes / pairs,
     }
+
+
+def _bspline_transitions(config: dict[str, Any], name: str, layout: str):
+    """The B-spline memberships of the config's grid for U, dense or lean, and seconds taken."""
+    from .representations.bspline import BSplinePartition
+    from .representations.bspline_lean import sample_lean_bspline_transitions
+    from .sampling import sample_dense_transitions
+
+    system = cfg.build_system(config, name)
+    fuzzy = cfg.build_partition(config, name, system)
+    partition = BSplinePartition(fuzzy.cores, fuzzy.periodic)
+    actions = cfg.build_actions(config, name, system)
+    sample = (
+        sample_lean_bspline_transitions if layout == "bspline-lean" else sample_dense_transitions
+    )
+    start = time.perf_counter()
+    tr = sample(system, partition, actions)
+    return tr, time.perf_counter() - start
 
 
 def _spawn(task: dict[str, Any]) -> dict[str, Any]:
@@ -189,18 +223,24 @@ def viter_benchmark(
                 task.update(gamma=gamma, evaluation_sweeps=evaluation_sweeps)
                 task["values"] = str(Path(tmp) / f"{v.replace('/', '_')}.pt")
                 runs[v].append(_spawn(task))
-                log(f"  round {r + 1}: {v:<10} {runs[v][-1]['seconds']:8.1f} s")
+                log(f"  round {r + 1}: {v:<19} {runs[v][-1]['seconds']:8.1f} s")
         values = {v: torch.load(Path(tmp) / f"{v.replace('/', '_')}.pt") for v in variants}
+
+    def family(v: str) -> str:  # |dV| within a family: B-spline and multilinear V differ
+        return "bspline" if v.startswith("bspline") else "multilinear"
+
+    refs = {family(v): v for v in reversed(variants)}  # the first variant of each family
     ref = variants[0]
     bound = gamma * epsilon / (1 - gamma)
     log(
         f"\ntime to epsilon: median of {rounds} interleaved rounds [min-max] (shared machine; "
         "CPU s: the process's CPU time over all threads, median; per-round: median of the "
         f"speed-ups against {variants[0]} within each round); "
-        f"|dV| = max |V - V_{ref}|, each V is within {bound:.2g} of V*"
+        f"|dV| = max |V - V_ref| (ref: the first variant of its family, multilinear or "
+        f"B-spline), each V is within {bound:.2g} of V*"
     )
     head = (
-        f"{'variant':<13} {'time to eps (s)':>22} {'speed-up':>8} {'backups':>7} "
+        f"{'variant':<19} {'time to eps (s)':>22} {'speed-up':>8} {'backups':>7} "
         f"{'eval sweeps':>11} {'peak RSS GiB':>12} {'B/(s,a)':>8} {'|dV|':>8} "
         f"{'CPU s':>7} {'CPU speed-up':>12} {'per-round':>9}"
     )
@@ -217,7 +257,7 @@ def viter_benchmark(
             a["seconds"] / b["seconds"] for a, b in zip(runs[ref], runs[v], strict=True)
         )
         last = runs[v][-1]
-        dv = float((values[v] - values[ref]).abs().max())
+        dv = float((values[v] - values[refs[family(v)]]).abs().max())
         out[v] = {
             "seconds": t,
             "min_s": min(ts),
@@ -235,7 +275,7 @@ def viter_benchmark(
         }
         o = out[v]
         log(
-            f"{v:<13} {t:8.1f} [{min(ts):6.1f}-{max(ts):6.1f}] {o['speedup']:7.2f}x "
+            f"{v:<19} {t:8.1f} [{min(ts):6.1f}-{max(ts):6.1f}] {o['speedup']:7.2f}x "
             f"{o['iterations']:7d} {o['evaluation_sweeps']:11d} {o['peak_rss'] / 2**30:12.2f} "
             f"{o['bytes_per_pair']:8.1f} {dv:8.1e} {cpu:7.1f} {o['cpu_speedup']:11.2f}x "
             f"{per_round:8.2f}x"
@@ -243,7 +283,11 @@ def viter_benchmark(
         if not o["converged"]:
             log(f"  warning: {v} stopped at max_iterations before epsilon")
         if dv > 2 * bound:
-            log(f"  ERROR: {v} differs from {ref} by more than 2 x the bound {bound:.2g}")
+            log(
+                f"  ERROR: {v} differs from {refs[family(v)]} by more than 2x the bound {bound:.2g}"
+            )
+        if last["sampling_seconds"]:
+            log(f"  {v}: sampling its B-spline memberships took {last['sampling_seconds']:.1f} s")
     out["_sampling"] = {k: info[k] for k in ("seconds", "peak_rss", "cores", "actions")}
     return out
 
@@ -270,7 +314,8 @@ def add_viter_arguments(p: argparse.ArgumentParser) -> None:
         "--variants",
         nargs="+",
         default=list(VARIANTS),
-        help=f"what to run, some of {' '.join(VARIANTS)}; an mpi variant may name its sweeps "
+        help=f"what to run, some of {' '.join(VARIANTS + BSPLINE_VARIANTS)}; an mpi variant may "
+        "name its sweeps "
         "per backup, e.g. mpi-csr/50 (default: --evaluation-sweeps); the first is the reference",
     )
     p.add_argument("--evaluation-sweeps", type=int, default=40, help="mpi sweeps per backup")

@@ -341,17 +341,19 @@ def sample_dense_transitions(
     per next state. Bitwise reproducible in the same way."""
     _check_inputs(system, partition, actions, chunk_size)
     states = partition.core_states()
-    n_states, n_actions = states.shape[0], actions.shape[0]
-    idx_chunks, w_chunks = [], []
+    n_states, n_actions, k = states.shape[0], actions.shape[0], partition.num_memberships
+    # written in place, chunk by chunk: no list of chunks and a concatenated copy (2x peak)
+    next_idx = torch.empty(n_states, n_actions, k, dtype=torch.int32)
+    next_w = torch.empty(n_states, n_actions, k, dtype=DTYPE)
     reward = torch.empty(n_states, n_actions, dtype=DTYPE)
     terminal = torch.empty(n_states, n_actions, dtype=torch.bool)
     for s, e, x_next, r, done in _next_states(system, states, actions, chunk_size, progress):
         idx, w = partition.memberships(x_next)
-        idx_chunks.append(idx.reshape(e - s, n_actions, -1).to(torch.int32))
-        w_chunks.append(w.reshape(e - s, n_actions, -1))
+        next_idx[s:e] = idx.reshape(e - s, n_actions, k)
+        next_w[s:e] = w.reshape(e - s, n_actions, k)
         reward[s:e] = r.view(e - s, n_actions)
         terminal[s:e] = done.view(e - s, n_actions)
-    return DenseTransitions(torch.cat(idx_chunks), torch.cat(w_chunks), reward, terminal, actions)
+    return DenseTransitions(next_idx, next_w, reward, terminal, actions)
 
 
 def _check_inputs(system: System, partition, actions: torch.Tensor, chunk_size: int) -> None:
