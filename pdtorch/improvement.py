@@ -48,6 +48,7 @@ import dataclasses
 import logging
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -151,23 +152,29 @@ def improve(
     tolerance: float = 0.0,
     epsilon: float | None = None,
     max_iterations: int = 10_000,
+    algorithm: str = "plain",
+    evaluation_sweeps: int = 40,
     layout: str = "csr",
     chunk_size: int = 2048,
     progress: bool = False,
+    on_round: Callable[[int, torch.Tensor], None] | None = None,
 ) -> ImprovementResult:
     """Rounds of per-core action augmentation from the discrete fixed point ``vfunction``.
 
     ``transitions``: the lean transitions of U on ``vfunction``'s grid (the ``sample``
     artifact); ``method``: the derivation method of ``pi_k``; ``epsilon`` of each round's
-    V-iteration (None: ``vfunction.epsilon``); ``layout`` its sweep kernel; ``chunk_size``
-    cores per derive call. See the module docstring for the guarantees.
+    V-iteration (None: ``vfunction.epsilon``); ``algorithm``, ``evaluation_sweeps`` and
+    ``layout`` as in :func:`~pdtorch.viteration.fuzzy_v_iteration` (mpi: the same fixed
+    point and bound); ``chunk_size``
+    cores per derive call; ``on_round(k, V_k)`` is called after every round (benchmarks
+    measure each round's V). See the module docstring for the guarantees.
     """
     check_improvement(rounds, tolerance, chunk_size)
     if not isinstance(method, Method):
         raise TypeError(f"method must be a pdtorch.derivation.Method, got {type(method).__name__}")
     epsilon = float(vfunction.epsilon if epsilon is None else epsilon)
     gamma = float(vfunction.gamma)
-    check_parameters(gamma, epsilon, max_iterations)
+    check_parameters(gamma, epsilon, max_iterations, algorithm, evaluation_sweeps)
     partition, system = vfunction.partition, vfunction.system
     if transitions.num_states != partition.num_cores or (
         tuple(transitions.grid_shape) != tuple(partition.shape)
@@ -197,6 +204,8 @@ def improve(
             max_iterations=max_iterations,
             initial=values,
             progress=progress,
+            algorithm=algorithm,
+            evaluation_sweeps=evaluation_sweeps,
             layout=layout,
         )
         change = float((vi.values - values).abs().max())
@@ -218,6 +227,8 @@ def improve(
             vi.wall_time,
             change,
         )
+        if on_round is not None:
+            on_round(k, values)
         if change <= tolerance:
             result.converged = True
             break
@@ -287,6 +298,8 @@ def cmd_improve(args: argparse.Namespace) -> None:
         tolerance=float(block["tolerance"]),
         epsilon=epsilon,
         max_iterations=int(vconf["max_iterations"]),
+        algorithm=str(vconf["algorithm"]),
+        evaluation_sweeps=int(vconf["evaluation_sweeps"]),
         layout=str(vconf["layout"]),
         chunk_size=int(block["chunk_size"]),
         progress=args.progress,
