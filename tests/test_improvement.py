@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -254,3 +255,50 @@ def test_cli_improve_writes_a_vfunction_artifact_that_every_representation_build
     bound = 2 * delta(base, base.epsilon)
     assert float((improved_b.values - plain_b.values).min()) >= -bound
     assert float((improved_b.values - plain_b.values).max()) > 100 * bound
+
+
+# ---------------------------------------------------------------------------- workflow
+TINY = """
+run: tiny
+seed: 2016
+systems:
+  pendulum:
+    grid: [{count: 20}, {count: 21, exponent: 1.5}]
+    viteration: {epsilon: 1.0e-5}
+    improvement: {method: chebyshev, rounds: 2}
+    evaluation: {horizon: 50, initial_states: 4, trajectories: 1}
+    representations:
+      multilinear: {}
+      pchip: {methods: [discrete, chebyshev]}
+      bspline: {layout: lean, algorithm: mpi, methods: [discrete, chebyshev]}
+methods:
+  discrete: {}
+  fine_grid: {points: 11}
+  chebyshev: {degree: 4}
+stats: {resamples: 200}
+"""
+
+
+@pytest.mark.slow
+def test_workflow_feeds_the_improved_critic_downstream_and_reruns_only_from_it(tmp_path):
+    """rule improve between viterate and represent/evaluate/gain; a rounds change re-runs
+    improve and what follows, never sample or viterate."""
+    from conftest import snakemake
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY)
+    snakemake(tmp_path, "--cores", "2", configfile=path)
+    results = tmp_path / "results" / "tiny" / "pendulum"
+    valid = cfg.load(path)
+    improved = VFunction.load(
+        results / "vfunction.improved.pt", config_hash=cfg.improvement_hash(valid, "pendulum")
+    )
+    assert improved.info["improvement"]["rounds"] == 2
+    for rep in ("pchip", "bspline"):  # built from the improved critic: its hash in their keys
+        data = torch.load(results / f"vfunction.{rep}.pt", weights_only=True)
+        assert data["config_hash"] == cfg.representation_hash(valid, "pendulum", rep)
+    path.write_text(TINY.replace("rounds: 2", "rounds: 1"))
+    plan = snakemake(tmp_path, "--cores", "2", "-n", configfile=path).stdout
+    jobs = dict(re.findall(r"^(\w+)\s+(\d+)$", plan, flags=re.M))
+    assert "sample" not in jobs and "viterate" not in jobs
+    assert jobs["improve"] == "1" and jobs["represent"] == "2" and "gain" in jobs
