@@ -28,8 +28,9 @@ import torch
 from pdtorch import config as cfg
 from pdtorch.gain import gain_table
 from pdtorch.improvement import improve
-from pdtorch.sampling import sample_transitions
+from pdtorch.sampling import Transitions, sample_transitions
 from pdtorch.solve import solve_sampled
+from pdtorch.vfunction import VFunction
 
 
 def peak_rss_gib() -> float:
@@ -49,6 +50,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--resamples", type=int, default=999)
     parser.add_argument("--out", help="CSV of the gain tables, one block per round")
+    parser.add_argument("--transitions", help="reuse these (sample's artifact) instead of sampling")
+    parser.add_argument("--vfunction", help="reuse this V-function instead of V-iterating")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     config = cfg.load(args.config)
@@ -62,9 +65,15 @@ def main(argv: list[str] | None = None) -> int:
     methods = {m: cfg.build_method(config, m) for m in args.methods}
     print(f"{name}: {partition.num_cores} cores x {actions.shape[0]} actions", flush=True)
     t0, c0 = time.perf_counter(), time.process_time()
-    transitions = sample_transitions(system, partition, actions)
+    if args.transitions:
+        transitions = Transitions.load(args.transitions, system=system.name)
+    else:
+        transitions = sample_transitions(system, partition, actions)
     print(f"sampled in {time.perf_counter() - t0:.1f} s ({time.process_time() - c0:.1f} CPU s)")
-    base = solve_sampled(system, partition, transitions, epsilon=float(vconf["epsilon"]))
+    if args.vfunction:
+        base = VFunction.load(args.vfunction, system=system.name)
+    else:
+        base = solve_sampled(system, partition, transitions, epsilon=float(vconf["epsilon"]))
     base.config_hash = ""
     print(f"V-iteration: {base.iterations} sweeps, {base.wall_time:.1f} s", flush=True)
     tables = []
