@@ -139,6 +139,22 @@ def test_improved_critic_converges_to_the_lqr_value_near_the_goal():
     assert bool((fine < three).all())
 
 
+def test_the_stopping_rule_is_the_tolerance_or_the_rounds():
+    _, _, transitions, v0 = scalar_problem(41)
+    method = make("chebyshev", degree=4)
+    loose = improvement.improve(v0, transitions, method, rounds=5, tolerance=1e9, epsilon=EPS)
+    assert loose.rounds == 1 and loose.converged  # the first change is within the tolerance
+    tight = improvement.improve(v0, transitions, method, rounds=3, tolerance=0.0, epsilon=EPS)
+    assert tight.rounds == 3 and not tight.converged and tight.changes[0] > 0
+    assert tight.changes[0] == pytest.approx(
+        float((tight_first(v0, transitions) - v0.values).abs().max())
+    )
+
+
+def tight_first(v0, transitions):
+    return improvement.improve(v0, transitions, make("chebyshev", degree=4), epsilon=EPS).values
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
