@@ -4,7 +4,8 @@
         --system pendulum [--rounds 2] [--method chebyshev_refined] \\
         [--methods discrete fine_grid chebyshev chebyshev_refined gradient] [--out T.csv]
 
-Samples and V-iterates the system on the config's grid (its viteration block), then runs
+Samples and V-iterates the system on the config's grid (its viteration block: epsilon,
+algorithm, sweeps), then runs
 ``pdtorch.improvement.improve`` with ``--method`` (an entry of the config's methods block),
 and after V-iteration and after every round tabulates what the gain stage computes
 (``pdtorch.gain.gain_table``: on the config's gain ball, default the grid's, 200 seeded
@@ -29,8 +30,8 @@ from pdtorch import config as cfg
 from pdtorch.gain import gain_table
 from pdtorch.improvement import improve
 from pdtorch.sampling import Transitions, sample_transitions
-from pdtorch.solve import solve_sampled
 from pdtorch.vfunction import VFunction
+from pdtorch.viteration import fuzzy_v_iteration
 
 
 def peak_rss_gib() -> float:
@@ -41,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", required=True)
     parser.add_argument("--system", default="pendulum")
-    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--rounds", type=int, default=2, help="0: V-iteration's critic only")
     parser.add_argument("--method", default="chebyshev_refined")
     parser.add_argument(
         "--methods", nargs="+", default=["discrete", "chebyshev", "chebyshev_refined", "gradient"]
@@ -73,7 +74,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.vfunction:
         base = VFunction.load(args.vfunction, system=system.name)
     else:
-        base = solve_sampled(system, partition, transitions, epsilon=float(vconf["epsilon"]))
+        epsilon = float(vconf["epsilon"])
+        result = fuzzy_v_iteration(
+            transitions,
+            system.gamma,
+            epsilon,
+            max_iterations=int(vconf["max_iterations"]),
+            algorithm=str(vconf["algorithm"]),
+            evaluation_sweeps=int(vconf["evaluation_sweeps"]),
+        )
+        base = VFunction.from_iteration(system, partition, actions, result, epsilon)
     base.config_hash = ""
     print(f"V-iteration: {base.iterations} sweeps, {base.wall_time:.1f} s", flush=True)
     tables = []
@@ -103,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"round {k}: V_hat / LQR at radius {ratios}; gain error {errors}", flush=True)
 
     measure(0, base.values)
+    if args.rounds == 0:  # the critic as V-iteration left it (e.g. to compare grids)
+        print(f"peak RSS {peak_rss_gib():.2f} GiB")
+        return 0
     c1 = time.process_time()
     res = improve(
         base,
