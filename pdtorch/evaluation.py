@@ -43,7 +43,8 @@ import torch
 
 from .derivation.base import Method, Objective
 from .progress import bar as tqdm
-from .systems.base import DTYPE, System
+from .representations import DEFAULT
+from .systems.base import DTYPE, System, initial_states
 from .vfunction import ValueFunction
 
 if TYPE_CHECKING:
@@ -65,22 +66,6 @@ TABLE_COLUMNS = [
     "ms_per_decision",
 ]
 TRAJECTORY_ARRAYS = ("states", "actions", "rewards", "initial_state")
-
-
-def initial_states(system: System, count: int, seed: int) -> torch.Tensor:
-    """``(count, n)`` evaluation start states: row 0 the canonical start, the rest uniform.
-
-    The others are drawn uniformly from ``system.initial_state_box()`` with a
-    ``torch.Generator`` seeded by ``seed``, so every method sees the same set.
-    """
-    if int(count) != count or count < 1:
-        raise ValueError(f"count of initial states must be an integer >= 1, got {count!r}")
-    count = int(count)
-    low, high = (t.to(DTYPE) for t in system.initial_state_box())
-    gen = torch.Generator().manual_seed(int(seed))
-    u = torch.rand(count - 1, system.state_dim, generator=gen, dtype=DTYPE)
-    rest = low + (high - low) * u
-    return torch.cat([system.canonical_start().to(DTYPE).unsqueeze(0), rest], dim=0)
 
 
 @dataclasses.dataclass
@@ -221,7 +206,7 @@ def episode_columns(
     method_name: str,
     roll: Rollout,
     initial_state: list[int] | None = None,
-    vfunction: str = "multilinear",
+    vfunction: str = DEFAULT,
 ) -> dict[str, list]:
     """The episode table as plain columns (Python values), keyed and ordered by
     :data:`TABLE_COLUMNS`; :func:`episode_table` makes a DataFrame of them."""
@@ -247,7 +232,7 @@ def episode_table(
     method_name: str,
     roll: Rollout,
     initial_state: list[int] | None = None,
-    vfunction: str = "multilinear",
+    vfunction: str = DEFAULT,
 ) -> pd.DataFrame:
     """One row per initial state, columns :data:`TABLE_COLUMNS`.
 
@@ -286,7 +271,7 @@ def evaluate_columns(
     trajectory_rows: list[int] | range,
     *,
     progress: bool = False,
-    representation: str = "multilinear",
+    representation: str = DEFAULT,
     system_name: str | None = None,
 ) -> tuple[dict[str, list], dict[str, np.ndarray]]:
     """:func:`evaluate` with the episode table as plain columns (:func:`episode_columns`)."""
@@ -353,7 +338,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     system = cfg.build_system(config, args.system)
     settings = evaluation_settings(config, args.system)
     method = cfg.build_method(config, args.method)
-    from .representations.cli import load_value_function
+    from .represent import load_value_function
 
     vfunction = load_value_function(config, args.system, args.representation, args.vfunction)
     x0 = initial_states(system, settings["initial_states"], int(config["seed"]))
@@ -398,8 +383,8 @@ def register_cli(sub, stage) -> None:
     p.add_argument("--method", required=True, help="a method of the config's `methods` block")
     p.add_argument(
         "--representation",
-        default="multilinear",
-        help="V-function representation of --vfunction (default: multilinear)",
+        default=DEFAULT,
+        help=f"V-function representation of --vfunction (default: {DEFAULT})",
     )
     p.add_argument(
         "--vfunction",

@@ -32,7 +32,7 @@ import warnings
 
 import torch
 
-from .progress import bar as tqdm
+from .progress import ResidualBar
 from .sampling import DenseTransitions, Transitions
 
 ALGORITHMS = ("plain", "mpi")
@@ -291,32 +291,6 @@ def check_parameters(
         raise ValueError(f"evaluation_sweeps must be >= 0, got {evaluation_sweeps}")
 
 
-class ResidualBar:
-    """Progress as the residual's way down to epsilon on a log scale: the bar's total is
-    ``log10(first residual / epsilon)`` decades, so it fills when V-iteration stops and,
-    convergence being geometric, its ETA is meaningful."""
-
-    def __init__(self, epsilon: float, disable: bool, desc: str = "V-iteration", file=None):
-        self.epsilon, self.first, self.desc = epsilon, None, desc
-        fmt = "{desc} {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]"
-        where = {} if file is None else {"file": file}  # default: pdtorch.progress decides
-        self.bar = tqdm(total=1.0, desc=desc, disable=disable, bar_format=fmt, **where)
-
-    def update(self, residual: float, backups: int) -> None:
-        if self.first is None and residual > 0:
-            self.first = residual
-            self.bar.total = max(math.log10(residual / self.epsilon), 1e-9)
-        if self.first is not None and residual > 0:
-            done = math.log10(self.first / residual)
-            self.bar.n = min(max(done, 0.0), self.bar.total)
-        self.bar.set_description_str(
-            f"{self.desc}: {backups} backups, residual {residual:.2e} -> {self.epsilon:.0e}"
-        )
-
-    def close(self) -> None:
-        self.bar.close()
-
-
 def fuzzy_v_iteration(
     transitions: Transitions | DenseTransitions,
     gamma: float,
@@ -386,17 +360,17 @@ def fuzzy_v_iteration(
     )
 
 
-def unconverged_warnings(results, systems) -> list[str]:
-    """One warning line per system whose ``<results>/<system>/viteration.json`` (the
-    ``viterate`` summary) says it stopped at ``max_iterations`` before reaching epsilon."""
+def unconverged_warnings(summaries) -> list[str]:
+    """One warning line per system of ``summaries`` (system -> the path of its ``viterate``
+    JSON summary, :meth:`pdtorch.plan.Layout.viteration_summary`) that says it stopped at
+    ``max_iterations`` before reaching epsilon; a missing summary says nothing."""
     import json
     from pathlib import Path
 
     lines = []
-    for system in systems:
-        path = Path(results) / system / "viteration.json"
-        if path.exists():
-            info = json.loads(path.read_text())
+    for system, path in summaries.items():
+        if Path(path).exists():
+            info = json.loads(Path(path).read_text())
             if not info.get("converged", True):
                 lines.append(
                     f"WARNING: V-iteration of {system} did not converge: stopped at "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -179,7 +180,7 @@ def test_a_method_name_instead_of_a_method_is_a_clear_error():
 
 # ---------------------------------------------------------------------------- config, artifact
 def small_config(**improvement_block):
-    config = yaml.safe_load(open(cfg.Path(__file__).parents[1] / "workflow/config/quick.yaml"))
+    config = yaml.safe_load((Path(__file__).parents[1] / "workflow/config/quick.yaml").read_text())
     config.pop("gym_eval")
     config["systems"] = {"pendulum": copy.deepcopy(config["systems"]["pendulum"])}
     config["systems"]["pendulum"]["grid"] = [{"count": 20}, {"count": 21, "exponent": 1.5}]
@@ -241,7 +242,7 @@ def test_bad_improvement_config_is_one_clear_line(block, message):
 def test_cli_improve_writes_a_vfunction_artifact_that_every_representation_builds_from(tmp_path):
     from pdtorch import representations
     from pdtorch.cli import main
-    from pdtorch.representations.cli import load_value_function
+    from pdtorch.represent import load_value_function
 
     config = small_config(rounds=2)
     path = tmp_path / "c.yaml"

@@ -3,25 +3,25 @@
 
 rule sample:
     output:
-        transitions=RESULTS / "{system}/transitions.pt",
-    params:
-        # what the transition artifact depends on (params, grid, actions): nothing else re-runs it
-        key=lambda wc: as_key(pdtorch.config.sampling_key(config, wc.system)),
-        config=CONFIG,
-    conda:
-        "../envs/pdtorch.yaml"
+        transitions=LAYOUT.transitions("{system}"),
     log:
-        RESULTS / "logs/sample/{system}.log",
+        LAYOUT.log("sample", "{system}"),
     benchmark:
-        RESULTS / "benchmarks/sample/{system}.tsv"
+        LAYOUT.benchmark("sample", "{system}")
     # first: everything else waits for it. One thread: a second one gained nothing here (the
     # double pendulum's 7.1 s with two, 6.8 s with one; the same bits), and two samples share
     # the two cores
-    priority: 3
+    priority: PRIORITY["sample"]
+    conda:
+        "../envs/pdtorch.yaml"
     threads: 1
     resources:
         mem_mb=4000,
         runtime=30,
+    params:
+        # what the transition artifact depends on (params, grid, actions): nothing else re-runs it
+        key=lambda wc: as_key(pdtorch.config.sampling_key(config, wc.system)),
+        config=CONFIG,
     shell:
         "pdtorch sample --config {params.config} --system {wildcards.system} --out {output.transitions}"
         " --threads {threads} --progress > {log} 2>&1"
