@@ -97,7 +97,7 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     eval_systems = plan.evaluated_systems(config)
     vfunctions, viteration = {}, {}
     for system in systems:
-        path = layout.vfunction(system)
+        path = plan.critic(config, layout, system)  # the improved critic where there is one
         vfunctions[system] = load_value_function(config, system, DEFAULT, path)
         summary_path = layout.viteration_summary(system)
         viteration[system] = (

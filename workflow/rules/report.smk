@@ -6,7 +6,7 @@ rule report:
         summary=rules.stats.output.summary,
         tests=rules.stats.output.tests,
         episodes=rules.stats.output.episodes,
-        vfunctions=[LAYOUT.vfunction(s) for s in SYSTEMS],
+        vfunctions=[pdtorch.plan.critic(config, LAYOUT, s) for s in SYSTEMS],
         viteration=[LAYOUT.viteration_summary(s) for s in SYSTEMS],
         trajectories=evaluation_outputs("npz"),
         gains=gain_outputs(),
