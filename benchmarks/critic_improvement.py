@@ -49,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--chunk-size", type=int, default=4096)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--objective", default="fused", help="fused | eager (G at the cores)")
     parser.add_argument("--resamples", type=int, default=999)
     parser.add_argument("--out", help="CSV of the gain tables, one block per round")
     parser.add_argument("--transitions", help="reuse these (sample's artifact) instead of sampling")
@@ -126,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         algorithm=str(vconf["algorithm"]),
         evaluation_sweeps=int(vconf["evaluation_sweeps"]),
         chunk_size=args.chunk_size,
+        objective=args.objective,
         on_round=measure,
     )
     cpu = time.process_time() - c1

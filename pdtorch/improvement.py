@@ -53,7 +53,7 @@ from typing import Any
 
 import torch
 
-from .derivation.base import Method, Objective
+from .derivation.base import Method, make_objective
 from .progress import bar as tqdm
 from .sampling import Transitions, append_columns, sample_core_actions
 from .vfunction import VFunction
@@ -126,12 +126,18 @@ def check_improvement(rounds: Any, tolerance: Any, chunk_size: Any = 1) -> None:
 
 
 def derive_at_cores(
-    vfunction: VFunction, method: Method, *, chunk_size: int = 2048, progress: bool = False
+    vfunction: VFunction,
+    method: Method,
+    *,
+    chunk_size: int = 2048,
+    objective: str = "fused",
+    progress: bool = False,
 ) -> tuple[torch.Tensor, int]:
-    """``pi(x_i)`` ``(N, m)`` at every core of ``vfunction``'s partition (G from its values),
-    ``chunk_size`` cores per call of ``method.derive``, and its evaluations per core."""
+    """``pi(x_i)`` ``(N, m)`` at every core of ``vfunction``'s partition (G from its values,
+    ``objective`` as :func:`pdtorch.derivation.base.make_objective`), ``chunk_size`` cores per
+    call of ``method.derive``, and its evaluations per core."""
     states = vfunction.partition.core_states()
-    objective = Objective(vfunction)
+    objective = make_objective(vfunction, objective)
     out = torch.empty(states.shape[0], vfunction.system.action_dim, dtype=states.dtype)
     evaluations = 0
     starts = range(0, states.shape[0], chunk_size)
@@ -156,6 +162,7 @@ def improve(
     evaluation_sweeps: int = 40,
     layout: str = "csr",
     chunk_size: int = 2048,
+    objective: str = "fused",
     progress: bool = False,
     on_round: Callable[[int, torch.Tensor], None] | None = None,
 ) -> ImprovementResult:
@@ -165,7 +172,8 @@ def improve(
     artifact); ``method``: the derivation method of ``pi_k``; ``epsilon`` of each round's
     V-iteration (None: ``vfunction.epsilon``); ``algorithm``, ``evaluation_sweeps`` and
     ``layout`` as in :func:`~pdtorch.viteration.fuzzy_v_iteration` (mpi: the same fixed
-    point and bound); ``chunk_size``
+    point and bound); ``objective``: how G is computed at the cores (``"fused"`` compiled
+    kernels or ``"eager"`` torch ops, equal within rounding); ``chunk_size``
     cores per derive call; ``on_round(k, V_k)`` is called after every round (benchmarks
     measure each round's V). See the module docstring for the guarantees.
     """
@@ -190,7 +198,9 @@ def improve(
     for k in range(1, rounds + 1):
         current = dataclasses.replace(vfunction, values=values)
         start = time.perf_counter()
-        pi, evaluations = derive_at_cores(current, method, chunk_size=chunk_size, progress=progress)
+        pi, evaluations = derive_at_cores(
+            current, method, chunk_size=chunk_size, objective=objective, progress=progress
+        )
         result.derivation_seconds.append(time.perf_counter() - start)
         result.evaluations_per_core.append(evaluations)
         start = time.perf_counter()
@@ -302,6 +312,7 @@ def cmd_improve(args: argparse.Namespace) -> None:
         evaluation_sweeps=int(vconf["evaluation_sweeps"]),
         layout=str(vconf["layout"]),
         chunk_size=int(block["chunk_size"]),
+        objective=str(block["objective"]),
         progress=args.progress,
     )
     improved = improved_vfunction(

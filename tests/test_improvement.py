@@ -200,6 +200,7 @@ def test_config_defaults_and_keys_cache_only_downstream():
         "tolerance": 0,
         "epsilon": None,
         "chunk_size": 2048,
+        "objective": "fused",
     }
     label, method = cfg.improvement_method(config, "pendulum")
     assert label == "chebyshev_refined" and method.refine_steps == 3  # the methods block's entry

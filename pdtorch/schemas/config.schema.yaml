@@ -264,6 +264,12 @@ $defs:
             type: integer
             minimum: 1
             default: 2048
+          objective:
+            description: >-
+              How G is computed at the cores - fused (compiled kernels) or eager (torch ops,
+              the reference); the two agree within rounding.
+            enum: [fused, eager]
+            default: fused
       representations:
         description: >-
           V-function representations to evaluate on (pdtorch.representations): name ->
