@@ -34,6 +34,7 @@ from ``pdtorch.config`` itself. What a run computes, and where, is :mod:`pdtorch
 from __future__ import annotations
 
 from ..errors import ConfigError
+from .action_study import action_studies, check_action_studies
 from .builders import (
     build_actions,
     build_method,
@@ -67,16 +68,19 @@ from .keys import (
     viteration_key,
 )
 from .loading import load, schema, validate
+from .method_budget import max_candidates, method_entry
 from .params import check_method, check_representation
 
 __all__ = [
     "MULTILINEAR_METHODS",
     "ConfigError",
+    "action_studies",
     "build_actions",
     "build_method",
     "build_partition",
     "build_system",
     "check",
+    "check_action_studies",
     "check_gain_config",
     "check_method",
     "check_representation",
@@ -90,6 +94,8 @@ __all__ = [
     "improvement_key",
     "improvement_method",
     "load",
+    "max_candidates",
+    "method_entry",
     "method_spec",
     "model_name",
     "representation_hash",

@@ -79,10 +79,17 @@ def check(config: dict[str, Any]) -> None:
                     f"{key}.methods: {', '.join(unknown)} not in the methods block (it has: "
                     f"{', '.join(config.get('methods') or {})})"
                 )
+    from . import method_budget
+
     for method in config.get("methods") or {}:
         built = build_method(config, method)
-        _check_fits_systems(f"methods.{method}", built, config, evaluated)
+        plain = [s for s in evaluated if method not in method_budget.overrides(config, s)]
+        _check_fits_systems(f"methods.{method}", built, config, plain)
+    method_budget.check(config)
     check_studies(config)
+    from .action_study import check_action_studies
+
+    check_action_studies(config)
     gym = config.get("gym_eval") or {}
     for eid, env in (gym.get("envs") or {}).items():
         try:

@@ -65,7 +65,7 @@ def fig2(inputs: Inputs, colors, figures_dir: Path | None) -> Figure | None:
     objective = Objective(vf)
     chosen = {}
     for method in plan.methods(inputs.config, system, DEFAULT):
-        m = cfg.build_method(inputs.config, method)
+        m = cfg.build_method(inputs.config, method, system)
         with torch.enable_grad():
             chosen[method] = m.derive(objective, state.unsqueeze(0)).actions[0].detach().numpy()
     fig = plots.objective_landscape(

@@ -30,7 +30,10 @@ rule evaluate:
     params:
         representation=evaluation_part(0),
         method=evaluation_part(1),
-        method_key=lambda wc: as_key(config["methods"][evaluation_part(1)(wc)]),
+        # the methods block's entry with the system's method_params on top
+        method_key=lambda wc: as_key(
+            pdtorch.config.method_entry(config, wc.system, evaluation_part(1)(wc))
+        ),
         evaluation=lambda wc: as_key(config["systems"][wc.system]["evaluation"]),
         seed=config["seed"],
         config=CONFIG,
