@@ -7,6 +7,9 @@ Every function takes a *validated* config (:func:`pdtorch.config.validate`).
 What runs (in the order the workflow schedules and the report shows it):
 
 - :func:`systems` -- every system entry (rules ``sample`` and ``viterate``);
+- :func:`improved` -- the entries with an ``improvement`` block (rule ``improve``); on them
+  :func:`critic` is the improved V-function, which their represent, evaluate and gain jobs
+  read instead of V-iteration's;
 - :func:`evaluated_systems` -- the entries with an ``evaluation`` block;
 - :func:`representations` -- the representations of one system (config order, ``DEFAULT``
   among them on an evaluated system);
@@ -30,6 +33,8 @@ Where results live: :class:`Layout` (``Layout.of(config)`` is ``results/<run>`` 
     layout.transitions(system)                        <system>/transitions.pt
     layout.vfunction(system, representation=DEFAULT)  <system>/vfunction.pt | vfunction.<rep>.pt
     layout.viteration_summary(system)                 <system>/viteration.json
+    layout.improved_vfunction(system)                 <system>/vfunction.improved.pt
+    layout.improvement_summary(system)                <system>/improvement.json
     layout.evaluation(system, representation, method, ext="csv")
                                                       <system>/eval/<method>.<ext> (DEFAULT),
                                                       <system>/eval/<rep>/<method>.<ext>
@@ -63,6 +68,7 @@ __all__ = [
     "TWO_THREAD_CORES",
     "Evaluation",
     "Layout",
+    "critic",
     "evaluated_systems",
     "evaluation_name",
     "evaluation_priority",
@@ -72,6 +78,7 @@ __all__ = [
     "gains",
     "gym_systems",
     "has_gym",
+    "improved",
     "methods",
     "parse_evaluation",
     "represented",
@@ -94,6 +101,20 @@ class Evaluation(NamedTuple):
 def systems(config: dict[str, Any]) -> list[str]:
     """Every system entry, config order: each is sampled and V-iterated."""
     return list(config["systems"])
+
+
+def improved(config: dict[str, Any]) -> list[str]:
+    """The system entries with an ``improvement`` block, config order (rule ``improve``)."""
+    return [s for s in systems(config) if cfg.improvement_block(config, s) is not None]
+
+
+def critic(config: dict[str, Any], layout: Layout, system: str, representation: str = DEFAULT):
+    """The V-function artifact a job on ``representation`` of ``system`` reads: DEFAULT's is
+    the improved critic on a system with an ``improvement`` block, else V-iteration's (and
+    every other representation's is rule represent's, built from that)."""
+    if representation == DEFAULT and cfg.improvement_block(config, system) is not None:
+        return layout.improved_vfunction(system)
+    return layout.vfunction(system, representation)
 
 
 def evaluated_systems(config: dict[str, Any]) -> list[str]:
@@ -210,6 +231,13 @@ class Layout:
     def viteration_summary(self, system: str) -> Path:
         return self.results / system / "viteration.json"
 
+    def improved_vfunction(self, system: str) -> Path:
+        """Rule improve's V-function (:mod:`pdtorch.improvement`)."""
+        return self.results / system / "vfunction.improved.pt"
+
+    def improvement_summary(self, system: str) -> Path:
+        return self.results / system / "improvement.json"
+
     def evaluation_dir(self, system: str) -> Path:
         return self.results / system / "eval"
 
@@ -270,6 +298,7 @@ class Layout:
 PRIORITY = {
     "sample": 3,
     "viterate": 10,
+    "improve": 5,  # after the V-iterations, before represent: everything after waits for it
     "represent": 3,
     "evaluate": 0,
     "gain": 0,

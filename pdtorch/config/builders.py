@@ -136,3 +136,32 @@ def build_actions(config: dict[str, Any], name: str, system: System | None = Non
                 f"[{float(low[d])}, {float(high[d])}] of {system.action_names[d]}"
             )
     return action_grid(values)
+
+
+def improvement_block(config: dict[str, Any], name: str) -> dict[str, Any] | None:
+    """``systems.<name>.improvement`` (defaults filled) or None: the critic improvement."""
+    return system_config(config, name).get("improvement")
+
+
+def improvement_method(config: dict[str, Any], name: str):
+    """(config name, method) of the improvement's ``method``: an entry of the methods block
+    (its parameters) or a registered method, with the block's ``params`` on top."""
+    from .. import derivation
+
+    block = improvement_block(config, name) or {}
+    label = block.get("method", "chebyshev_refined")
+    key = f"systems.{name}.improvement"
+    top = config.get("methods") or {}
+    entry = top.get(label)
+    if label in top:  # with this system's method_params on top, as its evaluations have
+        from .method_budget import method_entry
+
+        entry = method_entry(config, name, label)
+    registered, params = split_method(label, entry)
+    params.update(block.get("params") or {})
+    if label not in top and registered not in derivation.REGISTRY:
+        raise ConfigError(
+            f"{key}.method: unknown method {label!r}; give an entry of the methods block "
+            f"({', '.join(top) or 'none'}) or a registered method ({', '.join(derivation.names())})"
+        )
+    return label, check_method(key, registered, params, label=label)

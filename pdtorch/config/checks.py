@@ -19,6 +19,8 @@ from .builders import (
     build_method,
     build_partition,
     build_system,
+    improvement_block,
+    improvement_method,
     model_name,
     split_method,
 )
@@ -43,6 +45,8 @@ def check(config: dict[str, Any]) -> None:
         build_partition(config, name, system)
         build_actions(config, name, system)
         check_gain_config(config, name, system)
+        if improvement_block(config, name) is not None:
+            improvement_method(config, name)  # the method and its parameters, named by key
     evaluated = [s for s, c in config["systems"].items() if c.get("evaluation")]
     for name in evaluated:
         # the report's tables, figures and claims are about the paper's V-function

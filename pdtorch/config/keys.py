@@ -1,8 +1,10 @@
 """What each stage depends on: the parts of a config that make an artifact, and their hashes.
 
 Every artifact carries the hash of its key (:func:`sampling_hash`, :func:`viteration_hash`,
-:func:`representation_hash`), and each rule passes its key as Snakemake ``params``, so a
-change re-runs exactly the stages downstream of it.
+:func:`improvement_hash`, :func:`representation_hash`; :func:`critic_hash` is the key of the
+V-function that feeds a system's representations: the improved critic's or V-iteration's),
+and each rule passes its key as Snakemake ``params``, so a change re-runs exactly the stages
+downstream of it.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from typing import Any
 
 from ..errors import ConfigError
 from ..representations import DEFAULT
-from .builders import model_name, system_config
+from .builders import improvement_block, improvement_method, model_name, system_config
 
 
 def stable_hash(obj: Any) -> str:
@@ -51,6 +53,34 @@ def viteration_hash(config: dict[str, Any], name: str) -> str:
     return stable_hash(viteration_key(config, name))
 
 
+def improvement_key(config: dict[str, Any], name: str) -> dict[str, Any]:
+    """What the improved critic of ``name`` depends on: the V-function's key, the resolved
+    method and the block (rounds, tolerance, epsilon, chunk size)."""
+    block = dict(improvement_block(config, name) or {})
+    label, method = improvement_method(config, name)
+    block.pop("params", None)
+    return {
+        **viteration_key(config, name),
+        "improvement": {**block, "method": label, "method_params": method.params()},
+    }
+
+
+def improvement_hash(config: dict[str, Any], name: str) -> str:
+    return stable_hash(improvement_key(config, name))
+
+
+def critic_key(config: dict[str, Any], name: str) -> dict[str, Any]:
+    """The key of the V-function that feeds ``name``'s representations, evaluations and
+    gains: the improved critic's when the system has an improvement block, else V-iteration's."""
+    if improvement_block(config, name) is not None:
+        return improvement_key(config, name)
+    return viteration_key(config, name)
+
+
+def critic_hash(config: dict[str, Any], name: str) -> str:
+    return stable_hash(critic_key(config, name))
+
+
 def representation_params(config: dict[str, Any], name: str, representation: str) -> dict:
     """The parameters of ``systems.<name>.representations.<representation>`` (no ``methods``)."""
     reps = system_config(config, name).get("representations") or {DEFAULT: {}}
@@ -78,7 +108,7 @@ def representation_methods(config: dict[str, Any], name: str, representation: st
 def representation_key(config: dict[str, Any], name: str, representation: str) -> dict:
     """What a representation's artifact of ``name`` depends on: the V-function's key + params."""
     return {
-        **viteration_key(config, name),
+        **critic_key(config, name),
         "representation": representation,
         "representation_params": representation_params(config, name, representation),
     }

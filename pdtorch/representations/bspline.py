@@ -24,9 +24,9 @@ from collections.abc import Sequence
 import torch
 
 from ..fuzzy import TensorPartition
-from ..sampling import sample_dense_transitions
+from ..sampling import append_dense_columns, sample_dense_core_actions, sample_dense_transitions
 from ..vfunction import VFunction
-from ..viteration import fuzzy_v_iteration
+from ..viteration import check_parameters, fuzzy_v_iteration
 from .base import TWO_PI, CoreValueFunction, Representation, base_info, wrap
 
 _PAD = 3  # ghost cores on each side of a dimension
@@ -71,6 +71,13 @@ class BSplinePartition(TensorPartition):
 
     def _dim_weights(self, x: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Core indices ``(3, B)`` and B-spline weights ``(3, B)`` along dimension ``d``."""
+        e, w = self._block(x, d)
+        fold = self._tables[d][2]
+        return torch.stack([fold.index_select(0, e + s) for s in (-1, 0, 1)]), w
+
+    def _block(self, x: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Padded index of the nearest core ``(B,)`` and the weights ``(3, B)`` of it and its
+        two neighbours along dimension ``d``."""
         pos, mids, fold = self._tables[d]
         pos, mids = pos.to(x.dtype), mids.to(x.dtype)
         c, k = self.cores[d], self.shape[d]
@@ -93,8 +100,7 @@ class BSplinePartition(TensorPartition):
                 (xd - b) / (dd - b) * n1b,
             ]
         ).clamp_min(0.0)  # rounding at a knot: tiny negatives
-        idx = torch.stack([fold.index_select(0, e + s) for s in (-1, 0, 1)])
-        return idx, w
+        return e, w
 
 
 @dataclasses.dataclass
@@ -117,6 +123,11 @@ class BSpline(Representation):
 
     ``epsilon`` (None: the base's) and ``max_iterations`` of the V-iteration, which
     starts from the base's core values (``warm_start``; the fixed point is the same).
+    From an improved critic (:mod:`pdtorch.improvement`) the per-core actions it found
+    join U at every core, as in its own iteration. ``layout``: ``dense`` (3^n stored
+    memberships per pair, a CSR sweep) or ``lean`` (:mod:`.bspline_lean`: 1-D weights,
+    the 3^n formed in the sweep; 9x less memory for n = 4, slower per sweep);
+    ``algorithm``/``evaluation_sweeps`` as in :func:`pdtorch.viteration.fuzzy_v_iteration`.
     """
 
     name = "bspline"
@@ -125,8 +136,14 @@ class BSpline(Representation):
     max_iterations: int = 10_000
     warm_start: bool = True
     chunk_size: int = 2048
+    layout: str = "dense"
+    algorithm: str = "plain"
+    evaluation_sweeps: int = 40
 
     def __post_init__(self):
+        if self.layout not in ("dense", "lean"):
+            raise ValueError(f"layout must be 'dense' or 'lean', got {self.layout!r}")
+        check_parameters(0.5, 1.0, 1, self.algorithm, self.evaluation_sweeps)
         if self.epsilon is not None and not self.epsilon > 0:
             raise ValueError(f"epsilon must be > 0 or null (the base's), got {self.epsilon}")
         if self.max_iterations < 1:
@@ -137,9 +154,23 @@ class BSpline(Representation):
     def build(self, base: VFunction, *, progress: bool = False) -> BSplineVFunction:
         partition = BSplinePartition(base.partition.cores, base.partition.periodic)
         start = time.perf_counter()
-        transitions = sample_dense_transitions(
-            base.system, partition, base.actions, chunk_size=self.chunk_size, progress=progress
-        )
+        core_actions = base.info.get("core_actions")  # an improved critic's: they join U
+        if self.layout == "lean":
+            from .bspline_lean import append_lean_columns, sample_lean_bspline_transitions
+
+            transitions = sample_lean_bspline_transitions(
+                base.system, partition, base.actions, chunk_size=self.chunk_size
+            )
+            if core_actions is not None:
+                extra = sample_lean_bspline_transitions(base.system, partition, core_actions)
+                transitions = append_lean_columns(transitions, extra)
+        else:
+            transitions = sample_dense_transitions(
+                base.system, partition, base.actions, chunk_size=self.chunk_size, progress=progress
+            )
+            if core_actions is not None:
+                extra = sample_dense_core_actions(base.system, partition, core_actions)
+                transitions = append_dense_columns(transitions, extra)
         sampling_time = time.perf_counter() - start
         epsilon = float(base.epsilon if self.epsilon is None else self.epsilon)
         result = fuzzy_v_iteration(
@@ -149,6 +180,8 @@ class BSpline(Representation):
             max_iterations=self.max_iterations,
             initial=base.values.clone() if self.warm_start else None,
             progress=progress,
+            algorithm=self.algorithm,
+            evaluation_sweeps=self.evaluation_sweeps,
         )
         info = {
             **base_info(base),

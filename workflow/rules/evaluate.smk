@@ -6,8 +6,9 @@
 
 rule evaluate:
     input:
-        # the artifact's own key is the input's business (rule viterate's or represent's params)
-        vfunction=lambda wc: LAYOUT.vfunction(wc.system, evaluation_part(0)(wc)),
+        # the artifact's own key is the input's business (rule viterate's, improve's or
+        # represent's params)
+        vfunction=lambda wc: pdtorch.plan.critic(config, LAYOUT, wc.system, evaluation_part(0)(wc)),
     output:
         # keep_last_good: a failing job leaves the last good table (common.smk)
         table=keep_last_good(LAYOUT.evaluation_dir("{system}") / "{evaluation}.csv"),

@@ -6,7 +6,7 @@
 
 rule gain:
     input:
-        vfunction=lambda wc: LAYOUT.vfunction(wc.system, wc.vfunction),
+        vfunction=lambda wc: pdtorch.plan.critic(config, LAYOUT, wc.system, wc.vfunction),
     output:
         table=keep_last_good(LAYOUT.gain("{system}", "{vfunction}")),
     log:

@@ -4,7 +4,7 @@
 
 rule represent:
     input:
-        vfunction=rules.viterate.output.vfunction,
+        vfunction=lambda wc: pdtorch.plan.critic(config, LAYOUT, wc.system),
     output:
         vfunction=keep_last_good(LAYOUT.vfunction("{system}", "{representation}")),
     log:
