@@ -124,7 +124,7 @@ def load_tables(
 
     if not paths:
         raise InputError("no episode tables given")
-    frames = [read_table(path, "evaluation") for path in paths]
+    frames = [read_table(path, "evaluation", TABLE_COLUMNS) for path in paths]
     return sort_episodes(pd.concat(frames, ignore_index=True), system_order, method_order)
 
 

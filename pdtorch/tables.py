@@ -22,10 +22,9 @@ tables, not about one file, and not this module's.
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import os
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -40,16 +39,10 @@ class TableKind:
 
     title: str
     stage: str
-    columns: Callable[[], Sequence[str]]  # the columns, in order (``exact``) or at least
     keys: tuple[str, ...]  # columns that have a value in every row
-    exact: bool = True
+    exact: bool = True  # the columns in order, else at least these
     episodes: bool = False  # one row per (system, vfunction, method, initial_state)
-
-
-def _columns(module: str, name: str) -> Callable[[], Sequence[str]]:
-    """The column list ``module.name``, imported when first needed (a job imports only what it
-    uses: an evaluate job never pays for scipy)."""
-    return lambda: getattr(importlib.import_module(module), name)
+    columns: tuple[str, ...] = ()  # fixed columns; else the reader passes its writer's list
 
 
 _EPISODE_KEYS = ("system", "method", "vfunction", "initial_state", "avg_reward")
@@ -57,47 +50,47 @@ KINDS: dict[str, TableKind] = {
     "evaluation": TableKind(
         "episode table",
         "evaluate",
-        _columns("pdtorch.evaluation", "TABLE_COLUMNS"),
         _EPISODE_KEYS,
         episodes=True,
     ),
     "episodes": TableKind(
         "episode table",
         "stats",
-        _columns("pdtorch.evaluation", "TABLE_COLUMNS"),
         _EPISODE_KEYS,
         episodes=True,
     ),
     "summary": TableKind(
         "summary table",
         "stats",
-        _columns("pdtorch.stats", "SUMMARY_COLUMNS"),
         ("system", "method", "vfunction", "n", "mean_avg_reward"),
     ),
     "tests": TableKind(
         "test table",
         "stats",
-        _columns("pdtorch.stats", "TEST_COLUMNS"),
         ("system", "outcome", "method", "baseline", "vfunction", "baseline_vfunction", "n"),
     ),
     "gain": TableKind(
         "gain table",
         "gain",
-        lambda: ("system", "vfunction", "method", "ball_states", "gain_error"),
         ("system", "vfunction", "method", "ball_states"),
         exact=False,  # the gain and state columns are named after the system's variables
+        columns=("system", "vfunction", "method", "ball_states", "gain_error"),
     ),
     "gym": TableKind(
         "Gymnasium table",
         "gym_eval",
-        _columns("pdtorch.gym.evaluate", "GYM_EVAL_COLUMNS"),
         ("env_id", "method", "episodes"),
     ),
 }
 
 
-def read_table(path: str | os.PathLike, kind: str) -> pd.DataFrame:
-    """The table at ``path``, checked as a table of ``kind`` (a key of :data:`KINDS`).
+def read_table(
+    path: str | os.PathLike, kind: str, columns: Sequence[str] | None = None
+) -> pd.DataFrame:
+    """The table at ``path``, checked as a table of ``kind`` (a key of :data:`KINDS`) whose
+    columns are ``columns``: the writer's list, passed by the reader, which sits above the
+    writer in the layers (this module sits below them all); a kind with fixed columns needs
+    none.
 
     Raises :class:`~pdtorch.io.ArtifactError` (:class:`~pdtorch.io.CorruptArtifactError` for an
     incomplete file, moved aside) naming ``path`` and the rule that remakes it.
@@ -120,7 +113,9 @@ def read_table(path: str | os.PathLike, kind: str) -> pd.DataFrame:
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
         cause = " ".join(str(exc).split())[:120]
         raise _corrupt(path, spec, f"not a CSV table ({cause})", remake) from None
-    expected = list(spec.columns())
+    if columns is None and not spec.columns:
+        raise TypeError(f"read_table: a {spec.title} needs the columns of its writer")
+    expected = list(spec.columns if columns is None else columns)
     found = list(table.columns)
     if (found != expected) if spec.exact else not set(expected) <= set(found):
         raise wrong(

@@ -13,7 +13,9 @@ from conftest import QUICK
 from test_io import make_vfunction
 from test_stats import _episodes
 
+from pdtorch.evaluation import TABLE_COLUMNS
 from pdtorch.io import MOVE_WRONG_ASIDE, ArtifactError, CorruptArtifactError, staged_directory
+from pdtorch.stats import SUMMARY_COLUMNS
 from pdtorch.tables import read_table, read_trajectories
 from pdtorch.vfunction import VFunction
 
@@ -26,14 +28,14 @@ def episodes_csv(tmp_path):
 
 
 def test_a_good_table_reads_back(episodes_csv):
-    assert len(read_table(episodes_csv, "episodes")) == 2 * 3 * 6
+    assert len(read_table(episodes_csv, "episodes", TABLE_COLUMNS)) == 2 * 3 * 6
 
 
 def test_missing_table_names_the_rule(tmp_path):
     with pytest.raises(
         ArtifactError, match=r"summary table .*summary.csv does not exist; rule stats"
     ):
-        read_table(tmp_path / "summary.csv", "summary")
+        read_table(tmp_path / "summary.csv", "summary", SUMMARY_COLUMNS)
 
 
 @pytest.mark.parametrize(
@@ -54,7 +56,7 @@ def test_a_cut_table_is_corrupt_named_and_moved_aside(episodes_csv, cut, why):
     raw = episodes_csv.read_bytes()
     episodes_csv.write_bytes(cut(raw))
     with pytest.raises(CorruptArtifactError) as info:
-        read_table(episodes_csv, "episodes")
+        read_table(episodes_csv, "episodes", TABLE_COLUMNS)
     msg = str(info.value)
     assert why in msg and str(episodes_csv) in msg and "\n" not in msg, msg
     assert "rerun snakemake to remake it with rule stats" in msg, msg
@@ -66,11 +68,11 @@ def test_another_versions_columns_are_wrong_and_moved_aside_only_in_a_job(
 ):
     _episodes(n=6).drop(columns="chattering").to_csv(episodes_csv, index=False)
     with pytest.raises(ArtifactError, match="another pdtorch version.*remake it with rule stats"):
-        read_table(episodes_csv, "episodes")
+        read_table(episodes_csv, "episodes", TABLE_COLUMNS)
     assert episodes_csv.exists()  # by hand: it may be a good file handed to the wrong use
     monkeypatch.setenv(MOVE_WRONG_ASIDE, "1")
     with pytest.raises(ArtifactError, match=r"moved it to episodes.csv.rejected; rerun snakemake"):
-        read_table(episodes_csv, "episodes")
+        read_table(episodes_csv, "episodes", TABLE_COLUMNS)
     assert not episodes_csv.exists()
 
 

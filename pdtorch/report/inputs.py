@@ -19,8 +19,10 @@ import yaml
 
 from .. import config as cfg
 from .. import plan
+from ..evaluation import TABLE_COLUMNS
 from ..represent import load_value_function
 from ..representations import DEFAULT
+from ..stats import SUMMARY_COLUMNS, TEST_COLUMNS
 from ..tables import read_table, read_trajectories
 from ..vfunction import VFunction
 from . import local_optimality as lqr_report
@@ -76,9 +78,9 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     layout = plan.Layout.at(results)
     config = cfg.load(config_path)
     # every table checked like an artifact: missing, cut off, another version's (pdtorch.tables)
-    summary = read_table(layout.summary(), "summary")
-    tests = read_table(layout.tests(), "tests")
-    episodes = read_table(layout.episodes(), "episodes")
+    summary = read_table(layout.summary(), "summary", SUMMARY_COLUMNS)
+    tests = read_table(layout.tests(), "tests", TEST_COLUMNS)
+    episodes = read_table(layout.episodes(), "episodes", TABLE_COLUMNS)
     reference = summary["vfunction"] == DEFAULT
     reference_tests = (tests["vfunction"] == DEFAULT) & (tests["baseline_vfunction"] == DEFAULT)
     rep_summary, rep_tests = summary[~reference], tests[~reference_tests]
@@ -122,6 +124,13 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         gains=lqr_report.load_gains(layout.results, plan.gains(config)),
         gain_systems=plan.gain_systems(config),
         gain_skipped=plan.gain_skipped(config),
-        gym=read_table(gym_path, "gym") if plan.has_gym(config) else None,
+        gym=_gym_table(gym_path) if plan.has_gym(config) else None,
         benchmarks=load_benchmarks(layout.benchmarks()),
     )
+
+
+def _gym_table(path: Path) -> pd.DataFrame:
+    """The gym_eval table, checked (gymnasium is imported only for a run that has one)."""
+    from ..gym.evaluate import GYM_EVAL_COLUMNS
+
+    return read_table(path, "gym", GYM_EVAL_COLUMNS)
