@@ -128,7 +128,7 @@ def answer_at(
     delta = margin * abs(float(fg["avg_reward"]))
     variants = []
     for method in chebyshev_variants(config, list(rows_here.index)):
-        x, y = claims_mod._paired(episodes, level, method, "fine_grid", "avg_reward")
+        x, y = claims_mod.paired_values(episodes, level, method, "fine_grid", "avg_reward")
         p_tost = tost_paired(x - y, delta)[2] if delta > 0 and len(x) else math.nan
         ratio = float(rows_here.loc[method, "evals_per_decision"]) / float(fg["evals_per_decision"])
         equivalent = claims_mod.significant(p_tost)

@@ -34,106 +34,23 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 
-import numpy as np
 import pandas as pd
 
 from .. import plan
 from ..stats import BASELINES, REFERENCE, find_test, tost_paired
-
-ALPHA = 0.05
-PAPER_METHODS = ("fine_grid", "chebyshev")
-FEWER_FACTOR = 10.0  # "far fewer evaluations": at most a tenth of fine_grid's
-VERDICTS = ("reproduced", "partly reproduced", "not reproduced", "not testable")
-
-
-@dataclasses.dataclass
-class Claim:
-    """One claim: its statement, verdict, the criterion, and the numbers behind it."""
-
-    number: int
-    statement: str
-    criterion: str
-    verdict: str = "not testable"
-    rows: list[dict] = dataclasses.field(default_factory=list)
-    columns: list[tuple[str, str]] = dataclasses.field(default_factory=list)
-    untestable: list[str] = dataclasses.field(default_factory=list)
-    missing: dict[str, list[str]] = dataclasses.field(default_factory=dict)
-    # system -> (pairs n, smallest reachable p) where no comparison can be significant
-    underpowered: dict[str, tuple[int, float]] = dataclasses.field(default_factory=dict)
-    note: str = ""
-
-    @property
-    def css(self) -> str:
-        return self.verdict.split(" (")[0].replace(" ", "-")
-
-
-def verdict(
-    per_system: dict[str, bool | None], underpowered: dict[str, tuple[int, float]] | None = None
-) -> str:
-    """The verdict from per-system results (``None``: not testable on that system;
-    ``underpowered``: those of them where no result could be significant, with n and the
-    smallest reachable p)."""
-    tested = [v for v in per_system.values() if v is not None]
-    if not tested and underpowered:
-        ns = sorted({n for n, _ in underpowered.values()})
-        floor = min(p for _, p in underpowered.values())
-        return (
-            f"not testable (underpowered: n = {', '.join(map(str, ns))}, smallest p = {floor:.2g})"
-        )
-    if not tested:
-        return "not testable"
-    k, n = sum(tested), len(per_system)
-    if k == n:
-        return "reproduced"
-    if k == 0:
-        return "not reproduced"
-    return f"partly reproduced ({k} of {n} systems)"
-
-
-def _lookup(
-    summary: pd.DataFrame, system: str, method: str, vfunction: str = REFERENCE
-) -> pd.Series | None:
-    sel = (summary["system"] == system) & (summary["method"] == method)
-    if "vfunction" in summary:
-        sel &= summary["vfunction"] == vfunction
-    row = summary[sel]
-    return None if row.empty else row.iloc[0]
-
-
-def _paired(
-    episodes: pd.DataFrame, system: str, a: str, b: str, column: str, vfunction: str = REFERENCE
-):
-    """Paired values of ``column`` of methods ``a`` and ``b`` on ``system`` (by initial state)."""
-    sel = episodes[episodes["system"] == system]
-    if "vfunction" in sel:
-        sel = sel[sel["vfunction"] == vfunction]
-    x = sel[sel["method"] == a].set_index("initial_state")[column]
-    y = sel[sel["method"] == b].set_index("initial_state")[column]
-    both = pd.concat([x.rename("x"), y.rename("y")], axis=1, join="inner").sort_index()
-    return both["x"].to_numpy(float), both["y"].to_numpy(float)
-
-
-def _row(system, method, baseline, value, baseline_value, t, **more) -> dict:
-    """A claim table row: the two values, the paired test ``t`` (None: not run), ``more``."""
-    nan = float("nan")
-    effects = ("mean_diff", "mean_diff_ci_low", "mean_diff_ci_high", "hl_shift")
-    row = {"system": system, "method": method, "baseline": baseline}
-    row |= {"value": float(value), "baseline_value": float(baseline_value)}
-    return row | {k: float(t[k]) if t else nan for k in effects} | more
-
-
-def holm_floor(
-    tests: pd.DataFrame, system: str, outcome: str, vfunction: str = REFERENCE
-) -> tuple[int, float]:
-    """``(n, floor)``: the pairs of the (system, representation, outcome) Holm family and the
-    smallest Holm-adjusted p it allows, ``min(1, m * 2 / 2**n)`` for m comparisons."""
-    fam = tests[(tests["system"] == system) & (tests["outcome"] == outcome)]
-    if "vfunction" in fam:
-        fam = fam[(fam["vfunction"] == vfunction) & (fam["baseline_vfunction"] == vfunction)]
-    if fam.empty:
-        return 0, 1.0
-    n = int(fam["n"].max())
-    return n, min(1.0, len(fam) * 2.0 ** (1 - n))
+from .verdicts import (  # noqa: F401 - ALPHA, VERDICTS and verdict are the claims' API too
+    ALPHA,
+    FEWER_FACTOR,
+    PAPER_METHODS,
+    VERDICTS,
+    Claim,
+    claim_row,
+    holm_floor,
+    lookup_summary,
+    paired_values,
+    significant,
+    verdict,
+)
 
 
 def _directional(
@@ -155,8 +72,8 @@ def _directional(
         if blocked:
             claim.underpowered[system] = (n, floor)
         t = find_test(view.tests, system, method, baseline, outcome, view.vfunction)
-        m = _lookup(view.summary, system, method, view.vfunction)
-        b = _lookup(view.summary, system, baseline, view.vfunction)
+        m = lookup_summary(view.summary, system, method, view.vfunction)
+        b = lookup_summary(view.summary, system, baseline, view.vfunction)
         hl = float(t["hl_shift"]) if t else float("nan")
         ph = float(t["p_holm"]) if t else float("nan")
         p = float(t["p_value"]) if t else float("nan")
@@ -165,7 +82,7 @@ def _directional(
             per_system.setdefault(system, []).append(holds)
         md = float(t["mean_diff"]) if t else float("nan")
         claim.rows.append(
-            _row(system, method, baseline, m[summary_column], b[summary_column], t,
+            claim_row(system, method, baseline, m[summary_column], b[summary_column], t,
                  p_value=p, p_holm=ph, holds=holds, decides=decides,
                  disagrees=bool(md * hl < 0))  # the mean and the HL shift differ in sign
         )  # fmt: skip
@@ -306,12 +223,14 @@ def claim_4(view: _View, margin: float, confidence: float) -> Claim:
     per_system = view.testable(claim, {"chebyshev", "fine_grid"})
     uninformative = []  # systems where the margin accepts discrete as well
     for system in (s for s in view.systems if s not in claim.untestable):
-        ch = _lookup(view.summary, system, "chebyshev", view.vfunction)
-        fg = _lookup(view.summary, system, "fine_grid", view.vfunction)
+        ch = lookup_summary(view.summary, system, "chebyshev", view.vfunction)
+        fg = lookup_summary(view.summary, system, "fine_grid", view.vfunction)
         t = find_test(view.tests, system, "chebyshev", "fine_grid", "avg_reward", view.vfunction)
 
         def differences(method: str, system=system):
-            x, y = _paired(view.episodes, system, method, "fine_grid", "avg_reward", view.vfunction)
+            x, y = paired_values(
+                view.episodes, system, method, "fine_grid", "avg_reward", view.vfunction
+            )
             return x - y
 
         delta = margin * abs(float(fg["mean_avg_reward"]))
@@ -336,8 +255,8 @@ def claim_4(view: _View, margin: float, confidence: float) -> Claim:
             claim.underpowered[system] = (len(diff), floor)
         per_system[system] = None if floor >= ALPHA else holds
         claim.rows.append(
-            _row(system, "chebyshev", "fine_grid", ch["mean_avg_reward"], fg["mean_avg_reward"],
-                 t, margin=delta, p_low=p_low, p_high=p_high, p_tost=p_tost,
+            claim_row(system, "chebyshev", "fine_grid", ch["mean_avg_reward"],
+                 fg["mean_avg_reward"], t, margin=delta, p_low=p_low, p_high=p_high, p_tost=p_tost,
                  equivalent="yes" if equivalent else "no", control_equivalent=control,
                  evals=float(ch["evals_per_decision"]),
                  baseline_evals=float(fg["evals_per_decision"]), evals_ratio=ratio,
@@ -438,7 +357,3 @@ def representation_claims(
         )
         out.append({"vfunction": rep, "systems": on, "claims": claims})
     return out
-
-
-def significant(p: float) -> bool:
-    return bool(np.isfinite(p) and p < ALPHA)
