@@ -1,6 +1,7 @@
 """pdtorch: the reproduction pipeline.
 
-    config -> sample (per system) -> viterate (per system) -> represent (system x representation)
+    config -> sample (per system) -> viterate (per system) [-> improve (per system with an
+           improvement block)] -> represent (system x representation)
            -> evaluate (system x representation x method)
            -> gain (system with an LQR anchor x representation)
            -> stats (per run) -> report (reports/<run>/report.html)
@@ -53,6 +54,11 @@ onsuccess:
     warn_unconverged()
 
 
+onerror:
+    # each failed job's error where the user looks, and its kept outputs marked out of date
+    on_error()
+
+
 wildcard_constraints:
     system=alternation(SYSTEMS),
     method=alternation(METHODS),
@@ -61,6 +67,7 @@ wildcard_constraints:
 
 include: "workflow/rules/sample.smk"
 include: "workflow/rules/viterate.smk"
+include: "workflow/rules/improve.smk"
 include: "workflow/rules/represent.smk"
 include: "workflow/rules/evaluate.smk"
 include: "workflow/rules/gain.smk"
@@ -85,3 +92,4 @@ rule all:
         rules.stats.output.tests,
         rules.gym_eval.output.table if GYM else [],
         rules.report.output.html,
+        rules.report.output.figures,

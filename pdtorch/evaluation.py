@@ -339,7 +339,7 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     config = cfg.load(args.config)
     system = cfg.build_system(config, args.system)
     settings = evaluation_settings(config, args.system)
-    method = cfg.build_method(config, args.method)
+    method = cfg.build_method(config, args.method, args.system)
     vfunction = load_value_function(config, args.system, args.representation, args.vfunction)
     x0 = initial_states(system, settings["initial_states"], int(config["seed"]))
     rows = range(min(settings["trajectories"], settings["initial_states"]))

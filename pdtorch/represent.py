@@ -20,7 +20,8 @@ def load_value_function(config: dict, system: str | None, representation: str, p
     The one checked loader of every stage (represent, evaluate, gain, gym-eval, report): the
     artifact's system must be the registered model of ``systems.<system>`` and its config
     hash the one the config gives — ``multilinear`` is the V-iteration artifact itself (the
-    V-function's hash), every other representation a ``pdtorch represent`` artifact
+    V-function's hash; on a system with an ``improvement`` block the improved critic,
+    :func:`pdtorch.config.critic_hash`), every other representation a ``pdtorch represent`` artifact
     (:func:`pdtorch.config.representation_hash`). ``system=None`` (multilinear only): the
     system the artifact names, checked against its own entry of the config (a caller that
     is given V-function files without their systems).
@@ -37,8 +38,8 @@ def load_value_function(config: dict, system: str | None, representation: str, p
 
         return make(DEFAULT).load(path, config_hash=expected_hash)
     recipe = make(representation, **cfg.representation_params(config, system, representation))
-    if representation == DEFAULT:
-        expected = cfg.viteration_hash(config, system)
+    if representation == DEFAULT:  # the improved critic's hash on a system with one
+        expected = cfg.critic_hash(config, system)
     else:
         expected = cfg.representation_hash(config, system, representation)
     # the artifact names its registered system

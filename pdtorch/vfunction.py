@@ -166,7 +166,9 @@ class VFunction(GridVFunction):
     :class:`ValueFunction`.
 
     ``actions`` is the discrete set U it was computed for; ``residuals`` the
-    ``||dV||_inf`` of every V-iteration sweep.
+    ``||dV||_inf`` of every V-iteration sweep; ``info`` what else made it (empty for plain
+    V-iteration; the critic improvement's rounds and per-core actions,
+    :mod:`pdtorch.improvement`).
     """
 
     representation: ClassVar[str] = "multilinear"
@@ -183,6 +185,7 @@ class VFunction(GridVFunction):
     converged: bool
     wall_time: float
     config_hash: str = ""
+    info: dict = dataclasses.field(default_factory=dict)
 
     @classmethod
     def from_iteration(
@@ -227,8 +230,12 @@ class VFunction(GridVFunction):
             "residuals": [float(r) for r in self.residuals],
             "converged": bool(self.converged),
             "wall_time": float(self.wall_time),
+            **self.info,  # empty for plain V-iteration: its artifact is unchanged
         }
 
     @classmethod
     def from_artifact(cls, *, cores, periodic, params, info, **fields) -> VFunction:
-        return cls(partition=FuzzyPartition(cores, periodic), **fields, **info)
+        own = {f.name for f in dataclasses.fields(cls)}
+        extra = {k: v for k, v in info.items() if k not in own}
+        kept = {k: v for k, v in info.items() if k in own}
+        return cls(partition=FuzzyPartition(cores, periodic), **fields, **kept, info=extra)

@@ -271,6 +271,10 @@ def test_report_states_every_claim(quick_run):
     verdicts = parsed.verdicts
     assert sorted(verdicts) == [1, 2, 3, 4, 5]
     assert verdicts == _expected_verdicts(quick_run)
+    # the four-line summary above the methods prose: the paper's claims' verdicts, in order
+    summary = re.findall(r'<strong class="summary-verdict">(.*?)</strong>', html)
+    assert summary == [verdicts[k] for k in (1, 2, 3, 4)]
+    assert html.index('id="verdict-summary"') < html.index('id="methods"')
     assert parsed.rep_verdicts == _expected_representation_verdicts(quick_run)
     assert ("pchip", 1) in parsed.rep_verdicts  # quick.yaml evaluates pchip on the pendulum
     for v in parsed.rep_verdicts.values():
@@ -299,7 +303,15 @@ _PROBE = (
     "return Math.sqrt(Math.max(0,s2/n-(s/n)**2))<5;}).map(i=>i.alt);"
     "const shown=imgs.filter(i=>{const r=i.getBoundingClientRect();"
     "return r.width>50&&r.height>50;}).length;"
-    "const r={errors:__errors,images:imgs.length,shown:shown,blank:blank,"
+    # a table overflows its card (the claim card, else the main column) when its right edge
+    # passes the card's content box: a table inside a scroll box counts too (it is cut off)
+    "const over=[...document.querySelectorAll('table')].map(t=>{"
+    "const card=t.closest('.claim')||t.closest('main');const cs=getComputedStyle(card);"
+    "const right=card.getBoundingClientRect().right-parseFloat(cs.paddingRight)"
+    "-parseFloat(cs.borderRightWidth);const r=t.getBoundingClientRect();"
+    "return r.width>0&&r.right>right+0.5?(card.id||card.tagName)+':'+Math.round(r.right-right)"
+    "+'px':null;}).filter(x=>x);"
+    "const r={errors:__errors,images:imgs.length,shown:shown,blank:blank,overflow:over,"
     "broken:imgs.filter(i=>!(i.complete&&i.naturalWidth>0)).map(i=>i.alt)};"
     "const p=document.createElement('pre');p.id='__probe';p.textContent=JSON.stringify(r);"
     "document.body.appendChild(p);});</script>"
@@ -327,7 +339,7 @@ def test_report_renders_in_headless_chromium(quick_run, tmp_path):
             "--disable-gpu",
             "--enable-logging=stderr",
             "--virtual-time-budget=10000",
-            "--window-size=1280,2000",
+            "--window-size=1400,2000",  # where claim 4's table was 407 px wider than its card
             "--dump-dom",
             probed.as_uri(),
         ],
@@ -344,6 +356,7 @@ def test_report_renders_in_headless_chromium(quick_run, tmp_path):
     assert result["broken"] == []
     assert result["blank"] == []
     assert result["shown"] == result["images"]
+    assert result["overflow"] == []  # no table wider than its card (claims, set-up, results)
     console = [line for line in proc.stderr.splitlines() if "CONSOLE" in line and "rror" in line]
     assert console == []
     # what the browser rendered: the verdicts recomputed from the CSVs, and every table cell
@@ -570,6 +583,30 @@ def test_direction_is_the_hodges_lehmann_shift_not_the_mean():
     claim_1 = claims.check_claims(summary, tests, episodes, ["a"], **CLAIM_SETTINGS)[0]
     row = next(r for r in claim_1.rows if r["method"] == "chebyshev")
     assert row["holds"] and row["value"] < row["baseline_value"]
+    # the row is flagged, the note names it and the criterion says which statistic decides
+    assert row["disagrees"] and not any(r["disagrees"] for r in claim_1.rows if r is not row)
+    assert "⚑ a: chebyshev" in claim_1.note and "the shift decides" in claim_1.note
+    assert "Hodges–Lehmann shift of the paired differences decides" in claim_1.criterion
+
+
+def test_an_underpowered_claim_is_not_testable_not_a_failure():
+    """n = 6 pairs, 5 comparisons per Holm family: the smallest adjusted p is 5 * 2 / 2**6 =
+    0.156 >= 0.05, so claims 1-3 can neither hold nor fail; claim 4's one-sided tests reach
+    2**-6 = 0.016 and still decide. Before, claims 1-3 read 'not reproduced'."""
+    summary, tests, episodes = _tables({"a": {}}, n=6)
+    result = claims.check_claims(summary, tests, episodes, ["a"], **CLAIM_SETTINGS)
+    expected = "not testable (underpowered: n = 6, smallest p = 0.16)"
+    assert [c.verdict for c in result] == [expected] * 3 + ["reproduced"]
+    assert all(c.css == "not-testable" and "Underpowered on a (n = 6" in c.note for c in result[:3])
+    assert all(r["p_holm"] >= claims.ALPHA for c in result[:3] for r in c.rows)
+    # beside a system that decides, the underpowered one counts as not holding
+    summary, tests, episodes = _tables({"a": {}}, n=30)
+    small = _tables({"b": {}}, n=6)
+    big = (summary, tests, episodes)
+    both = [pd.concat([x, y], ignore_index=True) for x, y in zip(big, small, strict=True)]
+    result = claims.check_claims(*both, ["a", "b"], **CLAIM_SETTINGS)
+    assert result[0].verdict == "partly reproduced (1 of 2 systems)"
+    assert "Underpowered on b" in result[0].note and "Counted as not holding" in result[0].note
 
 
 def test_claim_verdict_rule():
@@ -631,3 +668,54 @@ def test_claims_on_a_representation_without_a_needed_method_are_not_testable():
     on_rep = claims.check_claims(*mixed, ["a"], **CLAIM_SETTINGS, vfunction="pchip")
     assert [c.verdict for c in on_rep] == ["not testable"] * 3 + ["reproduced"]
     assert all(c.missing == {"a": ["discrete"]} for c in on_rep[:3]) and on_rep[3].missing == {}
+
+
+def test_trajectory_figure_reads_as_a_figure_should():
+    """Units on every label, angles on [-π, π] without the wrap's vertical jump, a map's time
+    axis in steps, and the paper's methods drawn in front of the others."""
+    from pdtorch import systems
+    from pdtorch.report import plots as figures
+
+    methods = ["cem", "discrete", "monte_carlo", "fine_grid", "chebyshev"]
+    t = np.arange(41)
+    angle = np.angle(np.exp(1j * (3.0 + 0.05 * t)))  # crosses +π -> -π once
+    runs = {
+        m: {"states": np.stack([angle, np.ones(41)], 1), "actions": np.zeros((40, 1))}
+        for m in methods
+    }
+    pend = systems.make("pendulum")
+    fig = figures.trajectories(
+        "pendulum", pend.state_names, pend.periodic, pend.action_names, pend.dt, runs,
+        figures.palette(methods), state_units=pend.state_units,
+        action_units=pend.action_units, time_unit=pend.time_unit,
+    )  # fmt: skip
+    axes = fig.axes
+    assert [a.get_ylabel() for a in axes] == ["θ (rad)", "θ̇ (rad/s)", "voltage (V)"]
+    assert axes[-1].get_xlabel() == "time (s)" and axes[0].get_ylim()[1] < 3.5
+    line = axes[0].get_lines()[0]
+    y = np.asarray(line.get_ydata(), float)
+    finite = np.isfinite(y)
+    assert not finite.all() and np.nanmax(np.abs(np.diff(y))) < 1.0  # no jump drawn
+    drawn = [ln.get_label() for ln in axes[0].get_lines()]
+    assert drawn[-3:] == ["discrete", "fine_grid", "chebyshev"]  # in front
+    width = {ln.get_label(): ln.get_linewidth() for ln in axes[0].get_lines()}
+    assert min(width[m] for m in figures.FRONT) > max(width["cem"], width["monte_carlo"])
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend[:3] == ["discrete", "fine_grid", "chebyshev"]
+    car = systems.make("mountain_car_3d")
+    runs = {"discrete": {"states": np.zeros((11, 4)), "actions": np.zeros((10, 2))}}
+    fig = figures.trajectories(
+        "mountain_car_3d", car.state_names, car.periodic, car.action_names, car.dt, runs,
+        figures.palette(["discrete"]), state_units=car.state_units,
+        action_units=car.action_units, time_unit=car.time_unit,
+    )  # fmt: skip
+    assert fig.axes[-1].get_xlabel() == "time (steps)"
+    assert [a.get_ylabel() for a in fig.axes][:4] == [
+        "x",
+        "y",
+        "x\u0307 (1/step)",
+        "y\u0307 (1/step)",
+    ]
+    import matplotlib.pyplot as plt
+
+    plt.close("all")

@@ -34,11 +34,14 @@ from ``pdtorch.config`` itself. What a run computes, and where, is :mod:`pdtorch
 from __future__ import annotations
 
 from ..errors import ConfigError
+from .action_study import action_studies, check_action_studies
 from .builders import (
     build_actions,
     build_method,
     build_partition,
     build_system,
+    improvement_block,
+    improvement_method,
     method_spec,
     model_name,
     split_method,
@@ -47,8 +50,12 @@ from .builders import (
 from .checks import check, check_gain_config, check_studies
 from .keys import (
     MULTILINEAR_METHODS,
+    critic_hash,
+    critic_key,
     gain_key,
     gym_eval_key,
+    improvement_hash,
+    improvement_key,
     representation_hash,
     representation_key,
     representation_methods,
@@ -61,23 +68,34 @@ from .keys import (
     viteration_key,
 )
 from .loading import load, schema, validate
+from .method_budget import max_candidates, method_entry
 from .params import check_method, check_representation
 
 __all__ = [
     "MULTILINEAR_METHODS",
     "ConfigError",
+    "action_studies",
     "build_actions",
     "build_method",
     "build_partition",
     "build_system",
     "check",
+    "check_action_studies",
     "check_gain_config",
     "check_method",
     "check_representation",
     "check_studies",
+    "critic_hash",
+    "critic_key",
     "gain_key",
     "gym_eval_key",
+    "improvement_block",
+    "improvement_hash",
+    "improvement_key",
+    "improvement_method",
     "load",
+    "max_candidates",
+    "method_entry",
     "method_spec",
     "model_name",
     "representation_hash",

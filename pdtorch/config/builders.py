@@ -42,8 +42,11 @@ def build_system(config: dict[str, Any], name: str) -> System:
         raise ConfigError(f"systems.{name}.params: {exc}") from exc
 
 
-def method_spec(config: dict[str, Any], name: str) -> tuple[str, dict[str, Any]]:
-    """The registered method and its parameters of ``methods.<name>``.
+def method_spec(
+    config: dict[str, Any], name: str, system: str | None = None
+) -> tuple[str, dict[str, Any]]:
+    """The registered method and its parameters of ``methods.<name>`` (on ``system``: with
+    its ``systems.<system>.method_params.<name>`` on top, :mod:`pdtorch.config.method_budget`).
 
     ``methods.<name>.method`` names the registered method (default: ``name`` itself), so that
     one method can run under several names with other parameters, e.g.
@@ -54,6 +57,10 @@ def method_spec(config: dict[str, Any], name: str) -> tuple[str, dict[str, Any]]
         raise ConfigError(
             f"methods.{name}: not in this config; it has: {', '.join(methods) or '(none)'}"
         )
+    if system is not None:
+        from .method_budget import method_entry
+
+        return split_method(name, method_entry(config, system, name))
     return split_method(name, methods[name])
 
 
@@ -63,9 +70,9 @@ def split_method(name: str, params: dict[str, Any] | None) -> tuple[str, dict[st
     return params.pop("method", None) or name, params
 
 
-def build_method(config: dict[str, Any], name: str):
-    """The method of ``methods.<name>`` (see :func:`method_spec`), named ``name``."""
-    registered, params = method_spec(config, name)
+def build_method(config: dict[str, Any], name: str, system: str | None = None):
+    """The method of ``methods.<name>`` (on ``system``, see :func:`method_spec`), named ``name``."""
+    registered, params = method_spec(config, name, system)
     return check_method(f"methods.{name}", registered, params, label=name)
 
 
@@ -129,3 +136,32 @@ def build_actions(config: dict[str, Any], name: str, system: System | None = Non
                 f"[{float(low[d])}, {float(high[d])}] of {system.action_names[d]}"
             )
     return action_grid(values)
+
+
+def improvement_block(config: dict[str, Any], name: str) -> dict[str, Any] | None:
+    """``systems.<name>.improvement`` (defaults filled) or None: the critic improvement."""
+    return system_config(config, name).get("improvement")
+
+
+def improvement_method(config: dict[str, Any], name: str):
+    """(config name, method) of the improvement's ``method``: an entry of the methods block
+    (its parameters) or a registered method, with the block's ``params`` on top."""
+    from .. import derivation
+
+    block = improvement_block(config, name) or {}
+    label = block.get("method", "chebyshev_refined")
+    key = f"systems.{name}.improvement"
+    top = config.get("methods") or {}
+    entry = top.get(label)
+    if label in top:  # with this system's method_params on top, as its evaluations have
+        from .method_budget import method_entry
+
+        entry = method_entry(config, name, label)
+    registered, params = split_method(label, entry)
+    params.update(block.get("params") or {})
+    if label not in top and registered not in derivation.REGISTRY:
+        raise ConfigError(
+            f"{key}.method: unknown method {label!r}; give an entry of the methods block "
+            f"({', '.join(top) or 'none'}) or a registered method ({', '.join(derivation.names())})"
+        )
+    return label, check_method(key, registered, params, label=label)

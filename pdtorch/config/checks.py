@@ -19,6 +19,8 @@ from .builders import (
     build_method,
     build_partition,
     build_system,
+    improvement_block,
+    improvement_method,
     model_name,
     split_method,
 )
@@ -50,6 +52,8 @@ def check(config: dict[str, Any]) -> None:
         build_partition(config, name, system)
         build_actions(config, name, system)
         check_gain_config(config, name, system)
+        if improvement_block(config, name) is not None:
+            improvement_method(config, name)  # the method and its parameters, named by key
     evaluated = [s for s, c in config["systems"].items() if c.get("evaluation")]
     for name in evaluated:
         # the report's tables, figures and claims are about the paper's V-function
@@ -82,10 +86,17 @@ def check(config: dict[str, Any]) -> None:
                     f"{key}.methods: {', '.join(unknown)} not in the methods block (it has: "
                     f"{', '.join(config.get('methods') or {})})"
                 )
+    from . import method_budget
+
     for method in config.get("methods") or {}:
         built = build_method(config, method)
-        _check_fits_systems(f"methods.{method}", built, config, evaluated)
+        plain = [s for s in evaluated if method not in method_budget.overrides(config, s)]
+        _check_fits_systems(f"methods.{method}", built, config, plain)
+    method_budget.check(config)
     check_studies(config)
+    from .action_study import check_action_studies
+
+    check_action_studies(config)
     gym = config.get("gym_eval") or {}
     for eid, env in (gym.get("envs") or {}).items():
         try:

@@ -7,7 +7,12 @@ nothing is hard-coded. A claim is checked per evaluated system and is
 - *partly reproduced (k of n systems)* when it holds on some,
 - *not reproduced* when it holds on none of the systems where it could be checked,
 - *not testable* when on no system every method it is about was run (a system missing one of
-  them is listed as not testable and counts as not holding).
+  them is listed as not testable and counts as not holding), or
+- *not testable (underpowered: n = 8, smallest p = 0.1)* when on no system a significant
+  result is reachable at all: with n pairs and m comparisons in a Holm family the smallest
+  adjusted p is ``m * 2 / 2**n`` (every difference of one sign), and if that is at least
+  ``ALPHA`` no policy could pass or fail the claim there (such a system, too, counts as not
+  holding when others decide).
 
 The paper's continuous-action methods are ``fine_grid`` (Alg. 1) and ``chebyshev`` (§3.3);
 the other continuous methods are listed for context but do not decide the verdicts.
@@ -16,6 +21,9 @@ One rule for every claim: a comparison is *significant* when its Holm-corrected 
 ``tests.csv`` is below ``ALPHA`` (two-sided exact paired Wilcoxon signed-rank test; one Holm
 family per system and outcome, each pair of methods once), and its *direction* is the sign of
 the Hodges-Lehmann shift of the paired differences (the estimate that goes with that test).
+A row whose mean difference has the other sign is flagged (``disagrees``) and named in the
+claim's note: there the mean and the median-type shift tell different stories, and the
+criterion says that the shift decides.
 Claim 4 is an equivalence claim: the two one-sided exact signed-rank tests (TOST) of the paired
 differences chebyshev - fine_grid against a margin of ``margin`` x |fine_grid's mean|, each at
 ``ALPHA``, plus the ratio of model evaluations per decision.
@@ -26,80 +34,23 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 
-import numpy as np
 import pandas as pd
 
 from .. import plan
 from ..stats import BASELINES, REFERENCE, find_test, tost_paired
-
-ALPHA = 0.05
-PAPER_METHODS = ("fine_grid", "chebyshev")
-FEWER_FACTOR = 10.0  # "far fewer evaluations": at most a tenth of fine_grid's
-VERDICTS = ("reproduced", "partly reproduced", "not reproduced", "not testable")
-
-
-@dataclasses.dataclass
-class Claim:
-    """One claim: its statement, verdict, the criterion, and the numbers behind it."""
-
-    number: int
-    statement: str
-    criterion: str
-    verdict: str = "not testable"
-    rows: list[dict] = dataclasses.field(default_factory=list)
-    columns: list[tuple[str, str]] = dataclasses.field(default_factory=list)
-    untestable: list[str] = dataclasses.field(default_factory=list)
-    missing: dict[str, list[str]] = dataclasses.field(default_factory=dict)
-    note: str = ""
-
-    @property
-    def css(self) -> str:
-        return self.verdict.split(" (")[0].replace(" ", "-")
-
-
-def verdict(per_system: dict[str, bool | None]) -> str:
-    """The verdict from per-system results (``None``: not testable on that system)."""
-    tested = [v for v in per_system.values() if v is not None]
-    if not tested:
-        return "not testable"
-    k, n = sum(tested), len(per_system)
-    if k == n:
-        return "reproduced"
-    if k == 0:
-        return "not reproduced"
-    return f"partly reproduced ({k} of {n} systems)"
-
-
-def _lookup(
-    summary: pd.DataFrame, system: str, method: str, vfunction: str = REFERENCE
-) -> pd.Series | None:
-    sel = (summary["system"] == system) & (summary["method"] == method)
-    if "vfunction" in summary:
-        sel &= summary["vfunction"] == vfunction
-    row = summary[sel]
-    return None if row.empty else row.iloc[0]
-
-
-def _paired(
-    episodes: pd.DataFrame, system: str, a: str, b: str, column: str, vfunction: str = REFERENCE
-):
-    """Paired values of ``column`` of methods ``a`` and ``b`` on ``system`` (by initial state)."""
-    sel = episodes[episodes["system"] == system]
-    if "vfunction" in sel:
-        sel = sel[sel["vfunction"] == vfunction]
-    x = sel[sel["method"] == a].set_index("initial_state")[column]
-    y = sel[sel["method"] == b].set_index("initial_state")[column]
-    both = pd.concat([x.rename("x"), y.rename("y")], axis=1, join="inner").sort_index()
-    return both["x"].to_numpy(float), both["y"].to_numpy(float)
-
-
-def _row(system, method, baseline, value, baseline_value, t, **more) -> dict:
-    """A claim table row: the two values, the paired test ``t`` (None: not run), ``more``."""
-    nan = float("nan")
-    effects = ("mean_diff", "mean_diff_ci_low", "mean_diff_ci_high", "hl_shift")
-    row = {"system": system, "method": method, "baseline": baseline}
-    row |= {"value": float(value), "baseline_value": float(baseline_value)}
-    return row | {k: float(t[k]) if t else nan for k in effects} | more
+from .verdicts import (  # noqa: F401 - ALPHA, VERDICTS and verdict are the claims' API too
+    ALPHA,
+    FEWER_FACTOR,
+    PAPER_METHODS,
+    VERDICTS,
+    Claim,
+    claim_row,
+    holm_floor,
+    lookup_summary,
+    paired_values,
+    significant,
+    verdict,
+)
 
 
 def _directional(
@@ -111,21 +62,29 @@ def _directional(
     sign: float,
 ) -> dict[str, list[bool]]:
     """Rows for (system, method, baseline, decides): holds when ``sign * hl_shift > 0`` and the
-    Holm-corrected p < ALPHA (``sign`` = +1: higher is better, -1: lower is better)."""
+    Holm-corrected p < ALPHA (``sign`` = +1: higher is better, -1: lower is better). A system
+    whose Holm family cannot reach ALPHA goes to ``claim.underpowered`` and not into the
+    result (its rows are shown all the same)."""
     per_system: dict[str, list[bool]] = {}
     for system, method, baseline, decides in pairs:
+        n, floor = holm_floor(view.tests, system, outcome, view.vfunction)
+        blocked = floor >= ALPHA
+        if blocked:
+            claim.underpowered[system] = (n, floor)
         t = find_test(view.tests, system, method, baseline, outcome, view.vfunction)
-        m = _lookup(view.summary, system, method, view.vfunction)
-        b = _lookup(view.summary, system, baseline, view.vfunction)
+        m = lookup_summary(view.summary, system, method, view.vfunction)
+        b = lookup_summary(view.summary, system, baseline, view.vfunction)
         hl = float(t["hl_shift"]) if t else float("nan")
         ph = float(t["p_holm"]) if t else float("nan")
         p = float(t["p_value"]) if t else float("nan")
         holds = bool(sign * hl > 0 and significant(ph))
-        if decides:
+        if decides and not blocked:
             per_system.setdefault(system, []).append(holds)
+        md = float(t["mean_diff"]) if t else float("nan")
         claim.rows.append(
-            _row(system, method, baseline, m[summary_column], b[summary_column], t,
-                 p_value=p, p_holm=ph, holds=holds, decides=decides)
+            claim_row(system, method, baseline, m[summary_column], b[summary_column], t,
+                 p_value=p, p_holm=ph, holds=holds, decides=decides,
+                 disagrees=bool(md * hl < 0))  # the mean and the HL shift differ in sign
         )  # fmt: skip
     return per_system
 
@@ -138,8 +97,10 @@ _EFFECT_COLUMNS = [
 ]
 
 DIRECTION = (
-    "direction by the Hodges–Lehmann shift of the paired differences, significance by the "
-    f"Holm-corrected exact paired Wilcoxon test (p < {ALPHA})"
+    "the Hodges–Lehmann shift of the paired differences decides the direction (not the mean; "
+    "a row where the mean difference has the other sign is flagged ⚑), the Holm-corrected "
+    f"exact paired Wilcoxon test (p < {ALPHA}) the significance; a system where no comparison "
+    f"can reach p < {ALPHA} is underpowered, not a failure"
 )
 
 
@@ -176,7 +137,7 @@ class _View:
         per_system: dict[str, bool | None] = dict.fromkeys(claim.untestable)
         for s, holds in _directional(claim, self, pairs, outcome, column, sign).items():
             per_system[s] = all(holds)
-        claim.verdict = verdict({s: per_system.get(s) for s in self.systems})
+        claim.verdict = verdict({s: per_system.get(s) for s in self.systems}, claim.underpowered)
 
 
 def _vs_discrete(view: _View, claim: Claim, outcome: str, column: str, sign: float, label: str):
@@ -262,12 +223,14 @@ def claim_4(view: _View, margin: float, confidence: float) -> Claim:
     per_system = view.testable(claim, {"chebyshev", "fine_grid"})
     uninformative = []  # systems where the margin accepts discrete as well
     for system in (s for s in view.systems if s not in claim.untestable):
-        ch = _lookup(view.summary, system, "chebyshev", view.vfunction)
-        fg = _lookup(view.summary, system, "fine_grid", view.vfunction)
+        ch = lookup_summary(view.summary, system, "chebyshev", view.vfunction)
+        fg = lookup_summary(view.summary, system, "fine_grid", view.vfunction)
         t = find_test(view.tests, system, "chebyshev", "fine_grid", "avg_reward", view.vfunction)
 
         def differences(method: str, system=system):
-            x, y = _paired(view.episodes, system, method, "fine_grid", "avg_reward", view.vfunction)
+            x, y = paired_values(
+                view.episodes, system, method, "fine_grid", "avg_reward", view.vfunction
+            )
             return x - y
 
         delta = margin * abs(float(fg["mean_avg_reward"]))
@@ -287,16 +250,19 @@ def claim_4(view: _View, margin: float, confidence: float) -> Claim:
                 uninformative.append(system)
         ratio = float(ch["evals_per_decision"]) / float(fg["evals_per_decision"])
         holds = bool(equivalent and ratio * FEWER_FACTOR <= 1.0)
-        per_system[system] = holds
+        floor = 2.0 ** -len(diff)  # each one-sided exact test's smallest p
+        if floor >= ALPHA:
+            claim.underpowered[system] = (len(diff), floor)
+        per_system[system] = None if floor >= ALPHA else holds
         claim.rows.append(
-            _row(system, "chebyshev", "fine_grid", ch["mean_avg_reward"], fg["mean_avg_reward"],
-                 t, margin=delta, p_low=p_low, p_high=p_high, p_tost=p_tost,
+            claim_row(system, "chebyshev", "fine_grid", ch["mean_avg_reward"],
+                 fg["mean_avg_reward"], t, margin=delta, p_low=p_low, p_high=p_high, p_tost=p_tost,
                  equivalent="yes" if equivalent else "no", control_equivalent=control,
                  evals=float(ch["evals_per_decision"]),
                  baseline_evals=float(fg["evals_per_decision"]), evals_ratio=ratio,
                  holds=holds, decides=True)
         )  # fmt: skip
-    claim.verdict = verdict({s: per_system[s] for s in view.systems})
+    claim.verdict = verdict({s: per_system[s] for s in view.systems}, claim.underpowered)
     _note(claim)
     if uninformative:
         claim.note = " ".join(
@@ -315,14 +281,34 @@ def claim_4(view: _View, margin: float, confidence: float) -> Claim:
 
 
 def _note(claim: Claim) -> None:
-    """The note on what could not be tested."""
+    """The note on what could not be tested, and on the rows the HL shift decides against
+    the mean."""
+    notes = []
     if claim.verdict == "not testable":
-        claim.note = "The methods this claim is about were not all evaluated in this run."
+        notes.append("The methods this claim is about were not all evaluated in this run.")
     elif claim.untestable:
-        claim.note = (
+        notes.append(
             f"Not testable on {', '.join(claim.untestable)} (a method it is about was not run "
             f"there); counted as not holding."
         )
+    if claim.underpowered:
+        where = ", ".join(f"{s} (n = {n}, smallest p = {p:.2g})"
+                          for s, (n, p) in claim.underpowered.items())  # fmt: skip
+        counted = "" if claim.verdict.startswith("not testable") else " Counted as not holding."
+        notes.append(
+            f"Underpowered on {where}: no comparison there can reach p < {ALPHA}, whatever the "
+            f"policies do; more initial states (evaluation.initial_states) make it "
+            f"testable.{counted}"
+        )
+    flagged = [f"{r['system']}: {r['method']}" for r in claim.rows
+               if r.get("disagrees") and r.get("decides")]  # fmt: skip
+    if flagged:
+        notes.append(
+            f"⚑ {', '.join(flagged)}: the mean difference and the Hodges–Lehmann shift disagree "
+            f"in sign; the shift decides (most initial states move one way, a few large "
+            f"differences pull the mean the other)."
+        )
+    claim.note = " ".join(notes)
 
 
 def check_claims(
@@ -371,7 +357,3 @@ def representation_claims(
         )
         out.append({"vfunction": rep, "systems": on, "claims": claims})
     return out
-
-
-def significant(p: float) -> bool:
-    return bool(np.isfinite(p) and p < ALPHA)

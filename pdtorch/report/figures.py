@@ -65,7 +65,7 @@ def fig2(inputs: Inputs, colors, figures_dir: Path | None) -> Figure | None:
     objective = Objective(vf)
     chosen = {}
     for method in plan.methods(inputs.config, system, DEFAULT):
-        m = cfg.build_method(inputs.config, method)
+        m = cfg.build_method(inputs.config, method, system)
         with torch.enable_grad():
             chosen[method] = m.derive(objective, state.unsqueeze(0)).actions[0].detach().numpy()
     fig = plots.objective_landscape(
@@ -100,7 +100,18 @@ def _trajectory_figure(
         f"{plots._label(n)} = {v:.3g}"
         for n, v in zip(s.state_names, s.canonical_start().tolist(), strict=True)
     )
-    fig = plots.trajectories(system, s.state_names, s.periodic, s.action_names, s.dt, runs, colors)
+    fig = plots.trajectories(
+        system,
+        s.state_names,
+        s.periodic,
+        s.action_names,
+        s.dt,
+        runs,
+        colors,
+        state_units=s.state_units,
+        action_units=s.action_units,
+        time_unit=s.time_unit,
+    )
     reference = rep == "multilinear"
     on = "" if reference else f" on the {rep} V̂"
     return embed(

@@ -19,9 +19,11 @@ import yaml
 
 from .. import config as cfg
 from .. import plan
-from ..io import ArtifactError
+from ..evaluation import TABLE_COLUMNS
 from ..represent import load_value_function
 from ..representations import DEFAULT
+from ..stats import SUMMARY_COLUMNS, TEST_COLUMNS
+from ..tables import read_table, read_trajectories
 from ..vfunction import VFunction
 from . import local_optimality as lqr_report
 from .provenance import load_benchmarks
@@ -62,31 +64,23 @@ class Inputs:
     gain_skipped: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
-def _read_csv(path: Path) -> pd.DataFrame:
-    if not path.exists():
-        raise ArtifactError(f"report input {path} does not exist (run `pdtorch stats` first)")
-    return pd.read_csv(path)
-
-
 def _trajectories(layout: plan.Layout, system: str, representation: str, methods) -> dict:
-    """Method -> the arrays of its evaluation's ``.npz`` on ``representation`` of ``system``."""
-    out = {}
-    for method in methods:
-        path = layout.evaluation(system, representation, method, ext="npz")
-        if not path.exists():
-            raise ArtifactError(f"report input {path} does not exist (run `pdtorch evaluate`)")
-        with np.load(path) as data:
-            out[method] = {k: data[k] for k in data.files}
-    return out
+    """Method -> the arrays of its evaluation's ``.npz`` on ``representation`` of ``system``
+    (each checked by :func:`pdtorch.tables.read_trajectories`)."""
+    return {
+        method: read_trajectories(layout.evaluation(system, representation, method, ext="npz"))
+        for method in methods
+    }
 
 
 def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     """Load the config, tables and artifacts of the run in ``results``."""
     layout = plan.Layout.at(results)
     config = cfg.load(config_path)
-    summary = _read_csv(layout.summary())
-    tests = _read_csv(layout.tests())
-    episodes = _read_csv(layout.episodes())
+    # every table checked like an artifact: missing, cut off, another version's (pdtorch.tables)
+    summary = read_table(layout.summary(), "summary", SUMMARY_COLUMNS)
+    tests = read_table(layout.tests(), "tests", TEST_COLUMNS)
+    episodes = read_table(layout.episodes(), "episodes", TABLE_COLUMNS)
     reference = summary["vfunction"] == DEFAULT
     reference_tests = (tests["vfunction"] == DEFAULT) & (tests["baseline_vfunction"] == DEFAULT)
     rep_summary, rep_tests = summary[~reference], tests[~reference_tests]
@@ -97,7 +91,7 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     eval_systems = plan.evaluated_systems(config)
     vfunctions, viteration = {}, {}
     for system in systems:
-        path = layout.vfunction(system)
+        path = plan.critic(config, layout, system)  # the improved critic where there is one
         vfunctions[system] = load_value_function(config, system, DEFAULT, path)
         summary_path = layout.viteration_summary(system)
         viteration[system] = (
@@ -130,6 +124,13 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         gains=lqr_report.load_gains(layout.results, plan.gains(config)),
         gain_systems=plan.gain_systems(config),
         gain_skipped=plan.gain_skipped(config),
-        gym=pd.read_csv(gym_path) if plan.has_gym(config) and gym_path.exists() else None,
+        gym=_gym_table(gym_path) if plan.has_gym(config) else None,
         benchmarks=load_benchmarks(layout.benchmarks()),
     )
+
+
+def _gym_table(path: Path) -> pd.DataFrame:
+    """The gym_eval table, checked (gymnasium is imported only for a run that has one)."""
+    from ..gym.evaluate import GYM_EVAL_COLUMNS
+
+    return read_table(path, "gym", GYM_EVAL_COLUMNS)

@@ -19,9 +19,9 @@ from typing import Any
 import jinja2
 import numpy as np
 
-from ..io import atomic_write_text
+from ..io import atomic_write_text, staged_directory
+from . import action_scaling, convergence
 from . import claims as claims_mod
-from . import convergence
 from . import local_optimality as lqr_report
 from .figures import all_figures, embed
 from .inputs import Inputs, load_inputs
@@ -132,6 +132,11 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
                 lambda fig, name, caption: embed(fig, name, caption, figures_dir),
                 **stats,
             ),
+            action_studies=action_scaling.section(
+                inputs,
+                lambda fig, name, caption: embed(fig, name, caption, figures_dir),
+                **stats,
+            ),
             representation_claims=claims_mod.representation_claims(
                 inputs.config,
                 inputs.eval_systems,
@@ -168,6 +173,11 @@ def build(
 ) -> Path:
     """Load a run's outputs and write its report to ``out`` (and the PNGs to ``figures_dir``)."""
     inputs = load_inputs(config_path, results)
-    html = render(inputs, Path(figures_dir) if figures_dir else None)
-    atomic_write_text(out, html)  # with ordinary (umask) permissions, as every artifact
+    if figures_dir is None:
+        atomic_write_text(out, render(inputs))  # with ordinary (umask) permissions
+        return Path(out)
+    # the figures go to a fresh directory that replaces the old one once the report is
+    # written: a failure anywhere leaves the last good report and figures as they were
+    with staged_directory(figures_dir) as staging:
+        atomic_write_text(out, render(inputs, staging))
     return Path(out)

@@ -71,6 +71,29 @@ properties:
         exclusiveMinimum: 0
         maximum: 1
         default: 0.01
+  max_candidates:
+    description: >-
+      Cap on the model evaluations of G (candidate actions) one decision of a method may make
+      on an evaluated system (Method.evaluations_per_decision): parameters that would need
+      more are a config error; set smaller ones for that system under
+      systems.<s>.method_params.
+    type: integer
+    minimum: 1
+    default: 100000
+  action_scaling:
+    description: >-
+      Action-dimension studies for the report's "Scaling with action dimension" section:
+      study name -> the system entries that are its levels (at least two; every entry
+      evaluated, all of one model with the same initial states, action dimensions strictly
+      increasing), e.g. {magman: [magman_1, magman_2, magman_3, magman_4]}.
+    type: object
+    minProperties: 1
+    propertyNames: {$ref: "#/$defs/identifier"}
+    additionalProperties:
+      type: array
+      minItems: 2
+      uniqueItems: true
+      items: {$ref: "#/$defs/identifier"}
   resolution:
     description: >-
       Resolution studies for the report's convergence section: study name -> the system
@@ -234,6 +257,60 @@ $defs:
               written); false: a warning in the log and on the terminal, and a flag in the report.
             type: boolean
             default: false
+      improvement:
+        description: >-
+          Continuous-action improvement of the critic (pdtorch improve,
+          results/<run>/<system>/vfunction.improved.pt): from the V-iteration fixed point,
+          rounds of deriving an action at every core with method, adding that one transition
+          per core to the action set, and V-iterating again (warm-started). When present, the
+          system's representations, evaluations and gains use the improved V-function.
+        type: object
+        additionalProperties: false
+        properties:
+          method:
+            description: >-
+              An entry of the methods block (with its parameters) or a registered derivation
+              method.
+            $ref: "#/$defs/identifier"
+            default: chebyshev_refined
+          params:
+            description: Parameters on top of the method's (checked against its dataclass).
+            type: object
+            default: {}
+          rounds:
+            description: At most this many rounds.
+            type: integer
+            minimum: 1
+            default: 1
+          tolerance:
+            description: Stop earlier when a round moves V by at most this (sup-norm).
+            type: number
+            minimum: 0
+            default: 0
+          epsilon:
+            description: Each round's V-iteration epsilon; null - the viteration block's.
+            type: [number, "null"]
+            exclusiveMinimum: 0
+            default: null
+          chunk_size:
+            description: Cores per derivation call (bounds memory).
+            type: integer
+            minimum: 1
+            default: 2048
+          objective:
+            description: >-
+              How G is computed at the cores - fused (compiled kernels) or eager (torch ops,
+              the reference); the two agree within rounding.
+            enum: [fused, eager]
+            default: fused
+      method_params:
+        description: >-
+          Per-method parameter overrides on this system, merged over the methods block's entry
+          (pdtorch.method_budget), e.g. {fine_grid: {points: 15}} where 31 points per action
+          dimension are too many candidates; the method keeps its name.
+        type: object
+        propertyNames: {$ref: "#/$defs/identifier"}
+        additionalProperties: {$ref: "#/$defs/method"}
       representations:
         description: >-
           V-function representations to evaluate on (pdtorch.representations): name ->

@@ -6,11 +6,13 @@
 
 rule evaluate:
     input:
-        # the artifact's own key is the input's business (rule viterate's or represent's params)
-        vfunction=lambda wc: LAYOUT.vfunction(wc.system, evaluation_part(0)(wc)),
+        # the artifact's own key is the input's business (rule viterate's, improve's or
+        # represent's params)
+        vfunction=lambda wc: pdtorch.plan.critic(config, LAYOUT, wc.system, evaluation_part(0)(wc)),
     output:
-        table=LAYOUT.evaluation_dir("{system}") / "{evaluation}.csv",
-        trajectories=LAYOUT.evaluation_dir("{system}") / "{evaluation}.npz",
+        # keep_last_good: a failing job leaves the last good table (common.smk)
+        table=keep_last_good(LAYOUT.evaluation_dir("{system}") / "{evaluation}.csv"),
+        trajectories=keep_last_good(LAYOUT.evaluation_dir("{system}") / "{evaluation}.npz"),
     log:
         LAYOUT.log("evaluate", "{system}", "{evaluation}"),
     benchmark:
@@ -29,7 +31,10 @@ rule evaluate:
     params:
         representation=evaluation_part(0),
         method=evaluation_part(1),
-        method_key=lambda wc: as_key(config["methods"][evaluation_part(1)(wc)]),
+        # the methods block's entry with the system's method_params on top
+        method_key=lambda wc: as_key(
+            pdtorch.config.method_entry(config, wc.system, evaluation_part(1)(wc))
+        ),
         evaluation=lambda wc: as_key(config["systems"][wc.system]["evaluation"]),
         seed=config["seed"],
         config=CONFIG,

@@ -6,9 +6,9 @@
 
 rule gain:
     input:
-        vfunction=lambda wc: LAYOUT.vfunction(wc.system, wc.vfunction),
+        vfunction=lambda wc: pdtorch.plan.critic(config, LAYOUT, wc.system, wc.vfunction),
     output:
-        table=LAYOUT.gain("{system}", "{vfunction}"),
+        table=keep_last_good(LAYOUT.gain("{system}", "{vfunction}")),
     log:
         LAYOUT.log("gain", "{system}", "{vfunction}"),
     benchmark:

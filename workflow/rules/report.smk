@@ -6,14 +6,17 @@ rule report:
         summary=rules.stats.output.summary,
         tests=rules.stats.output.tests,
         episodes=rules.stats.output.episodes,
-        vfunctions=[LAYOUT.vfunction(s) for s in SYSTEMS],
+        vfunctions=[pdtorch.plan.critic(config, LAYOUT, s) for s in SYSTEMS],
         viteration=[LAYOUT.viteration_summary(s) for s in SYSTEMS],
         trajectories=evaluation_outputs("npz"),
         gains=gain_outputs(),
         gym=rules.gym_eval.output.table if GYM else [],
     output:
-        html=in_report(LAYOUT.report(), "report"),
-        figures=in_report(directory(LAYOUT.figures()), "figures", patterns=["{name}.png"]),
+        # keep_last_good (common.smk): a failing report leaves the last good one and its figures
+        html=in_report(keep_last_good(LAYOUT.report()), "report"),
+        figures=in_report(
+            keep_last_good(directory(LAYOUT.figures())), "figures", patterns=["{name}.png"]
+        ),
     log:
         LAYOUT.log("report"),
     benchmark:

@@ -4,9 +4,9 @@
 
 rule represent:
     input:
-        vfunction=rules.viterate.output.vfunction,
+        vfunction=lambda wc: pdtorch.plan.critic(config, LAYOUT, wc.system),
     output:
-        vfunction=LAYOUT.vfunction("{system}", "{representation}"),
+        vfunction=keep_last_good(LAYOUT.vfunction("{system}", "{representation}")),
     log:
         LAYOUT.log("represent", "{system}", "{representation}"),
     benchmark:

@@ -23,6 +23,7 @@ default-resources:
 set-threads:
   sample: 4
   viterate: 8
+  improve: 1
   represent: 1
   evaluate: 2
   gain: 1
@@ -38,6 +39,10 @@ set-resources:
     mem_mb: 16000
     runtime: 240
     cpus_per_task: 8
+  improve:
+    mem_mb: 8000
+    runtime: 120
+    cpus_per_task: 1
   represent:
     mem_mb: 4000
     runtime: 60
