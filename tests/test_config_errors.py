@@ -262,7 +262,7 @@ def test_unknown_system_has_one_prefix(tmp_path, caplog):
 def test_missing_stats_table_is_one_line(tmp_path, caplog):
     code, text = _cli(every_command(QUICK, tmp_path)["stats"], caplog)
     assert code == 2 and "Traceback" not in text and len(text.strip().splitlines()) == 1
-    assert f"{tmp_path / 'absent'}: No such file or directory" in text
+    assert f"episode table {tmp_path / 'absent'} does not exist; rule evaluate" in text
 
 
 def test_out_in_a_missing_directory_is_created(tmp_path, caplog):
