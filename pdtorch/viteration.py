@@ -214,8 +214,14 @@ class LeanOperator:
         future = self._future(v_ext, base, frac).masked_fill_(terminal, 0.0)
         return torch.add(reward, future, alpha=gamma)
 
+    @property
+    def memberships(self) -> torch.Tensor:
+        """What ``_future`` forms the memberships from, ``(..., states, actions)``: here the
+        fractions ``(n, N, m)`` (a subclass's own, e.g. the lean B-spline's 1-D weights)."""
+        return self.tr.frac
+
     def backup(self, values, gamma, out, greedy):
-        tr, m, n = self.tr, self.num_actions, self.ndim
+        tr, m, mem = self.tr, self.num_actions, self.memberships
         v_ext = self.extend(values)
         out = torch.empty_like(values) if out is None else out
         index = torch.empty(self.num_states, dtype=torch.long) if greedy else None
@@ -225,7 +231,7 @@ class LeanOperator:
                 v_ext,
                 gamma,
                 tr.base[s:e].reshape(-1),
-                tr.frac[:, s:e].reshape(n, -1),
+                mem[..., s:e, :].reshape(*mem.shape[:-2], -1),
                 tr.reward[s:e].reshape(-1),
                 tr.terminal[s:e].reshape(-1),
             ).view(e - s, m)
@@ -237,9 +243,10 @@ class LeanOperator:
 
     def policy(self, index: torch.Tensor):
         """``V -> r_pi + gamma P_pi V`` for the actions ``index`` ``(N,)``."""
-        tr, col = self.tr, index.unsqueeze(1)
+        tr, col, mem = self.tr, index.unsqueeze(1), self.memberships
         base = tr.base.gather(1, col).view(-1)
-        frac = tr.frac.gather(2, col.unsqueeze(0).expand(self.ndim, -1, -1)).view(self.ndim, -1)
+        chosen = mem.gather(mem.dim() - 1, col.expand(*mem.shape[:-1], 1))
+        chosen = chosen.view(*mem.shape[:-2], -1)
         reward = tr.reward.gather(1, col).view(-1)
         terminal = tr.terminal.gather(1, col).view(-1)
         rows = self.chunk_states * self.num_actions
@@ -249,7 +256,7 @@ class LeanOperator:
             for s in range(0, self.num_states, rows):
                 e = min(s + rows, self.num_states)
                 out[s:e] = self._q(
-                    v_ext, gamma, base[s:e], frac[:, s:e], reward[s:e], terminal[s:e]
+                    v_ext, gamma, base[s:e], chosen[..., s:e], reward[s:e], terminal[s:e]
                 )
             return out
 

@@ -28,6 +28,7 @@ import torch
 
 from ..sampling import _check_inputs, one_thread
 from ..systems.base import DTYPE, System
+from ..viteration import LeanOperator
 from .bspline import _PAD, BSplinePartition
 
 
@@ -135,9 +136,9 @@ def append_lean_columns(
     )
 
 
-class LeanBSplineOperator:
-    """The Bellman operator on lean B-spline transitions (same interface as
-    :class:`pdtorch.viteration.LeanOperator`: ``backup``, ``policy``, ``nbytes``)."""
+class LeanBSplineOperator(LeanOperator):
+    """The Bellman operator on lean B-spline transitions: :class:`pdtorch.viteration.LeanOperator`
+    (its ``backup`` and ``policy``) with 3^n memberships formed from per-dimension weights."""
 
     def __init__(self, transitions: LeanBSplineTransitions, *, chunk_rows: int = 1 << 14):
         tr = self.tr = transitions
@@ -150,9 +151,6 @@ class LeanBSplineOperator:
         # (3^n,), C order (the last dim fastest); int32 like the bases: half the index bytes
         self.offsets = (digits * strides).sum(1).to(torch.int32)
         self.chunk_states = max(1, chunk_rows // self.num_actions)
-
-    def nbytes(self) -> int:
-        return self.tr.nbytes()
 
     def extend(self, values: torch.Tensor) -> torch.Tensor:
         """V on the padded grid, flat: every ghost core carries the value it folds onto."""
@@ -173,47 +171,7 @@ class LeanBSplineOperator:
             )
         return vals.view(b)
 
-    def _q(self, v_pad, gamma, base, weights, reward, terminal):
-        future = self._future(v_pad, base, weights).masked_fill_(terminal, 0.0)
-        return torch.add(reward, future, alpha=gamma)
-
-    def backup(self, values, gamma, out, greedy):
-        tr, m, n = self.tr, self.num_actions, self.ndim
-        v_pad = self.extend(values)
-        out = torch.empty_like(values) if out is None else out
-        index = torch.empty(self.num_states, dtype=torch.long) if greedy else None
-        for s in range(0, self.num_states, self.chunk_states):
-            e = min(s + self.chunk_states, self.num_states)
-            q = self._q(
-                v_pad,
-                gamma,
-                tr.base[s:e].reshape(-1),
-                tr.weights[:, :, s:e].reshape(n, 3, -1),
-                tr.reward[s:e].reshape(-1),
-                tr.terminal[s:e].reshape(-1),
-            ).view(e - s, m)
-            if greedy:
-                torch.max(q, dim=1, out=(out[s:e], index[s:e]))
-            else:
-                torch.amax(q, dim=1, out=out[s:e])
-        return out, index
-
-    def policy(self, index: torch.Tensor):
-        """``V -> r_pi + gamma P_pi V`` for the actions ``index`` ``(N,)``."""
-        tr, col, n = self.tr, index.unsqueeze(1), self.ndim
-        base = tr.base.gather(1, col).view(-1)
-        weights = tr.weights.gather(3, col.expand(n, 3, -1, -1)).view(n, 3, -1)
-        reward = tr.reward.gather(1, col).view(-1)
-        terminal = tr.terminal.gather(1, col).view(-1)
-        rows = self.chunk_states * self.num_actions
-
-        def evaluate(values, gamma, out):
-            v_pad = self.extend(values)
-            for s in range(0, self.num_states, rows):
-                e = min(s + rows, self.num_states)
-                out[s:e] = self._q(
-                    v_pad, gamma, base[s:e], weights[:, :, s:e], reward[s:e], terminal[s:e]
-                )
-            return out
-
-        return evaluate
+    @property
+    def memberships(self) -> torch.Tensor:
+        """The 1-D weights ``(n, 3, N, m)`` that ``_future`` forms the 3^n memberships from."""
+        return self.tr.weights
