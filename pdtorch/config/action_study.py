@@ -25,21 +25,7 @@ def check_action_studies(config: dict[str, Any]) -> None:
 
     for study, levels in action_studies(config).items():
         key = f"action_scaling.{study}"
-        missing = [e for e in levels if e not in config["systems"]]
-        if missing:
-            raise ConfigError(
-                f"{key}: {', '.join(missing)} not under systems: (it has: "
-                f"{', '.join(config['systems'])})"
-            )
-        unevaluated = [e for e in levels if not config["systems"][e].get("evaluation")]
-        if unevaluated:
-            raise ConfigError(f"{key}: {', '.join(unevaluated)} has no evaluation block")
-        models = {e: cfg.model_name(config, e) for e in levels}
-        if len(set(models.values())) > 1:
-            raise ConfigError(
-                f"{key}: the levels of a study must run one model, got "
-                + ", ".join(f"{e}: {m}" for e, m in models.items())
-            )
+        cfg.check_study_levels(config, key, levels)
         for setting in ("initial_states", "horizon"):
             values = {e: config["systems"][e]["evaluation"][setting] for e in levels}
             if len(set(values.values())) > 1:

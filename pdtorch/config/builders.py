@@ -33,6 +33,29 @@ def model_name(config: dict[str, Any], name: str) -> str:
     return system_config(config, name).get("model") or name
 
 
+def check_study_levels(config: dict[str, Any], key: str, levels: list[str]) -> None:
+    """A study's levels (``key``: its config key) are entries under ``systems:`` that have an
+    evaluation block (a level's metrics are its evaluations) and run one model."""
+    missing = [e for e in levels if e not in config["systems"]]
+    if missing:
+        raise ConfigError(
+            f"{key}: {', '.join(missing)} not under systems: (it has: "
+            f"{', '.join(config['systems'])})"
+        )
+    unevaluated = [e for e in levels if not config["systems"][e].get("evaluation")]
+    if unevaluated:
+        raise ConfigError(
+            f"{key}: {', '.join(unevaluated)} has no evaluation block (a level's metrics "
+            "are its evaluations)"
+        )
+    models = {e: model_name(config, e) for e in levels}
+    if len(set(models.values())) > 1:
+        raise ConfigError(
+            f"{key}: the levels of a study must run one model, got "
+            + ", ".join(f"{e}: {m}" for e, m in models.items())
+        )
+
+
 def build_system(config: dict[str, Any], name: str) -> System:
     """The system of entry ``name``: its model with ``systems.<name>.params``."""
     params = system_config(config, name).get("params") or {}  # outside the try: its own key

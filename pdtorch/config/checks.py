@@ -19,6 +19,7 @@ from .builders import (
     build_method,
     build_partition,
     build_system,
+    check_study_levels,
     improvement_block,
     improvement_method,
     model_name,
@@ -130,24 +131,7 @@ def check_studies(config: dict[str, Any]) -> None:
     ordered by strictly increasing cores (the convergence section's x axis)."""
     for study, levels in studies(config).items():
         key = f"resolution.{study}"
-        missing = [e for e in levels if e not in config["systems"]]
-        if missing:
-            raise ConfigError(
-                f"{key}: {', '.join(missing)} not under systems: (it has: "
-                f"{', '.join(config['systems'])})"
-            )
-        unevaluated = [e for e in levels if not config["systems"][e].get("evaluation")]
-        if unevaluated:
-            raise ConfigError(
-                f"{key}: {', '.join(unevaluated)} has no evaluation block (a level's metrics "
-                "are its evaluations)"
-            )
-        models = {e: model_name(config, e) for e in levels}
-        if len(set(models.values())) > 1:
-            raise ConfigError(
-                f"{key}: the levels of a study must run one model, got "
-                + ", ".join(f"{e}: {m}" for e, m in models.items())
-            )
+        check_study_levels(config, key, levels)
         cores = [build_partition(config, e).num_cores for e in levels]
         if any(b <= a for a, b in zip(cores, cores[1:], strict=False)):
             raise ConfigError(
