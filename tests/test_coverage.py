@@ -47,7 +47,29 @@ def test_a_partial_episodes_csv_is_refused_by_report(quick, tmp_path, caplog):
     (line,) = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
     assert line.startswith(f"the episodes of {tmp_path / 'results' / 'episodes.csv'} do not match")
     assert "3 of the config's 22 evaluations are missing: pendulum/pchip/discrete" in line
-    assert "snakemake --forcerun stats" in line and not (tmp_path / "r.html").exists()
+    assert "remake it with rule stats" in line and not (tmp_path / "r.html").exists()
+    assert (tmp_path / "results" / "episodes.csv").exists()  # by hand: left where it is
+
+
+def test_in_a_workflow_job_a_partial_episodes_csv_is_moved_aside(
+    quick, tmp_path, caplog, monkeypatch
+):
+    """So that a plain rerun remakes it with rule stats instead of failing the same way (a
+    table cut exactly at a method's end has no cut line for pdtorch.tables to see)."""
+    from pdtorch.io import MOVE_WRONG_ASIDE
+
+    monkeypatch.setenv(MOVE_WRONG_ASIDE, "1")
+    plan = planned_evaluations(quick)
+    (tmp_path / "results").mkdir()
+    episodes_csv = tmp_path / "results" / "episodes.csv"
+    episodes_of(dict(list(plan.items())[:-1])).to_csv(episodes_csv, index=False)
+    config = tmp_path / "config.yaml"
+    config.write_text(yaml.safe_dump(quick))
+    args = ["report", "--config", str(config), "--results", str(tmp_path / "results")]
+    assert cli.main([*args, "--out", str(tmp_path / "r.html")]) == 2
+    (line,) = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert "1 of the config's 22 evaluations are missing" in line and "rule stats" in line
+    assert not episodes_csv.exists() and episodes_csv.with_name("episodes.csv.rejected").exists()
 
 
 def test_a_duplicate_free_but_short_table_names_its_count(quick):

@@ -33,6 +33,8 @@ def check_episodes_plan(config_path: str, results: str) -> None:
 
     from .. import config as cfg
     from ..coverage import check_plan
+    from ..errors import InputError
+    from ..io import remade_by, wrong
 
     path = Path(results) / "episodes.csv"
     if not path.is_file():
@@ -42,12 +44,17 @@ def check_episodes_plan(config_path: str, results: str) -> None:
         episodes = pd.read_csv(path, usecols=columns)
     except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
         return  # not an episode table at all: the builder names what is wrong with it
-    check_plan(
-        cfg.load(config_path),
-        episodes,
-        what=f"the episodes of {path}",
-        remedy="remake it from every table of the run with rule stats (snakemake --forcerun stats)",
-    )
+    try:
+        check_plan(
+            cfg.load(config_path),
+            episodes,
+            what=f"the episodes of {path}",
+            remedy="it is remade from every table of the run by rule stats",
+        )
+    except InputError as exc:
+        # in a workflow job the table is moved aside (<path>.rejected), so that a plain rerun
+        # remakes it from the evaluate tables instead of failing the same way
+        raise wrong(path, str(exc), remade_by("episodes", "stats")) from None
 
 
 def register_cli(sub, stage) -> None:
