@@ -719,3 +719,38 @@ def test_trajectory_figure_reads_as_a_figure_should():
     import matplotlib.pyplot as plt
 
     plt.close("all")
+
+
+def test_the_distributions_figure_is_the_same_in_every_render():
+    """seaborn's stripplot jitters with np.random's global state: seeded per figure, so a rerun
+    writes the same PNG (and the caller's global state is left as it was)."""
+    import io
+
+    import numpy as np
+    import pandas as pd
+
+    from pdtorch.report import plots
+
+    rng = np.random.default_rng(1)
+    episodes = pd.DataFrame(
+        {
+            "system": ["pendulum"] * 40,
+            "method": ["discrete"] * 20 + ["fine_grid"] * 20,
+            "avg_reward": rng.normal(size=40),
+        }
+    )
+    colors = {"discrete": "#333333", "fine_grid": "#1f77b4"}
+
+    def png() -> bytes:
+        fig = plots.distributions(episodes, ["pendulum"], ["discrete", "fine_grid"], colors)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", metadata={"Software": None})
+        plots.plt.close(fig)
+        return buf.getvalue()
+
+    np.random.seed(5)  # noqa: NPY002
+    before = np.random.random()  # noqa: NPY002
+    np.random.seed(5)  # noqa: NPY002
+    first = png()
+    assert np.random.random() == before  # noqa: NPY002 - the caller's state restored
+    assert png() == first  # after another draw: the same figure

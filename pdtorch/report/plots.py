@@ -7,6 +7,7 @@ draws one figure; :func:`png_bytes` turns it into the PNG embedded in the HTML
 
 from __future__ import annotations
 
+import contextlib
 import io
 from collections.abc import Mapping, Sequence
 
@@ -287,6 +288,19 @@ def _panels(systems: Sequence[str], width: float, height: float):
     return fig, zip(axes[0], systems, strict=True)
 
 
+@contextlib.contextmanager
+def _seeded_global_rng(seed: int):
+    """np.random's global state seeded inside the block and restored after it: a figure
+    drawn with global randomness is the same in every render."""
+    # the legacy global API on purpose: it is what seaborn draws from
+    state = np.random.get_state()  # noqa: NPY002
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        yield
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
 def distributions(
     episodes: pd.DataFrame, systems: Sequence[str], methods: Sequence[str], colors
 ) -> plt.Figure:
@@ -300,7 +314,8 @@ def distributions(
             common = {"data": data, "x": "avg_reward", "y": "method", "order": order}
             common |= {"hue": "method", "palette": pal, "ax": ax, "legend": False}
             sns.boxplot(**common, fliersize=0, width=0.6, boxprops={"alpha": 0.45})
-            sns.stripplot(**common, size=3, jitter=0.2, alpha=0.8)
+            with _seeded_global_rng(0):  # seaborn jitters with np.random's global state
+                sns.stripplot(**common, size=3, jitter=0.2, alpha=0.8)
             ax.set_title(system)
             ax.set_xlabel("average reward per episode")
             ax.set_ylabel("")
