@@ -15,7 +15,7 @@ import os
 
 from snakemake.utils import min_version
 
-min_version("8.0")
+min_version("9.0")  # the update flag: a failed job keeps its last good outputs
 
 
 # A --configfile *replaces* default.yaml (quick.yaml must not inherit default's systems,

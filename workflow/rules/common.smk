@@ -119,16 +119,12 @@ def check_writable(directory: Path) -> None:
         ) from None
 
 
-# Snakemake >= 9: an output flagged `update` is not deleted when its job starts, and a failed
-# job's is restored from Snakemake's backup, so a failure never costs the last good report,
-# figure or table (pdtorch writes every output atomically, so a job leaves old or new). The
-# onerror hook then marks the restored files out of date, so that the next run remakes them.
-try:
-    keep_last_good = update
-except NameError:  # an older Snakemake: outputs are deleted when their job starts, as before
-
-    def keep_last_good(path):
-        return path
+# An output flagged `update` (Snakemake >= 9, which the Snakefile requires) is not deleted
+# when its job starts, and a failed job's is restored from Snakemake's backup, so a failure
+# never costs the last good report, figure or table (pdtorch writes every output atomically,
+# so a job leaves old or new). The onerror hook then marks the restored files out of date, so
+# that the next run remakes them.
+keep_last_good = update
 
 
 def failed_jobs() -> list:
