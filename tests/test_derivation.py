@@ -211,7 +211,7 @@ def test_registry_errors_name_the_valid_choices():
         make("chebychev")
     with pytest.raises(ValueError, match="valid parameters: population, iterations, elites, seed"):
         make("cem", popsize=3)
-    assert set(derivation.names()) == set(CASES)
+    assert set(derivation.REGISTRY.builtins) == set(CASES)  # installed plugins may add more
 
 
 @pytest.mark.parametrize(

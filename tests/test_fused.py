@@ -34,7 +34,7 @@ from pdtorch.vfunction import VFunction
 RTOL = 1e-12
 # every registered system with a kernel, and the variants of the default config's systems
 SYSTEMS = (
-    [systems.make(name) for name in systems.names()]
+    [systems.make(name) for name in systems.REGISTRY.builtins]
     + [
         systems.make("double_pendulum", action_cost=0.05),
         systems.make("mountain_car_3d", distance="quadratic"),
@@ -112,10 +112,11 @@ def autograd_jacobians(system, x, u):
 
 def test_every_registered_system_has_a_kernel():
     # a system without one is evaluated eagerly (see test_no_kernel_falls_back); this
-    # names the registered ones that would silently lose the fused path
-    missing = [n for n in systems.names() if fused_model(systems.make(n)) is None]
+    # names the built-in ones that would silently lose the fused path (a plugin's runs eager)
+    builtins = systems.REGISTRY.builtins
+    missing = [n for n in builtins if fused_model(systems.make(n)) is None]
     assert not missing, f"no fused kernel for {missing} (pdtorch/systems/fused.py KERNELS)"
-    assert set(systems.names()) <= set(KERNELS)
+    assert set(builtins) <= set(KERNELS)
 
 
 @pytest.mark.parametrize("system", SYSTEMS, ids=IDS)
@@ -224,7 +225,7 @@ finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 
 @settings(max_examples=60, deadline=None)
 @given(
-    name=st.sampled_from(systems.names()),
+    name=st.sampled_from(sorted(systems.REGISTRY.builtins)),
     xs=st.lists(st.floats(-1.2, 1.2), min_size=8, max_size=8),
     us=st.lists(st.floats(-1.5, 1.5), min_size=4, max_size=4),
 )

@@ -233,6 +233,9 @@ def test_every_system_is_a_registered_env_that_passes_check_env():
             warnings.simplefilter("ignore")  # "use a symmetric, normalised action space"
             check_env(env.unwrapped)
         assert env.observation_space.dtype == np.float32 == env.action_space.dtype
+        if pg.lookup_env(eid).system not in systems.REGISTRY.builtins:
+            env.close()
+            continue  # an installed plugin's system: the generic environment, its own docs
         doc = type(env.unwrapped).__doc__
         for section in [
             "## Action Space",

@@ -76,7 +76,7 @@ def random_states(system, b: int, seed: int) -> torch.Tensor:
 
 
 def test_every_representation_has_a_case():
-    assert set(representations.names()) == set(INTERPOLATES) == set(AFFINE_EXACT)
+    assert set(representations.REGISTRY.builtins) == set(INTERPOLATES) == set(AFFINE_EXACT)
 
 
 @pytest.mark.parametrize("name", sorted(GRIDS))
