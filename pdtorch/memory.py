@@ -4,7 +4,7 @@ What grows with a config is the transition data: per (core, action) pair of a sy
 the lean transitions (``4 + 8 n`` bytes of cell and fractions, 8 of reward, 1 of terminal flag:
 :class:`pdtorch.sampling.Transitions`), the CSR matrix of V-iteration (``2^n`` memberships of
 4 + 8 bytes each, plus the action values), and the B-spline representation's own transitions
-(``3^n`` memberships, stored as they are and concatenated from chunks: about 2.25 copies at
+(``3^n`` memberships, written in place as they are sampled: about 1.25 copies at
 the peak).
 On top of that every job has the resident set of Python, torch and pdtorch (``BASE_BYTES``).
 The evaluations and the run-wide stages are bounded by their chunk sizes, not by the grid.
@@ -32,10 +32,11 @@ BASE_BYTES = 250 * 2**20
 # evaluate, gain, stats, report, gym_eval: chunked, measured 244-423 MB on the paper run
 BOUNDED_BYTES = 450 * 2**20
 SAMPLING_CHUNK = 4096  # cores per chunk of pdtorch.sampling
-# the B-spline representation's peak holds its dense memberships about 2.25 times (the sampled
-# chunks, their concatenation, the chunk being made): measured 1.98 GiB peak on a 90,000-core
-# double pendulum (810,000 pairs x 81 memberships x 12 bytes = 0.79 GB per copy)
-BSPLINE_COPIES = 2.25
+# the dense B-spline representation's peak holds its memberships about 1.25 times (sampling
+# writes them in place; the chunk being made and the sweep's buffers are the rest): measured
+# 637 MiB peak on a 36,864-core double pendulum (0.31 GiB per copy) and 3.79 GiB on the
+# paper's 345,744 cores (2.82 GiB per copy)
+BSPLINE_COPIES = 1.25
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,7 +83,13 @@ def system_estimates(config: dict[str, Any], name: str) -> list[StageEstimate]:
             if rep == "pchip":  # core values and slopes
                 size = BASE_BYTES + cores * 8 * (n + 3)
                 out.append(StageEstimate("represent", f"{name}/{rep}", size, f"{cores:,} cores"))
-            elif rep == "bspline":  # its own dense transitions, 2.25 copies at the peak
+            elif (
+                rep == "bspline"
+                and cfg.representation_params(config, name, rep).get("layout") == "lean"
+            ):  # a base cell and 3 weights per dimension per pair, formed in the sweep
+                size = BASE_BYTES + pairs * (4 + 24 * n + 9 + 16)
+                detail = f"{grid}: lean B-spline layout, {4 + 24 * n + 9} bytes per pair"
+            elif rep == "bspline":  # its own dense transitions, BSPLINE_COPIES at the peak
                 dense = pairs * 3**n * 12
                 size = BASE_BYTES + int(BSPLINE_COPIES * dense) + pairs * (9 + 16)
                 detail = f"{grid}: {3**n} B-spline memberships per pair"

@@ -153,7 +153,8 @@ def test_an_allocation_failure_is_one_line_with_the_estimate(tmp_path, caplog, m
 def test_a_real_allocation_failure_under_a_memory_limit(tmp_path):
     """The B-spline representation under an address-space limit below its estimate: torch's
     allocator fails, and the job says so in one line with the estimate (exit status 2)."""
-    _, path = double_pendulum_config(tmp_path, [16, 12, 16, 12], bspline={"max_iterations": 3})
+    # 82,944 cores: 0.68 GiB of memberships per copy, beyond what the limit leaves
+    _, path = double_pendulum_config(tmp_path, [24, 12, 24, 12], bspline={"max_iterations": 3})
     common = ["--config", path, "--system", "double_pendulum", "--threads", "1"]
     peak_rss(["sample", *common, "--out", "t.pt"], tmp_path)
     peak_rss(["viterate", *common, "--transitions", "t.pt", "--out", "v.pt"], tmp_path)
