@@ -37,8 +37,8 @@ def check_episodes_plan(config_path: str, results: str) -> None:
     from ..io import remade_by, wrong
 
     path = Path(results) / "episodes.csv"
-    if not path.is_file():
-        return
+    if not path.is_file() or not path.read_bytes().endswith(b"\n"):
+        return  # missing or cut off: the builder's table check names it (and moves it aside)
     columns = ["system", "vfunction", "method", "initial_state"]
     try:
         episodes = pd.read_csv(path, usecols=columns)
