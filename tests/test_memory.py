@@ -60,7 +60,14 @@ def test_the_per_pair_bytes_are_the_artifacts(tmp_path):
     assert viterate == memory.BASE_BYTES + pairs * (memory.lean_bytes_per_pair(4) + 192 + 16)
 
 
-def peak_rss(args: list[str], cwd) -> int:
+def peak_rss(args: list[str], cwd, repeats: int = 2) -> int:
+    """The job's peak RSS, the smaller of ``repeats`` runs: a transient allocation beside the
+    job's data (seen once in a full CI session: sample at 627 MiB against 279 alone) can only
+    inflate it, never shrink it."""
+    return min(_peak_rss_once(args, cwd) for _ in range(repeats))
+
+
+def _peak_rss_once(args: list[str], cwd) -> int:
     proc = subprocess.run(
         [sys.executable, "-c", RUNNER, *args],
         cwd=cwd,
@@ -156,8 +163,8 @@ def test_a_real_allocation_failure_under_a_memory_limit(tmp_path):
     # 82,944 cores: 0.68 GiB of memberships per copy, beyond what the limit leaves
     _, path = double_pendulum_config(tmp_path, [24, 12, 24, 12], bspline={"max_iterations": 3})
     common = ["--config", path, "--system", "double_pendulum", "--threads", "1"]
-    peak_rss(["sample", *common, "--out", "t.pt"], tmp_path)
-    peak_rss(["viterate", *common, "--transitions", "t.pt", "--out", "v.pt"], tmp_path)
+    peak_rss(["sample", *common, "--out", "t.pt"], tmp_path, repeats=1)
+    peak_rss(["viterate", *common, "--transitions", "t.pt", "--out", "v.pt"], tmp_path, repeats=1)
 
     def limit():  # torch's own mappings take ~0.7 GB of address space: room for them only
         resource.setrlimit(resource.RLIMIT_AS, (1200 * 2**20, 1200 * 2**20))
