@@ -26,14 +26,14 @@ import math
 
 import torch
 
-from ..sampling import _check_inputs, one_thread
+from ..sampling import _check_inputs, _TransitionShape, one_thread
 from ..systems.base import DTYPE, System
 from ..viteration import LeanOperator
 from .bspline import _PAD, BSplinePartition
 
 
 @dataclasses.dataclass
-class LeanBSplineTransitions:
+class LeanBSplineTransitions(_TransitionShape):
     """Per core i and action j: the padded-grid block corner and the 1-D B-spline weights."""
 
     base: torch.Tensor  # (N, M) int32
@@ -42,14 +42,6 @@ class LeanBSplineTransitions:
     terminal: torch.Tensor  # (N, M) bool
     actions: torch.Tensor
     folds: list[torch.Tensor]  # per dimension: padded index -> core index
-
-    @property
-    def num_states(self) -> int:
-        return self.reward.shape[0]
-
-    @property
-    def num_actions(self) -> int:
-        return self.reward.shape[1]
 
     def nbytes(self) -> int:
         tensors = (self.base, self.weights, self.reward, self.terminal)
