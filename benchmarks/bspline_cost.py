@@ -4,19 +4,19 @@
 triangular (2^n) and quadratic B-spline (3^n) memberships, builds both sparse matrices,
 times alternating Bellman sweeps (median of ``--rounds``), runs ``--sweeps`` warm-started
 B-spline sweeps and extrapolates the sweeps to the base's epsilon from the observed
-contraction rate. Peak RSS from ``resource``.
+contraction rate. Peak RSS from ``pdtorch.memory.peak_rss``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import resource
 import statistics
 import time
 
 import torch
 
+from pdtorch import memory
 from pdtorch.representations.bspline import BSplinePartition
 from pdtorch.sampling import sample_dense_transitions, sample_transitions
 from pdtorch.vfunction import VFunction
@@ -24,7 +24,7 @@ from pdtorch.viteration import bellman_sweep, transition_matrix
 
 
 def rss_gb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    return memory.peak_rss() / 1e9
 
 
 def main() -> None:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import resource
 import sys
 import time
 
@@ -27,6 +26,7 @@ import pandas as pd
 import torch
 
 from pdtorch import config as cfg
+from pdtorch import memory
 from pdtorch.gain import gain_table
 from pdtorch.improvement import improve
 from pdtorch.sampling import Transitions, sample_transitions
@@ -35,7 +35,7 @@ from pdtorch.viteration import fuzzy_v_iteration
 
 
 def peak_rss_gib() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    return memory.peak_rss() / 2**30
 
 
 def main(argv: list[str] | None = None) -> int:

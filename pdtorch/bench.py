@@ -18,6 +18,7 @@ from typing import Any
 import torch
 
 from . import config as cfg
+from . import memory
 
 
 def median_times(kernels: dict[str, Callable[[], Any]], repeats: int) -> dict[str, float]:
@@ -73,13 +74,6 @@ def parse_variant(variant: str, evaluation_sweeps: int) -> tuple[str, str, int]:
     return algorithm, layout, int(sweeps) if sweeps else evaluation_sweeps
 
 
-def _peak_rss() -> int:
-    """Peak resident set size of this process in bytes (Linux reports KiB)."""
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-
-
 def worker(task: dict[str, Any]) -> dict[str, Any]:
     """One measurement in a fresh process (so that its peak RSS is its own).
 
@@ -103,7 +97,7 @@ def worker(task: dict[str, Any]) -> dict[str, Any]:
         tr.save(task["transitions"], system=system)
         return {
             "seconds": seconds,
-            "peak_rss": _peak_rss(),
+            "peak_rss": memory.peak_rss(),
             "cores": tr.num_states,
             "actions": tr.num_actions,
             "grid": list(partition.shape),
@@ -138,7 +132,7 @@ def worker(task: dict[str, Any]) -> dict[str, Any]:
         "sampling_seconds": sampling,  # B-spline variants: their own sampling, before the timing
         "seconds": res.wall_time,  # includes building the layout (CSR: expanding the cells)
         "cpu_seconds": cpu,  # all threads: on a loaded machine closer to the work than wall
-        "peak_rss": _peak_rss(),
+        "peak_rss": memory.peak_rss(),
         "iterations": res.iterations,
         "evaluation_sweeps": res.evaluation_sweeps,
         "converged": res.converged,

@@ -103,6 +103,27 @@ def estimates(config: dict[str, Any]) -> list[StageEstimate]:
     return sorted(out, key=lambda e: -e.bytes)
 
 
+def peak_rss() -> int:
+    """This process's peak resident set size in bytes: ``VmHWM`` of ``/proc/self/status``.
+
+    Not ``getrusage(RUSAGE_SELF).ru_maxrss``: on Linux that keeps the high-water mark of the
+    memory image a process replaced by ``exec``, and Python starts subprocesses with vfork,
+    whose image is the parent's. A job started by a large process (pytest late in a session,
+    Snakemake) would report its parent's peak, not its own. ``ru_maxrss`` is the fallback
+    where there is no ``/proc``.
+    """
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024  # kB
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 def physical_memory() -> int:
     """This machine's physical memory in bytes (the default limit)."""
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+import torch
 import yaml
 from conftest import QUICK, snakemake_env
 
@@ -17,10 +18,11 @@ from pdtorch.sampling import sample_transitions
 from pdtorch.viteration import transition_matrix
 
 RUNNER = """
-import resource, sys
+import sys
 from pdtorch.cli import main
+from pdtorch.memory import peak_rss
 status = main(sys.argv[1:])
-print("MAXRSS_KB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)
+print("PEAK_RSS", peak_rss(), file=sys.stderr)
 sys.exit(status)
 """
 
@@ -44,6 +46,19 @@ def estimate_of(config, stage: str, target: str) -> int:
     return found.bytes
 
 
+def test_a_subprocess_peak_is_its_own_not_its_parents():
+    """A large parent (pytest late in a session) does not lend its peak to a job it starts:
+    ``ru_maxrss`` would (Linux keeps the high-water mark of the vforked image across exec;
+    seen in CI as a 659 MiB sample job that peaks at 282 MiB alone)."""
+    ballast = torch.ones(2**30 // 8, dtype=torch.float64)  # 1 GiB, every page touched
+    code = "from pdtorch.memory import peak_rss; print(peak_rss())"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    child = int(proc.stdout)
+    assert memory.peak_rss() >= ballast.numel() * 8
+    assert child < 0.6 * ballast.numel() * 8, child / 2**20  # the child: Python, torch, pdtorch
+    del ballast
+
+
 def test_the_per_pair_bytes_are_the_artifacts(tmp_path):
     config, _ = double_pendulum_config(tmp_path, [6, 5, 6, 5])
     system = cfg.build_system(config, "double_pendulum")
@@ -60,14 +75,8 @@ def test_the_per_pair_bytes_are_the_artifacts(tmp_path):
     assert viterate == memory.BASE_BYTES + pairs * (memory.lean_bytes_per_pair(4) + 192 + 16)
 
 
-def peak_rss(args: list[str], cwd, repeats: int = 2) -> int:
-    """The job's peak RSS, the smaller of ``repeats`` runs: a transient allocation beside the
-    job's data (seen once in a full CI session: sample at 627 MiB against 279 alone) can only
-    inflate it, never shrink it."""
-    return min(_peak_rss_once(args, cwd) for _ in range(repeats))
-
-
-def _peak_rss_once(args: list[str], cwd) -> int:
+def peak_rss(args: list[str], cwd) -> int:
+    """The peak RSS of the pdtorch job ``args``, run in a fresh process in ``cwd``."""
     proc = subprocess.run(
         [sys.executable, "-c", RUNNER, *args],
         cwd=cwd,
@@ -76,7 +85,7 @@ def _peak_rss_once(args: list[str], cwd) -> int:
         text=True,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
-    return int(proc.stderr.rsplit("MAXRSS_KB", 1)[1].split()[0]) * 1024
+    return int(proc.stderr.rsplit("PEAK_RSS", 1)[1].split()[0])
 
 
 @pytest.mark.slow
@@ -163,8 +172,8 @@ def test_a_real_allocation_failure_under_a_memory_limit(tmp_path):
     # 82,944 cores: 0.68 GiB of memberships per copy, beyond what the limit leaves
     _, path = double_pendulum_config(tmp_path, [24, 12, 24, 12], bspline={"max_iterations": 3})
     common = ["--config", path, "--system", "double_pendulum", "--threads", "1"]
-    peak_rss(["sample", *common, "--out", "t.pt"], tmp_path, repeats=1)
-    peak_rss(["viterate", *common, "--transitions", "t.pt", "--out", "v.pt"], tmp_path, repeats=1)
+    peak_rss(["sample", *common, "--out", "t.pt"], tmp_path)
+    peak_rss(["viterate", *common, "--transitions", "t.pt", "--out", "v.pt"], tmp_path)
 
     def limit():  # torch's own mappings take ~0.7 GB of address space: room for them only
         resource.setrlimit(resource.RLIMIT_AS, (1200 * 2**20, 1200 * 2**20))
