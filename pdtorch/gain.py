@@ -160,12 +160,20 @@ def gain_table(
         "v_lqr_mean": float(v_lqr.mean()),
         "v_mean_abs_diff": float(np.abs(v_hat - v_lqr).mean()),
     }
+    # v_excess: the ratio with V_hat's own value at the goal taken off (columns after the raw
+    # ratios), what the derivations see: G depends on V_hat's differences only. A B-spline
+    # V_hat, a quasi-interpolant, is offset at the goal by its neighbours' values, which the
+    # raw ratio divides by the LQR value, tiny near the goal
+    excess: dict[str, float] = {}
     for r in RADII:
         dxr = r * direction
         xr = lqr.goal_state(system) + torch.from_numpy(dxr)
         with torch.no_grad():
             vr = value_function(xr).double().numpy()
-        value_cols[f"v_ratio_r{r:g}"] = float(vr.mean() / solution.value(dxr).mean())
+        v_lqr_r = solution.value(dxr).mean()
+        value_cols[f"v_ratio_r{r:g}"] = float(vr.mean() / v_lqr_r)
+        excess[f"v_excess_r{r:g}"] = float((vr.mean() - v_goal) / v_lqr_r)
+    value_cols.update(excess)
 
     objective = make_objective(value_function)
     level = (1 - confidence) / 2

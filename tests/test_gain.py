@@ -106,11 +106,38 @@ def test_on_the_lqr_value_chebyshev_finds_k_star_and_discrete_does_not():
     assert cheb["v_mean_abs_diff"] < 1e-12 and cheb["v_goal"] == 0
     for r in gain.RADII:
         assert cheb[f"v_ratio_r{r:g}"] == pytest.approx(1.0, rel=1e-12)
+        assert cheb[f"v_excess_r{r:g}"] == pytest.approx(1.0, rel=1e-12)
     # the automatic ball: the core spacing (1.0) scaled so that the LQR action reaches half
     # of the bound 5 on the ball's edge
     assert cheb["spacing_x"] == pytest.approx(1.0)
     assert cheb["ball_x"] == pytest.approx(0.5 * 5.0 / sol.K[0, 0])
     assert 0.45 < cheb["lqr_max_action_fraction"] <= 0.5
+
+
+def test_the_excess_ratio_takes_off_the_value_at_the_goal():
+    """V_hat = V_LQR + c: the raw ratio at radius r is 1 + c / V_LQR(r), the excess ratio 1."""
+    s = ScalarLinear()
+    sol, _ = lqr.system_lqr(s)
+    offset = -2.0
+
+    class Offset(FixedValue):
+        def __call__(self, x):
+            return super().__call__(x) + offset
+
+    vf = Offset(s, torch.from_numpy(sol.P))
+    vf.actions = torch.tensor([[-1.0], [0.0], [1.0]], dtype=DTYPE)
+    table = gain.gain_table(
+        vf, {"chebyshev": derivation.make("chebyshev", degree=4)}, system_label="s",
+        representation="r", cores=[np.linspace(-10, 10, 21)],
+    )  # fmt: skip
+    row = table.iloc[0]
+    assert row["v_goal"] == pytest.approx(offset)
+    ball = row["ball_x"]
+    for r in gain.RADII:
+        v_lqr = sol.value(np.array([[r * ball]])).mean()  # 1-D: both directions alike
+        assert row[f"v_ratio_r{r:g}"] == pytest.approx(1.0 + offset / v_lqr, rel=1e-9)
+        assert row[f"v_excess_r{r:g}"] == pytest.approx(1.0, rel=1e-12)
+    assert row["gain_error"] < 1e-6  # an offset changes no derivation
 
 
 def test_choose_ball_and_goal_spacing():

@@ -70,6 +70,7 @@ from .keys import (
 from .loading import load, schema, validate
 from .method_budget import max_candidates, method_entry
 from .params import check_method, check_representation
+from .smoothness_study import check_smoothness_studies, critic_label, smoothness_studies
 
 __all__ = [
     "MULTILINEAR_METHODS",
@@ -81,6 +82,9 @@ __all__ = [
     "build_system",
     "check",
     "check_action_studies",
+    "check_smoothness_studies",
+    "critic_label",
+    "smoothness_studies",
     "check_gain_config",
     "check_method",
     "check_representation",

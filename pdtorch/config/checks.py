@@ -98,6 +98,9 @@ def check(config: dict[str, Any]) -> None:
     from .action_study import check_action_studies
 
     check_action_studies(config)
+    from .smoothness_study import check_smoothness_studies
+
+    check_smoothness_studies(config)
     gym = config.get("gym_eval") or {}
     for eid, env in (gym.get("envs") or {}).items():
         try:

@@ -20,7 +20,7 @@ import jinja2
 import numpy as np
 
 from ..io import atomic_write_text, staged_directory
-from . import action_scaling, convergence
+from . import action_scaling, convergence, smoothness
 from . import claims as claims_mod
 from . import local_optimality as lqr_report
 from .figures import all_figures, embed
@@ -137,6 +137,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
                 lambda fig, name, caption: embed(fig, name, caption, figures_dir),
                 **stats,
             ),
+            smoothness_studies=smoothness.section(inputs, **stats),
             representation_claims=claims_mod.representation_claims(
                 inputs.config,
                 inputs.eval_systems,

@@ -94,6 +94,22 @@ properties:
       minItems: 2
       uniqueItems: true
       items: {$ref: "#/$defs/identifier"}
+  smoothness:
+    description: >-
+      Smoothness studies for the report's "Smoothness study" section: study name -> {system
+      entry: the label of its grid} (at least two entries; every entry evaluated, all of one
+      model with the same initial states). An entry's critic is "improved" with an
+      improvement block, else "discrete"; the first entry is the reference configuration
+      (discrete critic), e.g. {double_pendulum: {dp_paper: paper, dp_paper_improved: paper,
+      dp_refined: goal_refined}}.
+    type: object
+    minProperties: 1
+    propertyNames: {$ref: "#/$defs/identifier"}
+    additionalProperties:
+      type: object
+      minProperties: 2
+      propertyNames: {$ref: "#/$defs/identifier"}
+      additionalProperties: {type: string, minLength: 1}
   resolution:
     description: >-
       Resolution studies for the report's convergence section: study name -> the system

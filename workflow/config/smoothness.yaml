@@ -99,3 +99,17 @@ methods:
   chebyshev_refined:                # + 10 projected autograd steps on G itself
     {method: chebyshev, degree: 8, grid: 0, starts: 4, newton_steps: 25, refine_steps: 10}
   gradient: {steps: 10, radius: 0.25, expand: 1.5}
+# The report's "Smoothness study" section: per model, each entry's grid label (its critic is
+# read off its improvement block); the first entry is the reference (the paper's grid and
+# critic), whose discrete ss error and fine_grid chattering the targets must beat.
+smoothness:
+  pendulum:
+    pendulum_paper_discrete: paper
+    pendulum_paper_improved: paper
+    pendulum_refined_discrete: goal_refined
+    pendulum_refined_improved: goal_refined
+  double_pendulum:
+    double_pendulum_paper_discrete: paper
+    double_pendulum_paper_improved: paper
+    double_pendulum_refined_discrete: goal_refined
+    double_pendulum_refined_improved: goal_refined
