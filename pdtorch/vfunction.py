@@ -125,18 +125,20 @@ def load_vfunction(
     *,
     config_hash: str | Callable[[str], str | None] | None = None,
     system: str | None = None,
+    stage: str | None = None,
 ):
     """Load a V-function artifact of class ``cls``; with ``system``/``config_hash``, insist it
     matches them (``config_hash`` may be a function of the artifact's system name).
 
     The checks run in the module docstring's order; each failure is an
-    :class:`~pdtorch.io.ArtifactError` naming ``path`` and ``cls.stage``.
+    :class:`~pdtorch.io.ArtifactError` naming ``path`` and the rule that remakes it:
+    ``stage``, else ``cls.stage``.
     """
     data = load_artifact(
         path,
         KIND,
         version=VFUNCTION_VERSION,
-        stage=cls.stage,
+        stage=stage or cls.stage,
         expect={"representation": cls.representation},
         system=system,
         config_hash=config_hash,

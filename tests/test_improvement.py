@@ -262,8 +262,8 @@ def test_cli_improve_writes_a_vfunction_artifact_that_every_representation_build
     assert len(info["changes"]) == 2 and len(info["residuals"]) == 2
     assert improved.info["core_actions"].shape == (base.partition.num_cores, 2, 1)
     assert float((improved.values - base.values).min()) >= -2 * delta(base, base.epsilon)
-    with pytest.raises(Exception, match="stale"):  # the plain V-function is not the critic
-        load_value_function(valid, "pendulum", "multilinear", vf)
+    with pytest.raises(Exception, match="stale; remake it with rule improve"):
+        load_value_function(valid, "pendulum", "multilinear", vf)  # not the critic
     # every representation builds from it; bspline adds the critic's per-core actions to U
     for name in ("pchip", "bspline"):
         built = representations.make(name).build(improved)

@@ -10,7 +10,8 @@
 # ball is the paper grid's default ball on every entry of a system, so the gain errors
 # compare on the same states. The double pendulum runs the first 50 seeded initial states
 # (the same prefix as the paper run's 100) and fine_grid on multilinear only (961 evaluations
-# of a 4-D PCHIP or B-spline per decision).
+# of a 4-D PCHIP or B-spline per decision). Two improvement rounds on the double pendulum:
+# with one, chebyshev_refined's gain error on the paper grid stays at 0.49 (0.29 with two).
 run: smoothness
 seed: 2016
 systems:
@@ -69,7 +70,7 @@ systems:
     model: double_pendulum
     grid: *dp_paper_grid
     viteration: *dp_viteration
-    improvement: &dp_improvement {method: chebyshev_refined, rounds: 1, chunk_size: 4096}
+    improvement: &dp_improvement {method: chebyshev_refined, rounds: 2, chunk_size: 4096}
     evaluation: *dp_evaluation
     representations: *dp_representations
     gain: *dp_gain
