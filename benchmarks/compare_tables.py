@@ -2,8 +2,9 @@
 
     python benchmarks/compare_tables.py results/quick /tmp/before/results/quick
 
-Every ``*.csv`` directly in either directory is compared (a table in only one of them is a
-difference); the ``ms_per_decision`` column (wall time) is dropped first, every other byte
+Every ``*.csv`` in either directory, at any depth, is compared by its relative path (a table in
+only one of them is a difference: ``summary.csv`` beside ``<system>/eval/<method>.csv`` and
+``<system>/gain/<representation>.csv``); the ``ms_per_decision`` column (wall time) is dropped first, every other byte
 of every other column must agree. Exit status 0 when all agree, 1 otherwise.
 """
 
@@ -32,9 +33,13 @@ def without_timing(path: Path, timing: tuple[str, ...] = TIMING) -> str:
     return out.getvalue()
 
 
+def _rel(path: Path, root: Path) -> str:
+    return path.relative_to(root).as_posix()
+
+
 def compare(a: Path, b: Path, timing: tuple[str, ...] = TIMING) -> list[str]:
     """The differences between the tables of directories ``a`` and ``b`` (empty: identical)."""
-    names = sorted({p.name for p in a.glob("*.csv")} | {p.name for p in b.glob("*.csv")})
+    names = sorted({_rel(p, a) for p in a.rglob("*.csv")} | {_rel(p, b) for p in b.rglob("*.csv")})
     problems = []
     for name in names:
         pa, pb = a / name, b / name
@@ -55,9 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     problems = compare(args.a, args.b)
     for line in problems:
         print(line)
-    names = sorted(p.name for p in args.a.glob("*.csv"))
+    names = sorted(_rel(p, args.a) for p in args.a.rglob("*.csv"))
     if not problems:
-        print(f"identical apart from {', '.join(TIMING)}: {', '.join(names)}")
+        print(f"{len(names)} tables identical apart from {', '.join(TIMING)}: {', '.join(names)}")
     return 1 if problems else 0
 
 
