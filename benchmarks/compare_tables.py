@@ -4,8 +4,9 @@
 
 Every ``*.csv`` in either directory, at any depth, is compared by its relative path (a table in
 only one of them is a difference: ``summary.csv`` beside ``<system>/eval/<method>.csv`` and
-``<system>/gain/<representation>.csv``); the ``ms_per_decision`` column (wall time) is dropped first, every other byte
-of every other column must agree. Exit status 0 when all agree, 1 otherwise.
+``<system>/gain/<representation>.csv``); the ``ms_per_decision`` column (wall time) is
+dropped first, every other byte of every other column must agree. Exit status 0 when all
+agree, 1 otherwise.
 """
 
 from __future__ import annotations
