@@ -38,15 +38,16 @@ def load_value_function(config: dict, system: str | None, representation: str, p
 
         return make(DEFAULT).load(path, config_hash=expected_hash)
     recipe = make(representation, **cfg.representation_params(config, system, representation))
-    checks = {}
+    stage = None  # the rule that remakes the artifact: None is the representation's own
     if representation == DEFAULT:  # the improved critic's hash on a system with one
         expected = cfg.critic_hash(config, system)
         if cfg.improvement_block(config, system) is not None:
-            checks["stage"] = "improve"  # the rule that remakes the critic
+            stage = "improve"
     else:
         expected = cfg.representation_hash(config, system, representation)
     # the artifact names its registered system
-    return recipe.load(path, config_hash=expected, system=cfg.model_name(config, system), **checks)
+    model = cfg.model_name(config, system)
+    return recipe.load(path, config_hash=expected, system=model, stage=stage)
 
 
 def cmd_represent(args: argparse.Namespace) -> None:

@@ -26,13 +26,7 @@ def check_action_studies(config: dict[str, Any]) -> None:
     for study, levels in action_studies(config).items():
         key = f"action_scaling.{study}"
         cfg.check_study_levels(config, key, levels)
-        for setting in ("initial_states", "horizon"):
-            values = {e: config["systems"][e]["evaluation"][setting] for e in levels}
-            if len(set(values.values())) > 1:
-                raise ConfigError(
-                    f"{key}: the levels must share evaluation.{setting} (the same seeded "
-                    "episodes), got " + ", ".join(f"{e}: {v}" for e, v in values.items())
-                )
+        cfg.check_same_episodes(config, key, levels, "levels")
         built = [cfg.build_system(config, e) for e in levels]
         boxes = {
             e: [t.tolist() for t in s.initial_state_box()]

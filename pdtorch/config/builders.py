@@ -56,6 +56,18 @@ def check_study_levels(config: dict[str, Any], key: str, levels: list[str]) -> N
         )
 
 
+def check_same_episodes(config: dict[str, Any], key: str, entries: list[str], noun: str) -> None:
+    """A study's ``entries`` (its ``noun``: levels, entries) share the evaluation's initial
+    states and horizon: the same seeded episodes, so that their rows compare paired."""
+    for setting in ("initial_states", "horizon"):
+        values = {e: config["systems"][e]["evaluation"][setting] for e in entries}
+        if len(set(values.values())) > 1:
+            raise ConfigError(
+                f"{key}: the {noun} must share evaluation.{setting} (the same seeded "
+                "episodes), got " + ", ".join(f"{e}: {v}" for e, v in values.items())
+            )
+
+
 def build_system(config: dict[str, Any], name: str) -> System:
     """The system of entry ``name``: its model with ``systems.<name>.params``."""
     params = system_config(config, name).get("params") or {}  # outside the try: its own key

@@ -39,13 +39,7 @@ def check_smoothness_studies(config: dict[str, Any]) -> None:
         key = f"smoothness.{study}"
         names = list(entries)
         cfg.check_study_levels(config, key, names)
-        for setting in ("initial_states", "horizon"):
-            values = {e: config["systems"][e]["evaluation"][setting] for e in names}
-            if len(set(values.values())) > 1:
-                raise ConfigError(
-                    f"{key}: the entries must share evaluation.{setting} (the same seeded "
-                    "episodes), got " + ", ".join(f"{e}: {v}" for e, v in values.items())
-                )
+        cfg.check_same_episodes(config, key, names, "entries")
         factors = {e: (entries[e], critic_label(config, e)) for e in names}
         seen: dict[tuple[str, str], str] = {}
         for e, pair in factors.items():

@@ -196,35 +196,34 @@ def _lines(ax, table: pd.DataFrame, column: str, colors, order, ci: bool) -> Non
     ax.set_xlabel("action dimension m")
 
 
-def cost_figure(table: pd.DataFrame, study: str, methods: list[str]) -> plt.Figure:
-    """Evaluations and ms per decision against m (log scale), one line per method."""
+def _figure(
+    table: pd.DataFrame, study: str, methods: list[str], panels, *, width: float, log: bool
+) -> plt.Figure:
+    """One panel per ``(column, label)`` of ``panels`` against m, a line per method (CIs on
+    linear panels, none on log ones)."""
     found = list(dict.fromkeys(table["method"]))
     colors = report_figures.palette([*methods, *(m for m in found if m not in methods)])
     order = [m for m in colors if m in found]
-    fig, axes = plt.subplots(1, len(COST), figsize=(5.2 * len(COST), 3.8))
-    for ax, (column, label) in zip(axes, COST, strict=True):
-        _lines(ax, table, column, colors, order, ci=False)
-        ax.set_yscale("log")
+    fig, axes = plt.subplots(1, len(panels), figsize=(width * len(panels), 3.8))
+    for ax, (column, label) in zip(axes, panels, strict=True):
+        _lines(ax, table, column, colors, order, ci=not log)
+        if log:
+            ax.set_yscale("log")
         ax.set_ylabel(label)
         ax.set_title(f"{study}: {label}", fontsize=10)
     axes[-1].legend(loc="upper left", bbox_to_anchor=(1.02, 1), fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def cost_figure(table: pd.DataFrame, study: str, methods: list[str]) -> plt.Figure:
+    """Evaluations and ms per decision against m (log scale), one line per method."""
+    return _figure(table, study, methods, COST, width=5.2, log=True)
 
 
 def results_figure(table: pd.DataFrame, study: str, methods: list[str]) -> plt.Figure:
     """Mean average reward, ss error and chattering against m with bootstrap CIs."""
-    found = list(dict.fromkeys(table["method"]))
-    colors = report_figures.palette([*methods, *(m for m in found if m not in methods)])
-    order = [m for m in colors if m in found]
-    fig, axes = plt.subplots(1, len(RESULTS), figsize=(4.4 * len(RESULTS), 3.8))
-    for ax, (column, label) in zip(axes, RESULTS, strict=True):
-        _lines(ax, table, column, colors, order, ci=True)
-        ax.set_ylabel(label)
-        ax.set_title(f"{study}: {label}", fontsize=10)
-    axes[-1].legend(loc="upper left", bbox_to_anchor=(1.02, 1), fontsize=8)
-    fig.tight_layout()
-    return fig
+    return _figure(table, study, methods, RESULTS, width=4.4, log=False)
 
 
 def section(

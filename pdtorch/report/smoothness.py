@@ -74,10 +74,10 @@ def _gain_rows(gains: pd.DataFrame | None, entry: str, representation: str) -> p
     return gains[(gains["system"] == entry) & (gains["vfunction"] == representation)]
 
 
-def study_table(inputs, entries: dict[str, str]) -> pd.DataFrame:
-    """One row per configuration (entry, representation) and method of the study."""
+def study_table(inputs, summary: pd.DataFrame, entries: dict[str, str]) -> pd.DataFrame:
+    """One row per configuration (entry, representation) and method of the study
+    (``summary``: every representation's rows)."""
     config = inputs.config
-    summary = _all(inputs, "summary")
     rows = []
     for entry, grid in entries.items():
         for rep in plan.representations(config, entry):
@@ -115,10 +115,14 @@ def study_table(inputs, entries: dict[str, str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def configuration_claims(inputs, entries: dict[str, str], *, margin: float, confidence: float):
+def configuration_claims(
+    inputs, tables: dict[str, pd.DataFrame], entries: dict[str, str], *, margin: float,
+    confidence: float,
+):  # fmt: skip
     """Per configuration: the verdicts of claims 2 and 3 on it alone, and of claim 5 on a
-    smooth representation against the same entry's multilinear V_hat (None: not judged)."""
-    summary, tests, episodes = (_all(inputs, n) for n in ("summary", "tests", "episodes"))
+    smooth representation against the same entry's multilinear V_hat (None: not judged).
+    ``tables``: every representation's summary, tests and episodes."""
+    summary, tests, episodes = (tables[n] for n in ("summary", "tests", "episodes"))
     out = []
     for entry in entries:
         for rep in plan.representations(inputs.config, entry):
@@ -185,9 +189,10 @@ def section(inputs, *, margin: float, confidence: float) -> list[dict] | None:
     found = smoothness_studies(inputs.config)
     if not found:
         return None
+    tables = {n: _all(inputs, n) for n in ("summary", "tests", "episodes")}
     out = []
     for study, entries in found.items():
-        table = study_table(inputs, entries)
+        table = study_table(inputs, tables["summary"], entries)
         out.append(
             {
                 "study": study,
@@ -198,7 +203,7 @@ def section(inputs, *, margin: float, confidence: float) -> list[dict] | None:
                 ],
                 "rows": table.to_dict("records"),
                 "claims": configuration_claims(
-                    inputs, entries, margin=margin, confidence=confidence
+                    inputs, tables, entries, margin=margin, confidence=confidence
                 ),
                 "targets": targets(inputs.config, table, next(iter(entries))),
             }
