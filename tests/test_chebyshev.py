@@ -6,6 +6,8 @@ import math
 
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pdtorch.derivation import chebyshev_poly as cp
 from pdtorch.derivation import make
@@ -312,3 +314,115 @@ def test_refinement_on_g_counts_its_evaluations_and_is_never_worse():
 def test_refinement_parameters_are_validated(bad, match):
     with pytest.raises(ValueError, match=match):
         Chebyshev(**bad)
+
+
+# ------------------------------------------------------------------ the compiled refinement
+def _random_interpolants(seed: int, degrees: list[int], batch: int) -> torch.Tensor:
+    """Coefficients of smooth random interpolants: decaying random Chebyshev coefficients."""
+    gen = torch.Generator().manual_seed(seed)
+    coeffs = torch.randn(batch, *[d + 1 for d in degrees], generator=gen, dtype=DT)
+    for i, d in enumerate(degrees):
+        decay = 1.0 / (1.0 + torch.arange(d + 1, dtype=DT)) ** 2
+        coeffs = coeffs * decay.view(*([1] * (i + 1)), d + 1, *([1] * (len(degrees) - i - 1)))
+    return coeffs
+
+
+def _starts(seed: int, batch: int, s: int, m: int) -> torch.Tensor:
+    """Starting points in the box, some of them on its faces (where projection matters)."""
+    gen = torch.Generator().manual_seed(seed + 1)
+    u = torch.rand(batch, s, m, generator=gen, dtype=DT) * 2.4 - 1.2
+    return u.clamp(-1.0, 1.0)
+
+
+def _steps():
+    return 0.5 ** torch.arange(8, dtype=DT), 2.0 * 0.5 ** torch.arange(16, dtype=DT)
+
+
+@given(
+    seed=st.integers(0, 10_000),
+    degrees=st.lists(st.integers(1, 9), min_size=1, max_size=3),
+)
+@settings(max_examples=60, deadline=None)
+def test_compiled_refinement_step_matches_the_torch_loop(seed, degrees):
+    """One iteration from generic starts: the kernel takes the torch loop's step (values within
+    1e-12 relative, points within 1e-9), its values are the polynomial's own at its points,
+    and no start gets worse. (Later steps are compared on concave interpolants below: at a
+    converged point the gradient is rounding noise, and a gradient step along it may land in
+    either implementation's better basin; seen: a jump of 0.2 in value from one ulp.)"""
+    m, batch, s = len(degrees), 6, 3
+    coeffs = _random_interpolants(seed, degrees, batch)
+    u0 = _starts(seed, batch, s, m)
+    tn, tg = _steps()
+    u_t, p_t = cp._refine(coeffs, u0, 1, tn, tg, autograd=False)
+    u_c, p_c = cp._refine_compiled(coeffs, u0, 1, tn, tg)
+    scale = 1.0 + p_t.abs()
+    assert float(((p_c - p_t).abs() / scale).max()) <= 1e-12
+    assert float((u_c - u_t).abs().max()) <= 1e-9
+    assert float(((cp.evaluate(coeffs, u_c) - p_c).abs() / scale).max()) <= 1e-13
+    assert bool((p_c >= cp.evaluate(coeffs, u0) - 1e-15 * scale).all())
+    assert bool((u_c.abs() <= 1.0).all())
+
+
+@given(
+    seed=st.integers(0, 10_000),
+    m=st.integers(1, 3),
+    degree=st.integers(2, 8),
+)
+@settings(max_examples=40, deadline=None)
+def test_compiled_refinement_converges_with_the_torch_loop_on_concave_interpolants(seed, m, degree):
+    """A strictly concave interpolant has one maximiser in the box: both loops, run to their
+    stop, reach it (values within 1e-12 relative, points within 1e-6)."""
+    gen = torch.Generator().manual_seed(seed)
+    centre = torch.rand(m, generator=gen, dtype=DT) * 3.0 - 1.5  # inside the box or beyond
+    curv = torch.rand(m, generator=gen, dtype=DT) + 0.5
+    nodes = cp.node_grid([degree] * m)
+    wiggle = 0.01 * torch.cos(3 * nodes + torch.rand(m, generator=gen, dtype=DT)).sum(-1)
+    values = -(curv * (nodes - centre) ** 2).sum(-1) + wiggle  # Hessian <= -1 + 0.18
+    coeffs = cp.coefficients(values.view(1, *[degree + 1] * m))
+    u0 = _starts(seed, 1, 3, m)
+    tn, tg = _steps()
+    u_t, p_t = cp._refine(coeffs, u0, 200, tn, tg, autograd=False)
+    u_c, p_c = cp._refine_compiled(coeffs, u0, 200, tn, tg)
+    assert float(((p_c - p_t).abs() / (1.0 + p_t.abs())).max()) <= 1e-12
+    assert float((u_c - u_t).abs().max()) <= 1e-6
+    assert float((u_c - u_c[:, :1]).abs().max()) <= 1e-6  # every start: the one maximiser
+
+
+def test_compiled_refinement_solves_a_concave_quadratic_in_one_newton_step():
+    """p(u) = -(u - a)^T A (u - a) is degree 2: the first Newton step lands on a exactly (to
+    rounding), and a maximiser outside the box ends on the box's face at the projection."""
+    a_inside = torch.tensor([0.3, -0.45], dtype=DT)
+    a_outside = torch.tensor([1.7, -0.2], dtype=DT)  # maximiser beyond u_1 = 1
+    mat = torch.tensor([[2.0, 0.3], [0.3, 1.0]], dtype=DT)
+    nodes = cp.node_grid([2, 2])
+    coeffs = torch.cat(
+        [
+            cp.coefficients((-(((nodes - a) @ mat) * (nodes - a)).sum(-1)).view(1, 3, 3))
+            for a in (a_inside, a_outside)
+        ]
+    )
+    u0 = torch.zeros(2, 1, 2, dtype=DT)
+    tn, tg = _steps()
+    u, p = cp._refine_compiled(coeffs, u0, 1, tn, tg)
+    torch.testing.assert_close(u[0, 0], a_inside, rtol=0, atol=1e-14)
+    assert abs(float(p[0, 0])) < 1e-14
+    u, _ = cp._refine_compiled(coeffs, u0, 25, tn, tg)
+    # on the face u_1 = 1 the best u_2 maximises -(A_22 (u_2 - a_2)^2 + 2 A_12 (1 - a_1)(u_2 - a_2))
+    face = float(a_outside[1] - mat[0, 1] * (1.0 - a_outside[0]) / mat[1, 1])
+    torch.testing.assert_close(u[1, 0], torch.tensor([1.0, face], dtype=DT), rtol=0, atol=1e-9)
+
+
+def test_compiled_maximise_equals_torch_on_two_peaks():
+    coeffs, best_node, brute_value, _ = _two_peak_interpolant(2)
+    u_t, v_t = cp.maximise(coeffs, extra_starts=best_node.view(1, 1, 2))
+    u_c, v_c = cp.maximise(coeffs, extra_starts=best_node.view(1, 1, 2), compiled=True)
+    assert v_c.item() >= brute_value - 1e-9
+    assert abs(v_c.item() - v_t.item()) <= 1e-12 * (1 + abs(v_t.item()))
+    torch.testing.assert_close(u_c, u_t, rtol=0, atol=1e-7)
+
+
+def test_compiled_refinement_rejects_degrees_beyond_its_limit():
+    coeffs = torch.zeros(1, 70, dtype=DT)
+    tn, tg = _steps()
+    with pytest.raises(ValueError, match="rejected degrees \\[69\\]"):
+        cp._refine_compiled(coeffs, torch.zeros(1, 1, 1, dtype=DT), 3, tn, tg)

@@ -247,19 +247,30 @@ def test_property_single_points(name, xs, us):
     assert float((df - de).abs().max()) <= RTOL * scale
 
 
-@pytest.mark.parametrize("method", ["gradient", "chebyshev", "cem"])
+@pytest.mark.parametrize("method", ["gradient", "chebyshev", "chebyshev_separable", "cem"])
 def test_closed_loop_matches_eager(method):
+    """Fused against eager in closed loop: within 1e-9 relative; 1e-6 for the Chebyshev
+    methods, whose compiled maximiser (fused) reorders the polynomial's sums. The polynomial's
+    argmax is pinned only to about sqrt(eps): measured on this pendulum, the two maximisers'
+    actions differ by up to 1e-8 of the box, and G there by 4e-11 relative, so the episodes'
+    metrics by about 1e-9 (chattering, a sum of small steps, by 4e-7)."""
+    rel = 1e-6 if method.startswith("chebyshev") else 1e-9
     system = systems.make("pendulum")
     vf = small_vfunction(system)
     x0 = initial_states(system, 4, seed=0)
-    params = {"gradient": {"steps": 3}, "chebyshev": {"degree": 4}, "cem": {}}[method]
+    params = {
+        "gradient": {"steps": 3},
+        "chebyshev": {"degree": 4},
+        "chebyshev_separable": {"degree": 6},
+        "cem": {},
+    }[method]
     tables = {
         kind: evaluate_columns(vf, make(method, **params), x0, 15, [0], objective=kind)[0]
         for kind in ("eager", "fused")
     }
     for col in ("avg_reward", "discounted_return", "ss_error", "chattering"):
         for a, b in zip(tables["fused"][col], tables["eager"][col], strict=True):
-            assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12), col
+            assert math.isclose(a, b, rel_tol=rel, abs_tol=1e-12), col
     assert tables["fused"]["evals_per_decision"] == tables["eager"]["evals_per_decision"]
 
 

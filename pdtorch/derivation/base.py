@@ -23,7 +23,10 @@ class ActionObjective(Protocol):
       ``(B, K)``; each (state, candidate) pair is one model evaluation;
     - ``low``, ``high``: the action box ``(m,)``;
     - ``action_dim``: ``m``;
-    - ``actions``: the discrete set U ``(M, m)`` of the V-function behind G.
+    - ``actions``: the discrete set U ``(M, m)`` of the V-function behind G;
+    - optionally ``compiled`` (absent: False): whether the method's own arithmetic may use
+      the compiled kernels too (the config's ``objective: fused``), e.g. the Chebyshev
+      methods' polynomial maximiser.
     """
 
     low: torch.Tensor
@@ -44,6 +47,8 @@ class Objective:
     earns its reward and no future value. Each (state, candidate) pair of a call is one
     model evaluation of G.
     """
+
+    compiled = False  # the eager reference: torch ops throughout
 
     def __init__(self, vfunction: ValueFunction, *, chunk_size: int = 1 << 18):
         self.vfunction = vfunction

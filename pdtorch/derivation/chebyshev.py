@@ -117,6 +117,7 @@ class Chebyshev(Method):
                 steps=self.newton_steps,
                 extra_starts=nodes[best_node[sl]].unsqueeze(1),
                 autograd=self.autograd,
+                compiled=getattr(objective, "compiled", False),
             )
         refined = cp.from_unit(ubar, low, high)
         g_refined = objective(x, refined.unsqueeze(1)).squeeze(1)  # the "+1" evaluation

@@ -17,6 +17,8 @@ from collections.abc import Sequence
 
 import torch
 
+from .. import kernels
+
 
 def lobatto_nodes(degree: int, dtype: torch.dtype = torch.float64) -> torch.Tensor:
     """The ``degree + 1`` Chebyshev-Lobatto points ``cos(k pi / degree)``, ``k = 0..degree``."""
@@ -255,6 +257,7 @@ def maximise(
     line_search: int = 16,
     extra_starts: torch.Tensor | None = None,
     autograd: bool = False,
+    compiled: bool = False,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Maximise each interpolant over [-1, 1]^m without model calls: (ubar (B, m), value (B,)).
 
@@ -267,7 +270,9 @@ def maximise(
        (``line_search`` halvings tried at once), accepting only improvements, so the
        refined value never falls below the start's. Gradient and Hessian come from
        differentiating the recurrence (default) or, with ``autograd``, from torch.autograd;
-       the two agree to 1e-9 (tested) and the analytic one was 4-14x faster here.
+       the two agree to 1e-9 (tested) and the analytic one was 4-14x faster here. With
+       ``compiled`` the same iterations run in the compiled kernel
+       (:func:`_refine_compiled`), one scalar loop per start.
     """
     b = coeffs.shape[0]
     degrees = degrees_of(coeffs)
@@ -291,12 +296,30 @@ def maximise(
     # still a valid point in the box, its polynomial value is recomputed below.
     if extra_starts is not None:
         u = torch.cat([u, extra_starts.to(dtype)], dim=1)
-    p = evaluate(coeffs, u)
     # Newton: full step and halvings; gradient: from the box width down to ~1e-5 of it
     ts_newton = 0.5 ** torch.arange(8, dtype=dtype)
     ts_grad = 2.0 * 0.5 ** torch.arange(line_search, dtype=dtype)
+    if compiled and not autograd and dtype == torch.float64:
+        u, p = _refine_compiled(coeffs, u, steps, ts_newton, ts_grad)
+    else:
+        u, p = _refine(coeffs, u, steps, ts_newton, ts_grad, autograd)
+    best, arg = p.max(dim=1)
+    return u[torch.arange(b), arg], best
+
+
+def _refine(
+    coeffs: torch.Tensor,
+    u: torch.Tensor,
+    steps: int,
+    ts_newton: torch.Tensor,
+    ts_grad: torch.Tensor,
+    autograd: bool,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The projected Newton iterations of :func:`maximise` in torch ops: (u, p) ``(B, S[, m])``."""
+    b, s, m = u.shape
+    dtype = coeffs.dtype
+    p = evaluate(coeffs, u)
     eye = torch.eye(m, dtype=dtype)
-    s = u.shape[1]
     n_cand = ts_newton.numel() + ts_grad.numel()
     for _ in range(steps):  # loop over iterations
         _, g, h = (gradient_hessian if autograd else gradient_hessian_analytic)(coeffs, u)
@@ -329,8 +352,43 @@ def maximise(
         new_u = cand.gather(2, arg[:, :, None, None].expand(b, s, 1, m)).squeeze(2)
         u = torch.where(better[..., None], new_u, u)
         p = torch.where(better, best_pc, p)
-    best, arg = p.max(dim=1)
-    return u[torch.arange(b), arg], best
+    return u, p
+
+
+def _refine_compiled(
+    coeffs: torch.Tensor,
+    u: torch.Tensor,
+    steps: int,
+    ts_newton: torch.Tensor,
+    ts_grad: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`_refine` by the compiled kernel (``pdtorch/kernels/chebyshev.cpp``): the same
+    steps, acceptance rule and stop, with sums in another order (equal within rounding)."""
+    b, s, m = u.shape
+    coeffs = coeffs.detach().to(torch.float64).contiguous()
+    u = u.detach().to(torch.float64).contiguous().clone()
+    p = torch.empty(b, s, dtype=torch.float64)
+    degrees = torch.tensor(degrees_of(coeffs), dtype=torch.int32)
+    ts_newton = ts_newton.to(torch.float64).contiguous()
+    ts_grad = ts_grad.to(torch.float64).contiguous()
+    ptr = kernels.pointer
+    taken = kernels.library().pdtorch_chebyshev_refine(
+        b,
+        s,
+        m,
+        ptr(degrees),
+        ptr(coeffs),
+        ptr(u),
+        ptr(p),
+        steps,
+        ts_newton.numel(),
+        ptr(ts_newton),
+        ts_grad.numel(),
+        ptr(ts_grad),
+    )
+    if taken < 0:
+        raise ValueError(f"the Chebyshev kernel rejected degrees {degrees.tolist()} (m = {m})")
+    return u, p
 
 
 def to_unit(u: torch.Tensor, low: torch.Tensor, high: torch.Tensor) -> torch.Tensor:

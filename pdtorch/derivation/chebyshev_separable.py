@@ -71,6 +71,7 @@ class ChebyshevSeparable(Method):
                     cp.coefficients(g.detach()),
                     steps=self.newton_steps,
                     extra_starts=nodes[arg].view(b, 1, 1),
+                    compiled=getattr(objective, "compiled", False),
                 )
                 u = u.clone()
                 u[:, i] = cp.from_unit(ubar[:, 0], low[i], high[i])

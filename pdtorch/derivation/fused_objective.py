@@ -89,6 +89,8 @@ class FusedObjective(Objective):
     construction: build a new objective after assigning new values (in-place updates show).
     """
 
+    compiled = True  # the derivation methods' own kernels too (the Chebyshev maximiser)
+
     def __init__(self, vfunction: ValueFunction, *, chunk_size: int = 1 << 18):
         super().__init__(vfunction, chunk_size=chunk_size)
         self.model: FusedModel | None = fused_model(self.system)

@@ -1,6 +1,7 @@
-"""The compiled kernels of the fused objective (``fused.cpp``), built once per machine.
+"""The compiled kernels, built once per machine: the fused objective (``fused.cpp``) and the
+Chebyshev interpolants' Newton refinement (``chebyshev.cpp``).
 
-:func:`library` builds ``fused.cpp`` with torch's extension loader
+:func:`library` builds both sources into one library with torch's extension loader
 (:func:`torch.utils.cpp_extension.load`, the installed C++ compiler and ninja) into a cache
 directory keyed by the source, the flags and the torch version (ninja is a dependency of the
 package; the compiler is the system's), and loads it with
@@ -23,7 +24,7 @@ import torch
 
 from ..errors import UserError
 
-SOURCE = Path(__file__).with_name("fused.cpp")
+SOURCES = [Path(__file__).with_name(name) for name in ("fused.cpp", "chebyshev.cpp")]
 # No -ffast-math and no contraction into FMAs: the kernels keep torch's order of operations.
 FLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math"]
 
@@ -39,6 +40,7 @@ SIGNATURES = {
     "pdtorch_count_flops": [_I32, _I32, _I32, _P, _P, _P, _P, _P, _P],
     "pdtorch_peak_loop": [_I64, _F64, _F64],
     "pdtorch_peak_sin": [_I64, _F64],
+    "pdtorch_chebyshev_refine": [_I32, _I32, _I32, _P, _P, _P, _P, _I32, _I32, _P, _I32, _P],
 }
 
 
@@ -57,7 +59,7 @@ def cache_dir() -> Path:
 
 def library_name() -> str:
     """The library's name: a digest of the source, the flags and the torch version."""
-    digest = hashlib.sha256(SOURCE.read_bytes())
+    digest = hashlib.sha256(b"".join(source.read_bytes() for source in SOURCES))
     digest.update(" ".join(FLAGS + [torch.__version__]).encode())
     return f"pdtorch_fused_{digest.hexdigest()[:12]}"
 
@@ -106,7 +108,7 @@ def _build(name: str, directory: Path, path: Path) -> ctypes.CDLL:
     try:
         cpp_extension.load(
             name=name,
-            sources=[str(SOURCE)],
+            sources=[str(source) for source in SOURCES],
             extra_cflags=FLAGS,
             build_directory=str(directory),
             is_python_module=False,

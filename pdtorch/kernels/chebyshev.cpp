@@ -1,0 +1,247 @@
+// Projected Newton maximisation of tensor-product Chebyshev interpolants over [-1, 1]^m: the
+// refinement loop of pdtorch.derivation.chebyshev_poly.maximise, one scalar loop per start
+// (pdtorch.kernels builds it beside fused.cpp; chebyshev_poly calls it).
+//
+// It takes the same steps as the torch loop, in the same order, with the same acceptance rule
+// and the same global stop (no start of the batch gains more than 1e-13 (1 + |p|)). What
+// reorders: the sums of the tensor contraction (innermost axis first, one term at a time,
+// where torch's einsum calls BLAS) and the m x m Cholesky solve (LAPACK in torch). A start
+// whose last step did not improve it is not stepped again: its u and p are unchanged, so the
+// torch loop would recompute the same candidates and reject them again.
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+namespace {
+
+constexpr int MAX_DIM = 8;     // action dimensions
+constexpr int MAX_TERMS = 65;  // degree + 1 per dimension
+
+struct Poly {
+  int m;
+  int terms[MAX_DIM];  // d_i + 1 (>= 2)
+  int size;            // prod(terms)
+};
+
+// T_0..T_{n-1} at u, and with dt / ddt their first / second derivatives (the recurrence
+// differentiated, as chebyshev_poly.basis_stack).
+inline void basis(double u, int n, double* t, double* dt, double* ddt) {
+  const double two_u = 2 * u;
+  t[0] = 1.0;
+  t[1] = u;
+  if (dt != nullptr) {
+    dt[0] = 0.0;
+    dt[1] = 1.0;
+    ddt[0] = 0.0;
+    ddt[1] = 0.0;
+  }
+  for (int k = 1; k + 1 < n; ++k) {
+    t[k + 1] = two_u * t[k] - t[k - 1];
+    if (dt != nullptr) {
+      dt[k + 1] = 2 * t[k] + two_u * dt[k] - dt[k - 1];
+      ddt[k + 1] = 4 * dt[k] + two_u * ddt[k] - ddt[k - 1];
+    }
+  }
+}
+
+// The interpolant at u: the last axis contracted first, in place in `work` (size / terms[m-1]).
+double value(const Poly& poly, const double* c, const double* u, double* work) {
+  double t[MAX_TERMS];
+  const double* src = c;
+  int n = poly.size;
+  for (int i = poly.m - 1; i >= 0; --i) {
+    const int ji = poly.terms[i];
+    basis(u[i], ji, t, nullptr, nullptr);
+    const int rows = n / ji;
+    for (int r = 0; r < rows; ++r) {  // row r reads src[r ji ..], at or after where it writes
+      const double* row = src + static_cast<int64_t>(r) * ji;
+      double acc = 0.0;
+      for (int j = 0; j < ji; ++j) acc += row[j] * t[j];
+      work[r] = acc;
+    }
+    src = work;
+    n = rows;
+  }
+  return src[0];
+}
+
+// All derivatives of order <= 2 per axis at u: out[o_0 ... o_{m-1}] (base 3, o_0 most
+// significant), the orders' layout of chebyshev_poly.derivatives. `a` and `b` are work buffers.
+void derivatives(const Poly& poly, const double* c, const double* u, double* a, double* b,
+                 double* out) {
+  double tb[3][MAX_TERMS];
+  const double* src = c;
+  int rows = poly.size;
+  int q = 1;  // orders of the axes contracted so far
+  for (int i = poly.m - 1; i >= 0; --i) {
+    const int ji = poly.terms[i];
+    basis(u[i], ji, tb[0], tb[1], tb[2]);
+    rows /= ji;
+    double* dst = (i == 0) ? out : (src == a ? b : a);
+    // src (rows, ji, q) -> dst (rows, 3, q)
+    for (int r = 0; r < rows; ++r) {
+      const double* s = src + static_cast<int64_t>(r) * ji * q;
+      double* d = dst + static_cast<int64_t>(r) * 3 * q;
+      for (int o = 0; o < 3; ++o) {
+        for (int k = 0; k < q; ++k) {
+          double acc = 0.0;
+          for (int j = 0; j < ji; ++j) acc += s[j * q + k] * tb[o][j];
+          d[o * q + k] = acc;
+        }
+      }
+    }
+    src = dst;
+    q *= 3;
+  }
+}
+
+// Cholesky factor of the m x m matrix `a` (row-major) in `l`; false unless positive definite.
+bool cholesky(int m, const double* a, double* l) {
+  for (int i = 0; i < m; ++i) {
+    for (int j = 0; j <= i; ++j) {
+      double s = a[i * m + j];
+      for (int k = 0; k < j; ++k) s -= l[i * m + k] * l[j * m + k];
+      if (i == j) {
+        if (!(s > 0.0)) return false;  // also NaN, as LAPACK's potrf
+        l[i * m + i] = std::sqrt(s);
+      } else {
+        l[i * m + j] = s / l[j * m + j];
+      }
+    }
+    for (int j = i + 1; j < m; ++j) l[i * m + j] = 0.0;
+  }
+  return true;
+}
+
+// x solving (l l^T) x = rhs.
+void cholesky_solve(int m, const double* l, const double* rhs, double* x) {
+  double y[MAX_DIM];
+  for (int i = 0; i < m; ++i) {
+    double s = rhs[i];
+    for (int k = 0; k < i; ++k) s -= l[i * m + k] * y[k];
+    y[i] = s / l[i * m + i];
+  }
+  for (int i = m - 1; i >= 0; --i) {
+    double s = y[i];
+    for (int k = i + 1; k < m; ++k) s -= l[k * m + i] * x[k];
+    x[i] = s / l[i * m + i];
+  }
+}
+
+inline double clamp_box(double v) { return std::fmin(std::fmax(v, -1.0), 1.0); }
+
+}  // namespace
+
+extern "C" {
+
+// Refine `starts` points per interpolant in place. coeffs (batch, terms...) row-major; u
+// (batch, starts, m) in [-1, 1]; p (batch, starts) receives the polynomial's value at u.
+// ts_newton / ts_grad: the step lengths tried along the Newton and unit gradient directions.
+// Returns the number of iterations taken, or -1 for bad arguments.
+int pdtorch_chebyshev_refine(int32_t batch, int32_t starts, int32_t m, const int32_t* degrees,
+                             const double* coeffs, double* u, double* p, int32_t steps,
+                             int32_t n_newton, const double* ts_newton, int32_t n_grad,
+                             const double* ts_grad) {
+  if (m < 1 || m > MAX_DIM || batch < 0 || starts < 1 || steps < 0) return -1;
+  Poly poly;
+  poly.m = m;
+  poly.size = 1;
+  for (int i = 0; i < m; ++i) {
+    if (degrees[i] < 1 || degrees[i] + 1 > MAX_TERMS) return -1;
+    poly.terms[i] = degrees[i] + 1;
+    poly.size *= poly.terms[i];
+  }
+  // work space: the largest intermediate of derivatives() (rows * 3 * q at each axis)
+  int64_t largest = 1, rows = poly.size, q = 1;
+  for (int i = m - 1; i >= 0; --i) {
+    rows /= poly.terms[i];
+    q *= 3;
+    largest = std::max(largest, rows * q);
+  }
+  std::vector<double> work_a(largest), work_b(largest), orders(q);
+  const int n_cand = n_newton + n_grad;
+  const int64_t points = static_cast<int64_t>(batch) * starts;
+  std::vector<double> cand(static_cast<size_t>(n_cand) * m);
+  std::vector<double> new_u(static_cast<size_t>(points) * m), new_p(points);
+  std::vector<unsigned char> active(points, 1), better(points, 0);
+
+  int stride[MAX_DIM];  // offset of each first-order derivative in `orders`
+  for (int i = 0, s = 1; i < m; ++i) stride[m - 1 - i] = s, s *= 3;
+
+  for (int64_t k = 0; k < points; ++k) {
+    p[k] = value(poly, coeffs + (k / starts) * poly.size, u + k * m, work_a.data());
+  }
+  int iterations = 0;
+  for (int it = 0; it < steps; ++it) {
+    iterations = it + 1;
+    bool significant = false;
+    for (int64_t k = 0; k < points; ++k) {
+      better[k] = 0;
+      if (!active[k]) continue;
+      const double* c = coeffs + (k / starts) * poly.size;
+      const double* uk = u + k * m;
+      derivatives(poly, c, uk, work_a.data(), work_b.data(), orders.data());
+      double g[MAX_DIM], gf[MAX_DIM], a[MAX_DIM * MAX_DIM], l[MAX_DIM * MAX_DIM];
+      bool free_[MAX_DIM];
+      for (int i = 0; i < m; ++i) {
+        g[i] = orders[stride[i]];
+        free_[i] = !((uk[i] <= -1.0 && g[i] < 0) || (uk[i] >= 1.0 && g[i] > 0));
+        gf[i] = free_[i] ? g[i] : 0.0;
+      }
+      for (int i = 0; i < m; ++i) {
+        for (int j = 0; j < m; ++j) {
+          a[i * m + j] = (free_[i] && free_[j]) ? -orders[stride[i] + stride[j]]
+                                                : (i == j ? 1.0 : 0.0);
+        }
+      }
+      double newton[MAX_DIM] = {0.0};
+      if (cholesky(m, a, l)) cholesky_solve(m, l, gf, newton);
+      double norm2 = 0.0;
+      for (int i = 0; i < m; ++i) norm2 += gf[i] * gf[i];
+      const double norm = std::sqrt(norm2);
+      double dir[MAX_DIM];
+      for (int i = 0; i < m; ++i) dir[i] = norm > 0 ? gf[i] / std::fmax(norm, 1e-300) : 0.0;
+      double best = -std::numeric_limits<double>::infinity();
+      int arg = 0;
+      bool nan = false;
+      for (int n = 0; n < n_cand; ++n) {
+        double* cu = cand.data() + n * m;
+        for (int i = 0; i < m; ++i) {
+          cu[i] = n < n_newton ? clamp_box(uk[i] + ts_newton[n] * newton[i])
+                               : clamp_box(uk[i] + ts_grad[n - n_newton] * dir[i]);
+        }
+        const double v = value(poly, c, cu, work_a.data());
+        if (std::isnan(v)) {
+          nan = true;  // torch's max returns NaN: the start is not moved
+        } else if (n == 0 || v > best) {
+          best = v, arg = n;
+        }
+      }
+      if (nan) {
+        active[k] = 0;
+        continue;
+      }
+      const double gain = best - p[k];
+      if (gain > 1e-13 * (1.0 + std::fabs(p[k]))) significant = true;
+      if (gain > 0) {
+        better[k] = 1;
+        new_p[k] = best;
+        for (int i = 0; i < m; ++i) new_u[k * m + i] = cand[arg * m + i];
+      } else {
+        active[k] = 0;  // unchanged: the same candidates would be rejected again
+      }
+    }
+    if (!significant) break;
+    for (int64_t k = 0; k < points; ++k) {
+      if (!better[k]) continue;
+      p[k] = new_p[k];
+      for (int i = 0; i < m; ++i) u[k * m + i] = new_u[k * m + i];
+    }
+  }
+  return iterations;
+}
+
+}  // extern "C"
