@@ -44,7 +44,10 @@ class ValueFunction(Protocol):
       respect to ``x`` (the gradient-based methods backpropagate through it);
     - ``system``: the model it was computed for (dynamics, rewards, bounds);
     - ``gamma``: the discount factor it was computed with;
-    - ``actions``: the discrete set U ``(M, m)`` it was computed for.
+    - ``actions``: the discrete set U ``(M, m)`` it was computed for;
+    - optionally ``compiled_interpolant()``: ``None`` or a callable ``(x (B, n), *, gradient)
+      -> (values (B,), dV/dx (B, n) or None)`` by compiled kernels, the same values as
+      ``__call__`` (the fused objective uses it; PCHIP has one).
     """
 
     system: System

@@ -159,6 +159,7 @@ def test_objective_and_gradient_match_eager(system, representation):
     vf = value_functions(system)[representation]
     eager, fused = Objective(vf), FusedObjective(vf)
     assert (fused.grid is not None) == (representation == "multilinear")
+    assert (fused.interpolant is not None) == (representation == "pchip")
     x, u = random_batch(system, 120, 5, seed=2)
     ue, uf = u.clone().requires_grad_(True), u.clone().requires_grad_(True)
     ge, gf = eager(x, ue), fused(x, uf)
@@ -173,6 +174,70 @@ def test_objective_and_gradient_match_eager(system, representation):
     assert_equal_rel(xf, xe, "closed-loop step")
     assert_equal_rel(rf, re, "closed-loop reward")
     assert torch.equal(df_, de_)
+
+
+def pchip_points(vf, b: int, seed: int) -> torch.Tensor:
+    """States 20 % beyond the cores' span, then rows exactly on cores and on the span's ends
+    (the stencil's edges, the clamps' inclusive bounds)."""
+    gen = torch.Generator().manual_seed(seed)
+    lo = torch.stack([c[0] for c in vf.cores]).to(DTYPE)
+    hi = torch.stack([c[-1] for c in vf.cores]).to(DTYPE)
+    x = lo - 0.2 * (hi - lo) + 1.4 * (hi - lo) * torch.rand(b, vf.ndim, generator=gen, dtype=DTYPE)
+    for d, c in enumerate(vf.cores):
+        x[: b // 4, d] = c[torch.randint(len(c), (b // 4,), generator=gen)]
+    x[b // 4 : b // 4 + 5] = lo
+    x[b // 4 + 5 : b // 4 + 10] = hi
+    return x
+
+
+@pytest.mark.parametrize("system", SYSTEMS, ids=IDS)
+def test_pchip_kernel_matches_the_torch_interpolant(system):
+    """The kernel's PCHIP: the same bits as PchipVFunction (the same operations in the same
+    order), its gradient in x within 1e-12 relative of autograd's, with and without it."""
+    vf = value_functions(system)["pchip"]
+    kernel = FusedObjective(vf).interpolant
+    x = pchip_points(vf, 400, seed=5)
+    value, _ = kernel(x, gradient=False)
+    assert torch.equal(value, vf(x))
+    value_too, grad = kernel(x, gradient=True)
+    assert torch.equal(value_too, value)
+    xr = x.clone().requires_grad_(True)
+    (expected,) = torch.autograd.grad(vf(xr).sum(), xr)
+    assert_equal_rel(grad, expected, "dV/dx")
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    name=st.sampled_from(sorted(systems.REGISTRY.builtins)),
+    fractions=st.lists(st.floats(-0.3, 1.3), min_size=8, max_size=8),
+)
+def test_property_pchip_kernel_single_points(name, fractions):
+    system = systems.make(name)
+    vf = value_functions(system)["pchip"]
+    kernel = FusedObjective(vf).interpolant
+    lo = torch.stack([c[0] for c in vf.cores]).to(DTYPE)
+    hi = torch.stack([c[-1] for c in vf.cores]).to(DTYPE)
+    x = (lo + torch.tensor(fractions[: vf.ndim], dtype=DTYPE) * (hi - lo)).view(1, -1)
+    value, grad = kernel(x, gradient=True)
+    assert torch.equal(value, vf(x))
+    xr = x.clone().requires_grad_(True)
+    (expected,) = torch.autograd.grad(vf(xr).sum(), xr)
+    # at one point the gradient may be ~0 by cancellation: scale by the values' slopes
+    widths = min(float((c[1:] - c[:-1]).min()) for c in vf.cores)
+    slope = float(vf.values.abs().max()) / widths
+    assert float((grad - expected).abs().max()) <= RTOL * slope
+
+
+def test_pchip_beyond_the_kernels_dimensions_stays_torch(monkeypatch):
+    from pdtorch.representations.pchip import PchipKernel
+
+    monkeypatch.setattr(PchipKernel, "MAX_DIM", 1)
+    system = systems.make("pendulum")  # 2 state dimensions: now beyond the kernel's
+    vf = value_functions(system)["pchip"]
+    fused = FusedObjective(vf)
+    assert fused.interpolant is None and fused.model is not None
+    x, u = random_batch(system, 30, 4, seed=6)
+    assert_equal_rel(fused(x, u), Objective(vf)(x, u), "G")
 
 
 def test_bspline_objective_matches_eager():

@@ -11,7 +11,10 @@ autograd dispatch, not arithmetic:
   asks for it, dG/du (forward-mode tangents through the model times the interpolant's
   gradient), wrapped in one :class:`torch.autograd.Function`;
 - on any other V-function the model step and the reward come from the kernel (an autograd
-  node whose backward is ``J^T`` times the incoming gradient) and V_hat stays torch code.
+  node whose backward is ``J^T`` times the incoming gradient), and V_hat is the
+  V-function's own ``compiled_interpolant()`` where it has one (PCHIP: values and dV/dx from
+  one kernel call, an autograd node whose backward is ``dV/dx`` times the incoming gradient),
+  else torch code.
 
 A system without a kernel (:func:`pdtorch.systems.fused.fused_model` is ``None``) is
 evaluated by the eager path. What reorders: the C library's ``sin``/``cos`` against torch's
@@ -47,6 +50,21 @@ class _Grid:
     def args(self) -> tuple:
         p = kernels.pointer
         return tuple(p(t) for t in (self.shape, self.offsets, self.ext, self.periodic, self.values))
+
+
+class _InterpolantFn(torch.autograd.Function):
+    """A compiled V_hat at next states, differentiable by its gradient from the forward pass."""
+
+    @staticmethod
+    def forward(ctx, x, interpolant):
+        v, dv = interpolant(x, gradient=True)
+        ctx.save_for_backward(dv)
+        return v
+
+    @staticmethod
+    def backward(ctx, grad_v):
+        (dv,) = ctx.saved_tensors
+        return grad_v.unsqueeze(1) * dv, None
 
 
 class _ObjectiveFn(torch.autograd.Function):
@@ -98,6 +116,9 @@ class FusedObjective(Objective):
             type(vfunction.partition) is FuzzyPartition
         )
         self.grid = _Grid(vfunction) if self.model is not None and multilinear else None
+        # a representation's own compiled V_hat (PCHIP), else V_hat by torch
+        compiled = getattr(vfunction, "compiled_interpolant", None)
+        self.interpolant = compiled() if self.model is not None and compiled else None
         if self.model is not None:
             kernels.library()  # built (or loaded) now: a build failure is reported up front
 
@@ -142,7 +163,12 @@ class FusedObjective(Objective):
                 x_next, r, done = _TransitionFn.apply(us, self.model, xs)
             else:
                 x_next, r, done = self.model.transitions(xs, us)
-            v = self.vfunction(x_next)
+            if self.interpolant is None:
+                v = self.vfunction(x_next)
+            elif gradient:
+                v = _InterpolantFn.apply(x_next, self.interpolant)
+            else:
+                v, _ = self.interpolant(x_next, gradient=False)
             g = r + self.gamma * torch.where(done, torch.zeros_like(v), v)
         return g.view(b, k)
 

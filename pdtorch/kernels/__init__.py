@@ -40,6 +40,7 @@ SIGNATURES = {
     "pdtorch_count_flops": [_I32, _I32, _I32, _P, _P, _P, _P, _P, _P],
     "pdtorch_peak_loop": [_I64, _F64, _F64],
     "pdtorch_peak_sin": [_I64, _F64],
+    "pdtorch_pchip": [_I32, _P, _P, _P, _P, _P, _P, _P, _P, _I64, _P, _P, _P],
     "pdtorch_chebyshev_refine": [_I32, _I32, _I32, _P, _P, _P, _P, _I32, _I32, _P, _I32, _P],
 }
 

@@ -10,6 +10,7 @@
 //   T = Counted         counts the flops of one evaluation (pdtorch bench derive).
 // No torch header is included: the library builds in a few seconds.
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -761,6 +762,130 @@ void objective_dual(const Model& md, const Grid& g, double gamma, int64_t states
   }
 }
 
+// ------------------------------------------------------------------ PCHIP V_hat
+// pdtorch.representations.pchip.PchipVFunction._evaluate at one point, as a template over the
+// scalar type (double: the value; Dual<N>: with its gradient in the N state coordinates, as
+// autograd gives it through the clamps and the where()s). The same operations in the same
+// order as the torch code, so with double the same bits.
+struct Pchip {
+  int n;
+  const int64_t* shape;
+  const int64_t* core_offsets;
+  const double* cores;  // per dimension, concatenated
+  const int64_t* ext_offsets;
+  const double* ext;  // PchipVFunction._ext, concatenated
+  const uint8_t* periodic;
+  const double* values;       // the core values, last dimension fastest
+  const double* cell_slopes;  // (num_cores, 2): the first stage's slopes
+};
+
+inline double value_of(double a) { return a; }
+template <int M>
+inline double value_of(const Dual<M>& a) {
+  return a.v;
+}
+
+// torch.clamp(a, lo, hi): the gradient passes where lo <= a <= hi
+template <class T>
+inline T clamp_passing(const T& a, double lo, double hi) {
+  if (value_of(a) < lo) return make<T>(lo);
+  if (value_of(a) > hi) return make<T>(hi);
+  return a;
+}
+
+template <class T>
+inline T fritsch_butland(const T& m_left, const T& m_right, double h_left, double h_right) {
+  const double w1 = 2 * h_right + h_left;
+  const double w2 = h_right + 2 * h_left;
+  if (!(value_of(m_left) * value_of(m_right) > 0)) return make<T>(0.0);
+  const T den = w1 * m_right + w2 * m_left;
+  return (w1 + w2) * m_left * m_right / den;
+}
+
+template <class T, class Y>
+inline T hermite(const Y& y0, const Y& y1, const Y& d0, const Y& d1, double h, const T& t) {
+  const T t2 = t * t;
+  const T t3 = t2 * t;
+  return (2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * h * d0 + (-2 * t3 + 3 * t2) * y1 +
+         (t3 - t2) * h * d1;
+}
+
+template <class T, int MAX_LINES>
+T pchip_value(const Pchip& g, const T* x) {
+  int64_t idx[8][4];
+  double width[8][3];
+  bool lo_end[8], hi_end[8];
+  T t[8];
+  for (int d = 0; d < g.n; ++d) {
+    const double* c = g.cores + g.core_offsets[d];
+    const double* e = g.ext + g.ext_offsets[d];
+    const int64_t k = g.shape[d];
+    T xd;
+    int64_t lo;
+    if (g.periodic[d]) {
+      xd = wrap_angle(x[d]);
+      if (value_of(xd) < c[0]) xd = xd + TWO_PI;
+      lo = std::upper_bound(c, c + k, value_of(xd)) - c - 1;  // searchsorted(right=True) - 1
+      lo = lo < 0 ? 0 : (lo > k - 1 ? k - 1 : lo);
+      for (int j = 0; j < 4; ++j) idx[d][j] = ((lo + j - 1) % k + k) % k;
+      lo_end[d] = hi_end[d] = false;
+    } else {
+      xd = clamp_passing(x[d], c[0], c[k - 1]);
+      lo = std::upper_bound(c, c + k, value_of(xd)) - c - 1;
+      lo = lo < 0 ? 0 : (lo > k - 2 ? k - 2 : lo);
+      for (int j = 0; j < 4; ++j) {
+        const int64_t i = lo + j - 1;
+        idx[d][j] = i < 0 ? 0 : (i > k - 1 ? k - 1 : i);
+      }
+      lo_end[d] = lo == 0;
+      hi_end[d] = lo == k - 2;
+    }
+    double pos[4];
+    for (int j = 0; j < 4; ++j) pos[j] = e[lo + j];
+    for (int j = 0; j < 3; ++j) width[d][j] = pos[j + 1] - pos[j];
+    t[d] = clamp_passing((xd - pos[1]) / width[d][1], 0.0, 1.0);
+  }
+  // the first stage (last axis): each of the 4^(n-1) lines' cell, its precomputed slopes
+  const int last = g.n - 1;
+  const int64_t k = g.shape[last];
+  const int lines = 1 << (2 * last);
+  T vals[MAX_LINES];  // 4^(n-1): the caller instantiates for its n
+  for (int c = 0; c < lines; ++c) {
+    int64_t line = 0;
+    for (int d = 0; d < last; ++d) line = line * g.shape[d] + idx[d][(c >> (2 * (last - 1 - d))) & 3];
+    const int64_t at = line * k + idx[last][1];
+    const double y1 = g.values[at], y2 = g.values[line * k + idx[last][2]];
+    vals[c] = hermite(y1, y2, g.cell_slopes[2 * at], g.cell_slopes[2 * at + 1], width[last][1],
+                      t[last]);
+  }
+  // then the other axes, last first: 4 values of a line -> 1
+  for (int d = last - 1, size = lines / 4; d >= 0; --d, size /= 4) {
+    const double h0 = width[d][0], h1 = width[d][1], h2 = width[d][2];
+    for (int c = 0; c < size; ++c) {
+      const T y0 = vals[4 * c], y1 = vals[4 * c + 1], y2 = vals[4 * c + 2], y3 = vals[4 * c + 3];
+      const T m0 = (y1 - y0) / h0, m1 = (y2 - y1) / h1, m2 = (y3 - y2) / h2;
+      const T d1 = lo_end[d] ? make<T>(0.0) : fritsch_butland(m0, m1, h0, h1);
+      const T d2 = hi_end[d] ? make<T>(0.0) : fritsch_butland(m1, m2, h1, h2);
+      vals[c] = hermite(y1, y2, d1, d2, h1, t[d]);
+    }
+  }
+  return vals[0];
+}
+
+template <int N>
+void pchip_dual(const Pchip& g, int64_t count, const double* x, double* out, double* grad) {
+  for (int64_t i = 0; i < count; ++i) {
+    Dual<N> xs[N];
+    for (int a = 0; a < N; ++a) {
+      xs[a] = constant<N>(x[i * N + a]);
+      xs[a].d[a] = 1.0;
+    }
+    const Dual<N> v = pchip_value<Dual<N>, 1 << (2 * (N - 1))>(g, xs);
+    out[i] = v.v;
+    for (int a = 0; a < N; ++a) grad[i * N + a] = v.d[a];
+  }
+}
+
 }  // namespace
 
 extern "C" {
@@ -870,6 +995,28 @@ double pdtorch_peak_loop(int64_t iters, double a, double b) {
   double s = 0;
   for (int j = 0; j < 8; ++j) s += acc[j];
   return s;
+}
+
+// PCHIP V_hat at `count` points x (count, n), and with grad (count, n) its gradient in x.
+// Returns 0, or -1 for a dimension without an instantiation (n > 4 with a gradient, n > 7).
+int pdtorch_pchip(int32_t n, const int64_t* shape, const int64_t* core_offsets,
+                  const double* cores, const int64_t* ext_offsets, const double* ext,
+                  const uint8_t* periodic, const double* values, const double* cell_slopes,
+                  int64_t count, const double* x, double* out, double* grad) {
+  const Pchip g{n, shape, core_offsets, cores, ext_offsets, ext, periodic, values, cell_slopes};
+  if (n < 1 || n > 7) return -1;
+  if (grad == nullptr) {
+    for (int64_t i = 0; i < count; ++i) out[i] = pchip_value<double, 4096>(g, x + i * n);
+    return 0;
+  }
+  switch (n) {
+    case 1: pchip_dual<1>(g, count, x, out, grad); break;
+    case 2: pchip_dual<2>(g, count, x, out, grad); break;
+    case 3: pchip_dual<3>(g, count, x, out, grad); break;
+    case 4: pchip_dual<4>(g, count, x, out, grad); break;
+    default: return -1;
+  }
+  return 0;
 }
 
 }  // extern "C"

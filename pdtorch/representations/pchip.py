@@ -29,6 +29,8 @@ import dataclasses
 
 import torch
 
+from .. import kernels
+from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from .base import TWO_PI, CoreValueFunction, Representation, base_info, wrap
 
@@ -156,6 +158,58 @@ class PchipVFunction(CoreValueFunction):
             d2 = torch.where(hi_end.view(bshape), torch.zeros_like(d2), d2)
             vals = hermite(y1, y2, d1, d2, h1, t.view(bshape))
         return vals
+
+    def compiled_interpolant(self) -> PchipKernel | None:
+        """This V_hat by the compiled kernel (the fused objective's), if it has the dimensions."""
+        return PchipKernel(self) if self.ndim <= PchipKernel.MAX_DIM else None
+
+
+class PchipKernel:
+    """:meth:`PchipVFunction._evaluate` by the compiled kernel (``pdtorch_pchip`` in
+    ``pdtorch/kernels/fused.cpp``): the same operations in the same order, so the same values
+    bit for bit, and with ``gradient`` also dV/dx by forward-mode tangents (autograd's
+    conventions at the clamps and where()s; the sums of the chain rule in another order)."""
+
+    MAX_DIM = 4  # the kernel's gradient is instantiated for n <= 4
+
+    def __init__(self, vf: PchipVFunction):
+        cores = [c.to(DTYPE) for c in vf.cores]
+        ext = [e.to(DTYPE) for e in vf._ext]
+
+        def offsets(parts):
+            return torch.tensor([sum(p.numel() for p in parts[:d]) for d in range(len(parts))])
+
+        self.n = len(cores)
+        self.shape = torch.tensor(vf.shape, dtype=torch.int64)
+        self.core_offsets, self.cores = offsets(cores), torch.cat(cores).contiguous()
+        self.ext_offsets, self.ext = offsets(ext), torch.cat(ext).contiguous()
+        self.periodic = torch.tensor(vf.periodic, dtype=torch.uint8)
+        self.values = vf.values.detach().to(DTYPE).contiguous()
+        self.cell_slopes = vf._cell_slopes.detach().to(DTYPE).contiguous()
+
+    def __call__(
+        self, x: torch.Tensor, *, gradient: bool
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Values ``(B,)`` at states ``x`` ``(B, n)`` and, with ``gradient``, dV/dx ``(B, n)``."""
+        x = x.detach().contiguous()
+        v = torch.empty(x.shape[0], dtype=DTYPE)
+        dv = torch.empty(x.shape[0], self.n, dtype=DTYPE) if gradient else None
+        p = kernels.pointer
+        tables = (self.shape, self.core_offsets, self.cores, self.ext_offsets, self.ext)
+        status = kernels.library().pdtorch_pchip(
+            self.n,
+            *(p(t) for t in tables),
+            p(self.periodic),
+            p(self.values),
+            p(self.cell_slopes),
+            x.shape[0],
+            p(x),
+            p(v),
+            p(dv),
+        )
+        if status != 0:
+            raise RuntimeError(f"fused PCHIP of a {self.n}-D V-function failed ({status})")
+        return v, dv
 
 
 @dataclasses.dataclass(frozen=True)
