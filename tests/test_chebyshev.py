@@ -426,3 +426,42 @@ def test_compiled_refinement_rejects_degrees_beyond_its_limit():
     tn, tg = _steps()
     with pytest.raises(ValueError, match="rejected degrees \\[69\\]"):
         cp._refine_compiled(coeffs, torch.zeros(1, 1, 1, dtype=DT), 3, tn, tg)
+
+
+@given(
+    seed=st.integers(0, 10_000),
+    m=st.integers(1, 3),
+    degree=st.integers(1, 9),
+    starts=st.integers(1, 6),
+)
+@settings(max_examples=60, deadline=None)
+def test_compiled_grid_starts_are_the_torch_starts(seed, m, degree, starts):
+    """The kernel's start points are local maxima of the dense grid (by the torch mask), in
+    the order of the torch ones' values (equal within 1e-12; ties may pick other points)."""
+    coeffs = _random_interpolants(seed, [degree] * m, 5)
+    axis = torch.linspace(-1.0, 1.0, {1: 41, 2: 11, 3: 7}[m], dtype=DT)
+    k = min(starts, axis.numel() ** m)
+    u_t = cp._grid_starts(coeffs, axis, k)
+    u_c = cp._grid_starts_compiled(coeffs, axis, k)
+    v_t, v_c = cp.evaluate(coeffs, u_t), cp.evaluate(coeffs, u_c)
+    dense = cp.evaluate_grid(coeffs, [axis] * m)
+    is_max = cp._local_maxima(dense).reshape(5, -1)
+    n = axis.numel()
+    idx = ((u_c + 1) / 2 * (n - 1)).round().long()  # grid indices of the compiled starts
+    flat = sum(idx[..., i] * n ** (m - 1 - i) for i in range(m))
+    n_max = is_max.sum(1)
+    for row in range(5):  # the first min(k, #maxima) starts are maxima, the rest fill in
+        real = min(k, int(n_max[row]))
+        assert real >= 1  # a grid always has a maximum
+        assert bool(is_max[row, flat[row, :real]].all())
+        torch.testing.assert_close(v_c[row, :real], v_t[row, :real], rtol=0, atol=1e-12)
+
+
+def test_compiled_maximise_matches_torch_on_real_degrees():
+    """maximise end to end, compiled against torch: the same maxima on smooth interpolants."""
+    for m, degree in [(1, 8), (2, 8), (3, 4)]:
+        coeffs = _random_interpolants(7, [degree] * m, 40)
+        u_t, v_t = cp.maximise(coeffs)
+        u_c, v_c = cp.maximise(coeffs, compiled=True)
+        assert float(((v_c - v_t).abs() / (1 + v_t.abs())).max()) <= 1e-12, m
+        assert float((cp.evaluate(coeffs, u_c.unsqueeze(1)).squeeze(1) - v_c).abs().max()) < 1e-13

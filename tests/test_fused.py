@@ -228,6 +228,23 @@ def test_property_pchip_kernel_single_points(name, fractions):
     assert float((grad - expected).abs().max()) <= RTOL * slope
 
 
+@pytest.mark.parametrize("name", ["pendulum", "double_pendulum", "mountain_car_3d"])
+def test_bspline_kernel_matches_the_torch_interpolant(name):
+    """The kernel's B-spline: the torch interpolant's values within 1e-12 relative (the same
+    weights and products; the 3^n-term sum in the same order) and its gradient in x."""
+    system = systems.make(name)
+    vf = reps.make("bspline", max_iterations=2).build(small_vfunction(system))
+    kernel = FusedObjective(vf).interpolant
+    x = pchip_points(vf, 300, seed=7)
+    value, _ = kernel(x, gradient=False)
+    assert_equal_rel(value, vf(x), "V")
+    value_too, grad = kernel(x, gradient=True)
+    assert torch.equal(value_too, value)
+    xr = x.clone().requires_grad_(True)
+    (expected,) = torch.autograd.grad(vf(xr).sum(), xr)
+    assert_equal_rel(grad, expected, "dV/dx")
+
+
 def test_pchip_beyond_the_kernels_dimensions_stays_torch(monkeypatch):
     from pdtorch.representations.pchip import PchipKernel
 
@@ -245,7 +262,9 @@ def test_bspline_objective_matches_eager():
     vf = reps.make("bspline", max_iterations=5).build(small_vfunction(system))
     x, u = random_batch(system, 100, 4, seed=3)
     ue, uf = u.clone().requires_grad_(True), u.clone().requires_grad_(True)
-    ge, gf = Objective(vf)(x, ue), FusedObjective(vf)(x, uf)
+    fused = FusedObjective(vf)
+    assert fused.interpolant is not None
+    ge, gf = Objective(vf)(x, ue), fused(x, uf)
     assert_equal_rel(gf, ge, "G")
     (de,) = torch.autograd.grad(ge.sum(), ue)
     (df,) = torch.autograd.grad(gf.sum(), uf)

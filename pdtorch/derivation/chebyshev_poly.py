@@ -271,19 +271,36 @@ def maximise(
        refined value never falls below the start's. Gradient and Hessian come from
        differentiating the recurrence (default) or, with ``autograd``, from torch.autograd;
        the two agree to 1e-9 (tested) and the analytic one was 4-14x faster here. With
-       ``compiled`` the same iterations run in the compiled kernel
-       (:func:`_refine_compiled`), one scalar loop per start.
+       ``compiled`` both steps run in the compiled kernels (:func:`_grid_starts_compiled`,
+       :func:`_refine_compiled`), one scalar loop per state or start.
     """
     b = coeffs.shape[0]
-    degrees = degrees_of(coeffs)
-    m = len(degrees)
+    m = len(degrees_of(coeffs))
     dtype = coeffs.dtype
     g_pts = grid or default_grid(m)
     axis = torch.linspace(-1.0, 1.0, g_pts, dtype=dtype)
+    k = min(starts, g_pts**m)
+    compiled = compiled and not autograd and dtype == torch.float64
+    u = (_grid_starts_compiled if compiled else _grid_starts)(coeffs, axis, k)  # (B, k, m)
+    if extra_starts is not None:
+        u = torch.cat([u, extra_starts.to(dtype)], dim=1)
+    # Newton: full step and halvings; gradient: from the box width down to ~1e-5 of it
+    ts_newton = 0.5 ** torch.arange(8, dtype=dtype)
+    ts_grad = 2.0 * 0.5 ** torch.arange(line_search, dtype=dtype)
+    if compiled:
+        u, p = _refine_compiled(coeffs, u, steps, ts_newton, ts_grad)
+    else:
+        u, p = _refine(coeffs, u, steps, ts_newton, ts_grad, autograd)
+    best, arg = p.max(dim=1)
+    return u[torch.arange(b), arg], best
+
+
+def _grid_starts(coeffs: torch.Tensor, axis: torch.Tensor, k: int) -> torch.Tensor:
+    """The ``k`` best local maxima of the interpolants on the grid of ``axis``: ``(B, k, m)``."""
+    b, m, g_pts = coeffs.shape[0], coeffs.ndim - 1, axis.numel()
     dense = evaluate_grid(coeffs, [axis] * m)  # (B, G, ..., G)
     masked = torch.where(_local_maxima(dense), dense, torch.full_like(dense, -math.inf))
     flat = masked.reshape(b, -1)
-    k = min(starts, flat.shape[1])
     top_val, top_idx = flat.topk(k, dim=1)
     # unravel flat grid indices (last dimension fastest) into ubar coordinates
     coords = []
@@ -291,20 +308,26 @@ def maximise(
     for _ in range(m):
         coords.append(axis[rem % g_pts])
         rem = rem // g_pts
-    u = torch.stack(coords[::-1], dim=-1)  # (B, k, m)
     # a start may be a -inf placeholder when there are fewer local maxima than k: it is
-    # still a valid point in the box, its polynomial value is recomputed below.
-    if extra_starts is not None:
-        u = torch.cat([u, extra_starts.to(dtype)], dim=1)
-    # Newton: full step and halvings; gradient: from the box width down to ~1e-5 of it
-    ts_newton = 0.5 ** torch.arange(8, dtype=dtype)
-    ts_grad = 2.0 * 0.5 ** torch.arange(line_search, dtype=dtype)
-    if compiled and not autograd and dtype == torch.float64:
-        u, p = _refine_compiled(coeffs, u, steps, ts_newton, ts_grad)
-    else:
-        u, p = _refine(coeffs, u, steps, ts_newton, ts_grad, autograd)
-    best, arg = p.max(dim=1)
-    return u[torch.arange(b), arg], best
+    # still a valid point in the box, its polynomial value is recomputed by the refinement.
+    return torch.stack(coords[::-1], dim=-1)
+
+
+def _grid_starts_compiled(coeffs: torch.Tensor, axis: torch.Tensor, k: int) -> torch.Tensor:
+    """:func:`_grid_starts` by the compiled kernel: the grid's values summed in another order,
+    ties between equal maxima (and the placeholders) by the lowest flat index."""
+    b, m = coeffs.shape[0], coeffs.ndim - 1
+    coeffs = coeffs.detach().contiguous()
+    axis = axis.contiguous()
+    degrees = torch.tensor(degrees_of(coeffs), dtype=torch.int32)
+    u = torch.empty(b, k, m, dtype=torch.float64)
+    ptr = kernels.pointer
+    status = kernels.library().pdtorch_chebyshev_starts(
+        b, m, ptr(degrees), ptr(coeffs), axis.numel(), ptr(axis), k, ptr(u)
+    )
+    if status != 0:
+        raise ValueError(f"the Chebyshev kernel rejected degrees {degrees.tolist()} (m = {m})")
+    return u
 
 
 def _refine(

@@ -41,6 +41,8 @@ SIGNATURES = {
     "pdtorch_peak_loop": [_I64, _F64, _F64],
     "pdtorch_peak_sin": [_I64, _F64],
     "pdtorch_pchip": [_I32, _P, _P, _P, _P, _P, _P, _P, _P, _I64, _P, _P, _P],
+    "pdtorch_bspline": [_I32, _P, _P, _P, _P, _P, _P, _P, _P, _I64, _P, _P, _P],
+    "pdtorch_chebyshev_starts": [_I32, _I32, _P, _P, _I32, _P, _I32, _P],
     "pdtorch_chebyshev_refine": [_I32, _I32, _I32, _P, _P, _P, _P, _I32, _I32, _P, _I32, _P],
 }
 

@@ -133,6 +133,22 @@ void cholesky_solve(int m, const double* l, const double* rhs, double* x) {
 
 inline double clamp_box(double v) { return std::fmin(std::fmax(v, -1.0), 1.0); }
 
+// The best `k` entries of `values` (n,) by value, descending; ties (and -inf placeholders
+// when fewer than k are finite) by ascending index.
+void top_k(const double* values, int64_t n, int k, int64_t* out) {
+  int count = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const double v = values[i];
+    if (count == k && !(v > values[out[k - 1]])) continue;
+    int at = count < k ? count++ : k - 1;
+    while (at > 0 && v > values[out[at - 1]]) {  // insertion: strictly better moves up
+      out[at] = out[at - 1];
+      --at;
+    }
+    out[at] = i;
+  }
+}
+
 }  // namespace
 
 extern "C" {
@@ -242,6 +258,96 @@ int pdtorch_chebyshev_refine(int32_t batch, int32_t starts, int32_t m, const int
     }
   }
   return iterations;
+}
+
+// The dense start grid of chebyshev_poly.maximise in one call: the interpolants on the tensor
+// grid of `axis` (points,) per dimension, its local maxima (>= all 3^m - 1 neighbours in the
+// grid), and of those the `starts` best (ties by flat index, last dimension fastest; when
+// there are fewer, the first other grid points fill in): their coordinates in u (batch,
+// starts, m). Returns 0, or -1 for bad arguments.
+int pdtorch_chebyshev_starts(int32_t batch, int32_t m, const int32_t* degrees,
+                             const double* coeffs, int32_t points, const double* axis,
+                             int32_t starts, double* u) {
+  if (m < 1 || m > MAX_DIM || points < 1 || starts < 1) return -1;
+  Poly poly;
+  poly.m = m;
+  poly.size = 1;
+  int64_t grid = 1;
+  for (int i = 0; i < m; ++i) {
+    if (degrees[i] < 1 || degrees[i] + 1 > MAX_TERMS) return -1;
+    poly.terms[i] = degrees[i] + 1;
+    poly.size *= poly.terms[i];
+    grid *= points;
+  }
+  if (starts > grid) return -1;
+  // T_j(axis[p]) per dimension: (points, terms)
+  std::vector<double> bases;
+  int64_t base_at[MAX_DIM];
+  for (int i = 0; i < m; ++i) {
+    base_at[i] = static_cast<int64_t>(bases.size());
+    bases.resize(bases.size() + static_cast<size_t>(points) * poly.terms[i]);
+    for (int q = 0; q < points; ++q)
+      basis(axis[q], poly.terms[i], bases.data() + base_at[i] + q * poly.terms[i], nullptr,
+            nullptr);
+  }
+  int64_t largest = poly.size;  // the contraction's intermediates, axis 0 first
+  for (int i = 0, size = poly.size; i < m; ++i) {
+    size = size / poly.terms[i] * points;
+    largest = std::max<int64_t>(largest, size);
+  }
+  std::vector<double> a(largest), b(largest), masked(grid);
+  std::vector<int64_t> best(starts);
+  int64_t stride[MAX_DIM];
+  for (int i = m - 1, s = 1; i >= 0; --i) stride[i] = s, s *= points;
+  for (int32_t k = 0; k < batch; ++k) {
+    // the values on the grid: contract axis i (terms -> points), axes in order 0..m-1
+    const double* src = coeffs + static_cast<int64_t>(k) * poly.size;
+    int64_t outer = 1, inner = poly.size;
+    for (int i = 0; i < m; ++i) {
+      const int ji = poly.terms[i];
+      inner /= ji;  // src (outer, ji, inner) -> dst (outer, points, inner)
+      double* dst = src == a.data() ? b.data() : a.data();
+      const double* t = bases.data() + base_at[i];
+      for (int64_t o = 0; o < outer; ++o)
+        for (int q = 0; q < points; ++q)
+          for (int64_t r = 0; r < inner; ++r) {
+            double acc = 0.0;
+            for (int j = 0; j < ji; ++j) acc += src[(o * ji + j) * inner + r] * t[q * ji + j];
+            dst[(o * points + q) * inner + r] = acc;
+          }
+      src = dst;
+      outer *= points;
+    }
+    // local maxima of the grid (NaN is none), the others -inf
+    for (int64_t g = 0; g < grid; ++g) {
+      const double v = src[g];
+      bool is_max = !std::isnan(v);
+      int coord[MAX_DIM];
+      for (int i = 0; i < m; ++i) coord[i] = static_cast<int>((g / stride[i]) % points);
+      int offset[MAX_DIM] = {0};
+      for (int i = 0; i < m; ++i) offset[i] = -1;
+      while (is_max) {  // the 3^m window around g
+        int64_t nb = 0;
+        bool inside = true;
+        for (int i = 0; i < m; ++i) {
+          const int c = coord[i] + offset[i];
+          inside = inside && c >= 0 && c < points;
+          nb += static_cast<int64_t>(c) * stride[i];
+        }
+        if (inside && !(v >= src[nb])) is_max = false;
+        int i = m - 1;
+        while (i >= 0 && offset[i] == 1) offset[i--] = -1;
+        if (i < 0) break;
+        ++offset[i];
+      }
+      masked[g] = is_max ? v : -std::numeric_limits<double>::infinity();
+    }
+    top_k(masked.data(), grid, starts, best.data());
+    for (int s = 0; s < starts; ++s)
+      for (int i = 0; i < m; ++i)
+        u[(static_cast<int64_t>(k) * starts + s) * m + i] = axis[(best[s] / stride[i]) % points];
+  }
+  return 0;
 }
 
 }  // extern "C"

@@ -886,6 +886,90 @@ void pchip_dual(const Pchip& g, int64_t count, const double* x, double* out, dou
   }
 }
 
+// ------------------------------------------------------------------ B-spline V_hat
+// pdtorch.representations.bspline.BSplinePartition.interpolate at one point: the quadratic
+// B-spline weights of the nearest core and its two neighbours per dimension (_block), their
+// products over the 3^n corners grown dimension by dimension (_corners) and the weighted sum
+// of the gathered core values, in the torch code's order; T as for PCHIP.
+struct BSpline {
+  int n;
+  const int64_t* shape;
+  const double* first_core;  // (n,): each dimension's first core
+  const double* last_core;   // (n,)
+  const int64_t* offsets;    // per dimension into mids and fold
+  const double* mids;        // midpoints of the padded cores
+  const int64_t* fold;       // the core a padded index carries
+  const uint8_t* periodic;
+  const double* values;
+};
+
+constexpr int BSPLINE_PAD = 3;  // bspline._PAD
+
+template <class T>
+inline T clamp_min_passing(const T& a, double lo) {  // torch.clamp_min: passes where a >= lo
+  return value_of(a) < lo ? make<T>(lo) : a;
+}
+
+template <class T, int MAX_CORNERS>
+T bspline_value(const BSpline& g, const T* x) {
+  int64_t idx[MAX_CORNERS];
+  T w[MAX_CORNERS];
+  int count = 1;
+  idx[0] = 0;
+  w[0] = make<T>(1.0);
+  for (int d = 0; d < g.n; ++d) {
+    const double* mids = g.mids + g.offsets[d];
+    const int64_t* fold = g.fold + g.offsets[d];
+    const int64_t k = g.shape[d];
+    const bool per = g.periodic[d];
+    T xd;
+    if (per) {
+      xd = wrap_angle(x[d]);
+      if (value_of(xd) < g.first_core[d]) xd = xd + TWO_PI;
+    } else {
+      xd = clamp_passing(x[d], g.first_core[d], g.last_core[d]);
+    }
+    const int64_t n_mids = k + 2 * BSPLINE_PAD - 1;
+    int64_t e = std::upper_bound(mids, mids + n_mids, value_of(xd)) - mids;
+    const int64_t e_max = k - 1 + BSPLINE_PAD + (per ? 1 : 0);
+    e = e < BSPLINE_PAD ? BSPLINE_PAD : (e > e_max ? e_max : e);
+    const double a = mids[e - 2], b = mids[e - 1], cc = mids[e], dd = mids[e + 1];
+    const T n1a = (cc - xd) / (cc - b);
+    const T n1b = (xd - b) / (cc - b);
+    const T dw[3] = {
+        clamp_min_passing((cc - xd) / (cc - a) * n1a, 0.0),
+        clamp_min_passing((xd - a) / (cc - a) * n1a + (dd - xd) / (dd - b) * n1b, 0.0),
+        clamp_min_passing((xd - b) / (dd - b) * n1b, 0.0),
+    };
+    // grow the corners: (count,) x (3,) -> (count * 3,), the new dimension fastest
+    for (int c = count - 1; c >= 0; --c) {
+      for (int s = 2; s >= 0; --s) {
+        idx[3 * c + s] = idx[c] * k + fold[e + s - 1];
+        w[3 * c + s] = w[c] * dw[s];
+      }
+    }
+    count *= 3;
+  }
+  T v = g.values[idx[0]] * w[0];
+  for (int c = 1; c < count; ++c) v = v + g.values[idx[c]] * w[c];
+  return v;
+}
+
+template <int N>
+void bspline_dual(const BSpline& g, int64_t count, const double* x, double* out, double* grad) {
+  constexpr int corners = N == 1 ? 3 : (N == 2 ? 9 : (N == 3 ? 27 : 81));
+  for (int64_t i = 0; i < count; ++i) {
+    Dual<N> xs[N];
+    for (int a = 0; a < N; ++a) {
+      xs[a] = constant<N>(x[i * N + a]);
+      xs[a].d[a] = 1.0;
+    }
+    const Dual<N> v = bspline_value<Dual<N>, corners>(g, xs);
+    out[i] = v.v;
+    for (int a = 0; a < N; ++a) grad[i * N + a] = v.d[a];
+  }
+}
+
 }  // namespace
 
 extern "C" {
@@ -1014,6 +1098,28 @@ int pdtorch_pchip(int32_t n, const int64_t* shape, const int64_t* core_offsets,
     case 2: pchip_dual<2>(g, count, x, out, grad); break;
     case 3: pchip_dual<3>(g, count, x, out, grad); break;
     case 4: pchip_dual<4>(g, count, x, out, grad); break;
+    default: return -1;
+  }
+  return 0;
+}
+
+// B-spline V_hat at `count` points x (count, n), and with grad (count, n) its gradient in x.
+// Returns 0, or -1 for a dimension without an instantiation (n > 4 with a gradient, n > 6).
+int pdtorch_bspline(int32_t n, const int64_t* shape, const double* first_core,
+                    const double* last_core, const int64_t* offsets, const double* mids,
+                    const int64_t* fold, const uint8_t* periodic, const double* values,
+                    int64_t count, const double* x, double* out, double* grad) {
+  const BSpline g{n, shape, first_core, last_core, offsets, mids, fold, periodic, values};
+  if (n < 1 || n > 6) return -1;
+  if (grad == nullptr) {
+    for (int64_t i = 0; i < count; ++i) out[i] = bspline_value<double, 729>(g, x + i * n);
+    return 0;
+  }
+  switch (n) {
+    case 1: bspline_dual<1>(g, count, x, out, grad); break;
+    case 2: bspline_dual<2>(g, count, x, out, grad); break;
+    case 3: bspline_dual<3>(g, count, x, out, grad); break;
+    case 4: bspline_dual<4>(g, count, x, out, grad); break;
     default: return -1;
   }
   return 0;

@@ -18,13 +18,16 @@ fuzzy partition saturates) is C1.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Sequence
 
 import torch
 
+from .. import kernels
 from ..fuzzy import TensorPartition
 from ..sampling import append_dense_columns, sample_dense_core_actions, sample_dense_transitions
+from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from ..viteration import check_parameters, fuzzy_v_iteration
 from .base import TWO_PI, CoreValueFunction, Representation, base_info, wrap
@@ -115,6 +118,58 @@ class BSplineVFunction(CoreValueFunction):
 
     def _evaluate(self, x: torch.Tensor) -> torch.Tensor:
         return self.grid.interpolate(self.values, x)
+
+    def compiled_interpolant(self) -> BSplineKernel | None:
+        """This V_hat by the compiled kernel (the fused objective's), if it has the dimensions."""
+        return BSplineKernel(self) if self.ndim <= BSplineKernel.MAX_DIM else None
+
+
+class BSplineKernel:
+    """:meth:`BSplinePartition.interpolate` by the compiled kernel (``pdtorch_bspline`` in
+    ``pdtorch/kernels/fused.cpp``): the same weights, corner products and sum in the same
+    order, and with ``gradient`` also dV/dx by forward-mode tangents."""
+
+    MAX_DIM = 4  # the kernel's gradient is instantiated for n <= 4
+
+    def __init__(self, vf: BSplineVFunction):
+        part = vf.grid
+        mids, fold = [], []
+        for pos_mids_fold in part._tables:
+            pos, m, f = pos_mids_fold
+            mids.append(torch.cat([m.to(DTYPE), torch.tensor([math.inf], dtype=DTYPE)]))
+            fold.append(f.to(torch.int64))  # one longer than mids: padded to the same length
+        self.n = part.ndim
+        self.shape = torch.tensor(part.shape, dtype=torch.int64)
+        self.first = torch.tensor([float(c[0]) for c in part.cores], dtype=DTYPE)
+        self.last = torch.tensor([float(c[-1]) for c in part.cores], dtype=DTYPE)
+        self.offsets = torch.tensor([sum(f.numel() for f in fold[:d]) for d in range(self.n)])
+        self.mids = torch.cat(mids).contiguous()
+        self.fold = torch.cat(fold).contiguous()
+        self.periodic = torch.tensor(part.periodic, dtype=torch.uint8)
+        self.values = vf.values.detach().to(DTYPE).contiguous()
+
+    def __call__(
+        self, x: torch.Tensor, *, gradient: bool
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Values ``(B,)`` at states ``x`` ``(B, n)`` and, with ``gradient``, dV/dx ``(B, n)``."""
+        x = x.detach().contiguous()
+        v = torch.empty(x.shape[0], dtype=DTYPE)
+        dv = torch.empty(x.shape[0], self.n, dtype=DTYPE) if gradient else None
+        p = kernels.pointer
+        tables = (self.shape, self.first, self.last, self.offsets, self.mids, self.fold)
+        status = kernels.library().pdtorch_bspline(
+            self.n,
+            *(p(t) for t in tables),
+            p(self.periodic),
+            p(self.values),
+            x.shape[0],
+            p(x),
+            p(v),
+            p(dv),
+        )
+        if status != 0:
+            raise RuntimeError(f"fused B-spline of a {self.n}-D V-function failed ({status})")
+        return v, dv
 
 
 @dataclasses.dataclass(frozen=True)
