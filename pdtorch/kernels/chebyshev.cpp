@@ -68,6 +68,46 @@ double value(const Poly& poly, const double* c, const double* u, double* work) {
   return src[0];
 }
 
+// value() at LANES points at once (cand (LANES, m)), lane by lane the same operations in the
+// same order, so the same bits; with the lanes innermost the compiler vectorises the sums.
+constexpr int LANES = 8;
+
+void values_lanes(const Poly& poly, const double* c, const double* cand, double* out,
+                  double* work) {
+  double t[MAX_TERMS][LANES];
+  const double* src = c;
+  int n = poly.size;
+  bool first = true;  // the first contraction reads the shared coefficients, later ones lanes
+  for (int i = poly.m - 1; i >= 0; --i) {
+    const int ji = poly.terms[i];
+    for (int l = 0; l < LANES; ++l) {
+      const double u = cand[l * poly.m + i], two_u = 2 * u;
+      t[0][l] = 1.0;
+      t[1][l] = u;
+      for (int k = 1; k + 1 < ji; ++k) t[k + 1][l] = two_u * t[k][l] - t[k - 1][l];
+    }
+    const int rows = n / ji;
+    for (int r = 0; r < rows; ++r) {  // row r reads rows r ji .. of src: in place is safe
+      double acc[LANES];
+      for (int l = 0; l < LANES; ++l) acc[l] = 0.0;
+      for (int j = 0; j < ji; ++j) {
+        if (first) {
+          const double cj = src[static_cast<int64_t>(r) * ji + j];
+          for (int l = 0; l < LANES; ++l) acc[l] += cj * t[j][l];
+        } else {
+          const double* sj = src + (static_cast<int64_t>(r) * ji + j) * LANES;
+          for (int l = 0; l < LANES; ++l) acc[l] += sj[l] * t[j][l];
+        }
+      }
+      for (int l = 0; l < LANES; ++l) work[r * LANES + l] = acc[l];
+    }
+    src = work;
+    n = rows;
+    first = false;
+  }
+  for (int l = 0; l < LANES; ++l) out[l] = src[l];
+}
+
 // All derivatives of order <= 2 per axis at u: out[o_0 ... o_{m-1}] (base 3, o_0 most
 // significant), the orders' layout of chebyshev_poly.derivatives. `a` and `b` are work buffers.
 void derivatives(const Poly& poly, const double* c, const double* u, double* a, double* b,
@@ -131,6 +171,11 @@ void cholesky_solve(int m, const double* l, const double* rhs, double* x) {
   }
 }
 
+inline double max_nan(double a, double b) {  // torch.maximum: NaN if either is NaN
+  if (std::isnan(a) || std::isnan(b)) return std::numeric_limits<double>::quiet_NaN();
+  return a > b ? a : b;
+}
+
 inline double clamp_box(double v) { return std::fmin(std::fmax(v, -1.0), 1.0); }
 
 // The best `k` entries of `values` (n,) by value, descending; ties (and -inf placeholders
@@ -179,8 +224,11 @@ int pdtorch_chebyshev_refine(int32_t batch, int32_t starts, int32_t m, const int
   }
   std::vector<double> work_a(largest), work_b(largest), orders(q);
   const int n_cand = n_newton + n_grad;
+  if (n_cand < 1) return -1;
+  const int n_pad = (n_cand + LANES - 1) / LANES * LANES;
   const int64_t points = static_cast<int64_t>(batch) * starts;
-  std::vector<double> cand(static_cast<size_t>(n_cand) * m);
+  std::vector<double> cand(static_cast<size_t>(n_pad) * m), cand_values(n_pad);
+  std::vector<double> lane_work(static_cast<size_t>(poly.size) * LANES);
   std::vector<double> new_u(static_cast<size_t>(points) * m), new_p(points);
   std::vector<unsigned char> active(points, 1), better(points, 0);
 
@@ -220,16 +268,21 @@ int pdtorch_chebyshev_refine(int32_t batch, int32_t starts, int32_t m, const int
       const double norm = std::sqrt(norm2);
       double dir[MAX_DIM];
       for (int i = 0; i < m; ++i) dir[i] = norm > 0 ? gf[i] / std::fmax(norm, 1e-300) : 0.0;
+      for (int n = 0; n < n_pad; ++n) {  // the tail repeats the last candidate
+        const int from = n < n_cand ? n : n_cand - 1;
+        double* cu = cand.data() + n * m;
+        for (int i = 0; i < m; ++i) {
+          cu[i] = from < n_newton ? clamp_box(uk[i] + ts_newton[from] * newton[i])
+                                  : clamp_box(uk[i] + ts_grad[from - n_newton] * dir[i]);
+        }
+      }
+      for (int n = 0; n < n_pad; n += LANES)
+        values_lanes(poly, c, cand.data() + n * m, cand_values.data() + n, lane_work.data());
       double best = -std::numeric_limits<double>::infinity();
       int arg = 0;
       bool nan = false;
       for (int n = 0; n < n_cand; ++n) {
-        double* cu = cand.data() + n * m;
-        for (int i = 0; i < m; ++i) {
-          cu[i] = n < n_newton ? clamp_box(uk[i] + ts_newton[n] * newton[i])
-                               : clamp_box(uk[i] + ts_grad[n - n_newton] * dir[i]);
-        }
-        const double v = value(poly, c, cu, work_a.data());
+        const double v = cand_values[n];
         if (std::isnan(v)) {
           nan = true;  // torch's max returns NaN: the start is not moved
         } else if (n == 0 || v > best) {
@@ -318,30 +371,26 @@ int pdtorch_chebyshev_starts(int32_t batch, int32_t m, const int32_t* degrees,
       src = dst;
       outer *= points;
     }
-    // local maxima of the grid (NaN is none), the others -inf
-    for (int64_t g = 0; g < grid; ++g) {
-      const double v = src[g];
-      bool is_max = !std::isnan(v);
-      int coord[MAX_DIM];
-      for (int i = 0; i < m; ++i) coord[i] = static_cast<int>((g / stride[i]) % points);
-      int offset[MAX_DIM] = {0};
-      for (int i = 0; i < m; ++i) offset[i] = -1;
-      while (is_max) {  // the 3^m window around g
-        int64_t nb = 0;
-        bool inside = true;
-        for (int i = 0; i < m; ++i) {
-          const int c = coord[i] + offset[i];
-          inside = inside && c >= 0 && c < points;
-          nb += static_cast<int64_t>(c) * stride[i];
-        }
-        if (inside && !(v >= src[nb])) is_max = false;
-        int i = m - 1;
-        while (i >= 0 && offset[i] == 1) offset[i--] = -1;
-        if (i < 0) break;
-        ++offset[i];
-      }
-      masked[g] = is_max ? v : -std::numeric_limits<double>::infinity();
+    // local maxima of the grid: the 3^m window maximum, separable (a 3-point running
+    // maximum along each axis in turn, NaN propagating as torch.maximum), then v >= it
+    double* pooled = src == a.data() ? b.data() : a.data();
+    double* other = masked.data();
+    for (int64_t g = 0; g < grid; ++g) pooled[g] = src[g];
+    for (int i = 0; i < m; ++i) {
+      const int64_t s = stride[i], outer_i = grid / (s * points);
+      for (int64_t o = 0; o < outer_i; ++o)
+        for (int c = 0; c < points; ++c)
+          for (int64_t r = 0; r < s; ++r) {
+            const int64_t g = (o * points + c) * s + r;
+            double w = pooled[g];
+            if (c > 0) w = max_nan(w, pooled[g - s]);
+            if (c < points - 1) w = max_nan(w, pooled[g + s]);
+            other[g] = w;
+          }
+      std::swap(pooled, other);
     }
+    for (int64_t g = 0; g < grid; ++g)  // NaN is no maximum
+      masked[g] = src[g] >= pooled[g] ? src[g] : -std::numeric_limits<double>::infinity();
     top_k(masked.data(), grid, starts, best.data());
     for (int s = 0; s < starts; ++s)
       for (int i = 0; i < m; ++i)
