@@ -18,6 +18,7 @@ import hashlib
 import os
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -127,6 +128,22 @@ def _build(name: str, directory: Path, path: Path) -> ctypes.CDLL:
         ) from exc
     build_seconds = time.perf_counter() - start
     return ctypes.CDLL(str(path))
+
+
+def interpolate(
+    function: str, tables: Sequence[torch.Tensor], x: torch.Tensor, *, gradient: bool
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """A compiled V_hat ``function(n, *tables, count, x, values, grad)`` at states ``x``
+    ``(B, n)``: values ``(B,)`` and, with ``gradient``, dV/dx ``(B, n)`` (float64)."""
+    x = x.detach().to(torch.float64).contiguous()
+    count, n = x.shape
+    values = torch.empty(count, dtype=torch.float64)
+    grad = torch.empty(count, n, dtype=torch.float64) if gradient else None
+    args = [pointer(t) for t in tables] + [count, pointer(x), pointer(values), pointer(grad)]
+    status = getattr(library(), function)(n, *args)
+    if status != 0:
+        raise RuntimeError(f"{function} on a {n}-D V-function failed ({status})")
+    return values, grad
 
 
 def pointer(t: torch.Tensor | None) -> int | None:

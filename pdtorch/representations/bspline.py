@@ -152,24 +152,17 @@ class BSplineKernel:
         self, x: torch.Tensor, *, gradient: bool
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Values ``(B,)`` at states ``x`` ``(B, n)`` and, with ``gradient``, dV/dx ``(B, n)``."""
-        x = x.detach().contiguous()
-        v = torch.empty(x.shape[0], dtype=DTYPE)
-        dv = torch.empty(x.shape[0], self.n, dtype=DTYPE) if gradient else None
-        p = kernels.pointer
-        tables = (self.shape, self.first, self.last, self.offsets, self.mids, self.fold)
-        status = kernels.library().pdtorch_bspline(
-            self.n,
-            *(p(t) for t in tables),
-            p(self.periodic),
-            p(self.values),
-            x.shape[0],
-            p(x),
-            p(v),
-            p(dv),
+        tables = (
+            self.shape,
+            self.first,
+            self.last,
+            self.offsets,
+            self.mids,
+            self.fold,
+            self.periodic,
+            self.values,
         )
-        if status != 0:
-            raise RuntimeError(f"fused B-spline of a {self.n}-D V-function failed ({status})")
-        return v, dv
+        return kernels.interpolate("pdtorch_bspline", tables, x, gradient=gradient)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -191,25 +191,17 @@ class PchipKernel:
         self, x: torch.Tensor, *, gradient: bool
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Values ``(B,)`` at states ``x`` ``(B, n)`` and, with ``gradient``, dV/dx ``(B, n)``."""
-        x = x.detach().contiguous()
-        v = torch.empty(x.shape[0], dtype=DTYPE)
-        dv = torch.empty(x.shape[0], self.n, dtype=DTYPE) if gradient else None
-        p = kernels.pointer
-        tables = (self.shape, self.core_offsets, self.cores, self.ext_offsets, self.ext)
-        status = kernels.library().pdtorch_pchip(
-            self.n,
-            *(p(t) for t in tables),
-            p(self.periodic),
-            p(self.values),
-            p(self.cell_slopes),
-            x.shape[0],
-            p(x),
-            p(v),
-            p(dv),
+        tables = (
+            self.shape,
+            self.core_offsets,
+            self.cores,
+            self.ext_offsets,
+            self.ext,
+            self.periodic,
+            self.values,
+            self.cell_slopes,
         )
-        if status != 0:
-            raise RuntimeError(f"fused PCHIP of a {self.n}-D V-function failed ({status})")
-        return v, dv
+        return kernels.interpolate("pdtorch_pchip", tables, x, gradient=gradient)
 
 
 @dataclasses.dataclass(frozen=True)
