@@ -12,9 +12,9 @@ autograd dispatch, not arithmetic:
   gradient), wrapped in one :class:`torch.autograd.Function`;
 - on any other V-function the model step and the reward come from the kernel (an autograd
   node whose backward is ``J^T`` times the incoming gradient), and V_hat is the
-  V-function's own ``compiled_interpolant()`` where it has one (PCHIP: values and dV/dx from
-  one kernel call, an autograd node whose backward is ``dV/dx`` times the incoming gradient),
-  else torch code.
+  V-function's own ``compiled_interpolant()`` where it has one (PCHIP and B-spline: values
+  and dV/dx from one kernel call, an autograd node whose backward is ``dV/dx`` times the
+  incoming gradient), else torch code.
 
 A system without a kernel (:func:`pdtorch.systems.fused.fused_model` is ``None``) is
 evaluated by the eager path. What reorders: the C library's ``sin``/``cos`` against torch's
@@ -116,7 +116,7 @@ class FusedObjective(Objective):
             type(vfunction.partition) is FuzzyPartition
         )
         self.grid = _Grid(vfunction) if self.model is not None and multilinear else None
-        # a representation's own compiled V_hat (PCHIP), else V_hat by torch
+        # a representation's own compiled V_hat (PCHIP, B-spline), else V_hat by torch
         compiled = getattr(vfunction, "compiled_interpolant", None)
         self.interpolant = compiled() if self.model is not None and compiled else None
         if self.model is not None:

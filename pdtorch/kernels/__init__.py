@@ -1,9 +1,10 @@
-"""The compiled kernels, built once per machine: the fused objective (``fused.cpp``) and the
-Chebyshev interpolants' Newton refinement (``chebyshev.cpp``).
+"""The compiled kernels, built once per machine: the fused objective with the PCHIP and
+B-spline interpolants (``fused.cpp``) and the Chebyshev maximiser's start grid and Newton
+refinement (``chebyshev.cpp``).
 
 :func:`library` builds both sources into one library with torch's extension loader
 (:func:`torch.utils.cpp_extension.load`, the installed C++ compiler and ninja) into a cache
-directory keyed by the source, the flags and the torch version (ninja is a dependency of the
+directory keyed by the sources, the flags and the torch version (ninja is a dependency of the
 package; the compiler is the system's), and loads it with
 :mod:`ctypes`. The source includes no torch header, so the build takes a few seconds; every
 later process finds the library in the cache and only loads it. Concurrent first builds are
@@ -64,7 +65,7 @@ def cache_dir() -> Path:
 
 
 def library_name() -> str:
-    """The library's name: a digest of the source, the flags and the torch version."""
+    """The library's name: a digest of the sources, the flags and the torch version."""
     digest = hashlib.sha256(b"".join(source.read_bytes() for source in SOURCES))
     digest.update(" ".join(FLAGS + [torch.__version__]).encode())
     return f"pdtorch_fused_{digest.hexdigest()[:12]}"

@@ -126,8 +126,9 @@ class BSplineVFunction(CoreValueFunction):
 
 class BSplineKernel:
     """:meth:`BSplinePartition.interpolate` by the compiled kernel (``pdtorch_bspline`` in
-    ``pdtorch/kernels/fused.cpp``): the same weights, corner products and sum in the same
-    order, and with ``gradient`` also dV/dx by forward-mode tangents."""
+    ``pdtorch/kernels/fused.cpp``): the same weights and corner products in the same order,
+    the 3^n terms summed in row order (within 1e-13 of torch's sum, tested), and with
+    ``gradient`` also dV/dx by forward-mode tangents."""
 
     MAX_DIM = 4  # the kernel's gradient is instantiated for n <= 4
 
