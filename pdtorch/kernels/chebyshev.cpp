@@ -1,13 +1,15 @@
-// Projected Newton maximisation of tensor-product Chebyshev interpolants over [-1, 1]^m: the
-// refinement loop of pdtorch.derivation.chebyshev_poly.maximise, one scalar loop per start
-// (pdtorch.kernels builds it beside fused.cpp; chebyshev_poly calls it).
+// The Chebyshev interpolants' maximisation over [-1, 1]^m of
+// pdtorch.derivation.chebyshev_poly.maximise, compiled (pdtorch.kernels builds it beside
+// fused.cpp; chebyshev_poly calls it):
+//   pdtorch_chebyshev_starts  the dense start grid: values, local maxima, the best starts;
+//   pdtorch_chebyshev_refine  the projected Newton loop, one scalar loop per start.
 //
-// It takes the same steps as the torch loop, in the same order, with the same acceptance rule
-// and the same global stop (no start of the batch gains more than 1e-13 (1 + |p|)). What
-// reorders: the sums of the tensor contraction (innermost axis first, one term at a time,
-// where torch's einsum calls BLAS) and the m x m Cholesky solve (LAPACK in torch). A start
-// whose last step did not improve it is not stepped again: its u and p are unchanged, so the
-// torch loop would recompute the same candidates and reject them again.
+// The refinement takes the same steps as the torch loop, in the same order, with the same
+// acceptance rule and the same global stop (no start of the batch gains more than
+// 1e-13 (1 + |p|)). What reorders: the sums of the tensor contractions (one term at a time,
+// where torch's einsum and matmul call BLAS) and the m x m Cholesky solve (LAPACK in torch). A
+// start whose last step did not improve it is not stepped again: its u and p are unchanged, so
+// the torch loop would recompute the same candidates and reject them again.
 
 #include <algorithm>
 #include <cmath>
