@@ -49,29 +49,10 @@ inline void basis(double u, int n, double* t, double* dt, double* ddt) {
   }
 }
 
-// The interpolant at u: the last axis contracted first, in place in `work` (size / terms[m-1]).
-double value(const Poly& poly, const double* c, const double* u, double* work) {
-  double t[MAX_TERMS];
-  const double* src = c;
-  int n = poly.size;
-  for (int i = poly.m - 1; i >= 0; --i) {
-    const int ji = poly.terms[i];
-    basis(u[i], ji, t, nullptr, nullptr);
-    const int rows = n / ji;
-    for (int r = 0; r < rows; ++r) {  // row r reads src[r ji ..], at or after where it writes
-      const double* row = src + static_cast<int64_t>(r) * ji;
-      double acc = 0.0;
-      for (int j = 0; j < ji; ++j) acc += row[j] * t[j];
-      work[r] = acc;
-    }
-    src = work;
-    n = rows;
-  }
-  return src[0];
-}
-
-// value() at LANES points at once (cand (LANES, m)), lane by lane the same operations in the
-// same order, so the same bits; with the lanes innermost the compiler vectorises the sums.
+// The interpolants' values at LANES points at once (cand (LANES, m)): the last axis contracted
+// first, one term at a time, lane by lane the same operations in the same order (so a lane's
+// value does not depend on its neighbours); with the lanes innermost the compiler vectorises
+// the sums.
 constexpr int LANES = 8;
 
 void values_lanes(const Poly& poly, const double* c, const double* cand, double* out,
@@ -237,8 +218,16 @@ int pdtorch_chebyshev_refine(int32_t batch, int32_t starts, int32_t m, const int
   int stride[MAX_DIM];  // offset of each first-order derivative in `orders`
   for (int i = 0, s = 1; i < m; ++i) stride[m - 1 - i] = s, s *= 3;
 
-  for (int64_t k = 0; k < points; ++k) {
-    p[k] = value(poly, coeffs + (k / starts) * poly.size, u + k * m, work_a.data());
+  for (int64_t b = 0; b < batch; ++b) {  // the starts' values, a state's starts as lanes
+    for (int s0 = 0; s0 < starts; s0 += LANES) {
+      double lanes[LANES * MAX_DIM], values[LANES];
+      for (int l = 0; l < LANES; ++l) {  // the tail repeats the last start
+        const int64_t k = b * starts + std::min(s0 + l, starts - 1);
+        for (int i = 0; i < m; ++i) lanes[l * m + i] = u[k * m + i];
+      }
+      values_lanes(poly, coeffs + b * poly.size, lanes, values, lane_work.data());
+      for (int l = 0; l < LANES && s0 + l < starts; ++l) p[b * starts + s0 + l] = values[l];
+    }
   }
   int iterations = 0;
   for (int it = 0; it < steps; ++it) {
