@@ -1,10 +1,7 @@
 """pdtorch: the reproduction pipeline.
 
-    config -> sample (per system) -> viterate (per system) [-> improve (per system with an
-           improvement block)] -> represent (system x representation)
-           -> evaluate (system x representation x method)
-           -> gain (system with an LQR anchor x representation)
-           -> stats (per run) -> report (reports/<run>/report.html)
+The stages, their artifacts and the pipeline's diagram are in docs/running.md (the
+documentation site: `mkdocs serve`).
 
 `snakemake --cores 2` is the full reproduction (workflow/config/default.yaml);
 `snakemake --cores 2 --configfile workflow/config/quick.yaml` the small one.

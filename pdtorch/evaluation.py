@@ -299,7 +299,7 @@ def evaluate(
     method: Method,
     x0: torch.Tensor,
     horizon: int,
-    trajectory_rows: list[int] | range,
+    trajectory_rows: list[int] | range | tuple = (),
     **options,
 ) -> tuple[pd.DataFrame, dict[str, np.ndarray]]:
     """Roll out ``method`` on ``vfunction`` from ``x0``: (episode table, trajectories).
@@ -308,7 +308,8 @@ def evaluate(
     ``vfunction``), ``system_name`` (the table's ``system``, a config entry's name; default
     the system's) and ``objective`` (``"fused"`` or ``"eager"``, :func:`make_objective`).
 
-    The trajectories of ``trajectory_rows`` are numpy arrays ``states`` ``(K, T+1, n)``,
+    The trajectories of ``trajectory_rows`` (default: none) are numpy arrays ``states``
+    ``(K, T+1, n)``,
     ``actions`` ``(K, T, m)``, ``rewards`` ``(K, T)`` and ``initial_state`` ``(K,)``.
     """
     columns, trajectories = evaluate_columns(

@@ -25,7 +25,7 @@ from pdtorch.sampling import (
     sample_dense_core_actions,
     sample_dense_transitions,
 )
-from pdtorch.solve import solve
+from pdtorch.solver import solve
 from pdtorch.viteration import fuzzy_v_iteration, make_operator
 
 DT = torch.float64

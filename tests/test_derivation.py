@@ -9,7 +9,7 @@ from pdtorch import derivation, systems
 from pdtorch.derivation import ActionObjective, Objective, make
 from pdtorch.fuzzy import FuzzyPartition, make_cores
 from pdtorch.sampling import action_grid
-from pdtorch.solve import solve
+from pdtorch.solver import solve
 from pdtorch.testing import CountingObjective, Landscape, true_maximum
 from pdtorch.vfunction import ValueFunction, VFunction
 

@@ -30,7 +30,7 @@ from pdtorch.evaluation import (
     initial_states,
     rollout,
 )
-from pdtorch.solve import solve
+from pdtorch.solver import solve
 from pdtorch.systems.base import System, as_tensor
 from pdtorch.vfunction import VFunction
 

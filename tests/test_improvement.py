@@ -23,7 +23,7 @@ from pdtorch.sampling import (
     sample_core_actions,
     sample_transitions,
 )
-from pdtorch.solve import solve_sampled
+from pdtorch.solver import solve_sampled
 from pdtorch.testing.systems import ScalarLinear
 from pdtorch.vfunction import VFunction
 from pdtorch.viteration import make_operator

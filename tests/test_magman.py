@@ -19,7 +19,7 @@ from pdtorch.derivation import Objective
 from pdtorch.errors import ConfigError
 from pdtorch.fuzzy import FuzzyPartition, make_cores
 from pdtorch.sampling import action_grid
-from pdtorch.solve import solve
+from pdtorch.solver import solve
 from pdtorch.testing import CountingObjective
 
 F64 = torch.float64

@@ -1,8 +1,11 @@
-"""Every command in the README's bash blocks, run as written (or accounted for).
+"""Every command and code block of the README and of every page under docs/, run as written
+(or accounted for).
 
-The quick-run commands run in a copy of the quick workflow's directory; commands of the
-paper run are dry-run (`-n` appended: they would take minutes); the rest are run by
+Bash blocks: the quick-run commands run in a copy of the quick workflow's directory; commands
+of the paper run are dry-run (`-n` appended: they would take minutes); the rest are run by
 .ci/run or other tests (ELSEWHERE), or not at all (NOT_RUN, with the reason).
+Python blocks: each page's blocks run in order in one process (a page is a notebook), in the
+same directory; a block whose title says "not run" is skipped (few: FEW_NOT_RUN).
 """
 
 from __future__ import annotations
@@ -10,8 +13,12 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
+import yaml
 from conftest import ROOT, snakemake_env
 
 pytestmark = pytest.mark.slow
@@ -45,10 +52,43 @@ NOT_RUN = {
 }
 
 
+def _nav_pages(nav) -> list[str]:
+    pages = []
+    for entry in nav:
+        value = next(iter(entry.values())) if isinstance(entry, dict) else entry
+        pages += _nav_pages(value) if isinstance(value, list) else [value]
+    return pages
+
+
+# the README, then the site's pages in the order of its navigation
+PAGES = [
+    ROOT / "README.md",
+    *(
+        ROOT / "docs" / page
+        for page in _nav_pages(yaml.safe_load((ROOT / "mkdocs.yml").read_text())["nav"])
+    ),
+]
+FEW_NOT_RUN = 4  # python blocks marked not run, at most
+BLOCK = re.compile(
+    r"^[ \t]*```(?P<lang>\w+)(?P<info>[^\n]*)\n(?P<code>.*?)^[ \t]*```", flags=re.S | re.M
+)
+
+
+def blocks(page: Path, lang: str) -> list[tuple[str, str]]:
+    """The (info string, code) of the page's fenced blocks in ``lang``."""
+    return [(m["info"], m["code"]) for m in BLOCK.finditer(page.read_text()) if m["lang"] == lang]
+
+
+def not_run(info: str) -> bool:
+    return "not run" in info
+
+
 def readme_commands() -> list[str]:
-    text = (ROOT / "README.md").read_text()
+    """The commands of every bash block of the README and the docs pages, in page order."""
     commands = []
-    for block in re.findall(r"```bash\n(.*?)```", text, flags=re.S):
+    for block in [
+        code for page in PAGES for info, code in blocks(page, "bash") if not not_run(info)
+    ]:
         joined = re.sub(r"\\\n\s*", "", block)
         for line in joined.splitlines():
             line = re.sub(r"\s+#.*$", "", line).strip()  # trailing comments
@@ -58,9 +98,11 @@ def readme_commands() -> list[str]:
 
 
 def inline_commands() -> list[str]:
-    """The commands quoted inline (`...`) in the README's prose, outside the code blocks."""
-    prose = re.sub(r"```.*?```", "", (ROOT / "README.md").read_text(), flags=re.S)
-    spans = re.findall(r"`([^`]+)`", prose)
+    """The commands quoted inline (`...`) in the pages' prose, outside the code blocks."""
+    spans = []
+    for page in PAGES:
+        prose = re.sub(r"```.*?```", "", page.read_text(), flags=re.S)
+        spans += re.findall(r"`([^`]+)`", prose)
     return [s for s in spans if re.match(r"(pdtorch|python|snakemake|nice python) ", s)]
 
 
@@ -80,7 +122,13 @@ def test_the_readme_lists_the_commands_this_test_knows():
     commands = readme_commands()
     assert len(commands) >= 15
     missing = set(ELSEWHERE) - set(commands)
-    assert not missing, f"ELSEWHERE names commands no longer in the README: {missing}"
+    assert not missing, f"ELSEWHERE names commands no longer in the docs: {missing}"
+
+
+def test_few_blocks_are_marked_not_run():
+    marked = [(p.name, info) for p in PAGES for info, _ in blocks(p, "python") if not_run(info)]
+    marked += [(p.name, info) for p in PAGES for info, _ in blocks(p, "bash") if not_run(info)]
+    assert len(marked) <= FEW_NOT_RUN, marked
 
 
 def test_every_readme_command_runs_as_written(quick_run, tmp_path):
@@ -106,3 +154,28 @@ def test_every_readme_command_runs_as_written(quick_run, tmp_path):
     assert any("--report report.zip" in c for c in ran) and (work / "report.zip").exists()
     assert any(c.startswith("pdtorch evaluate") for c in ran)
     assert sum(c.endswith(" -n") for c in ran) >= 2  # the paper-run commands were planned
+
+
+def test_every_python_block_runs(quick_run, tmp_path):
+    """Each page's python blocks, in order, in one fresh process per page, in a copy of the
+    quick run's directory; the tutorial within two minutes."""
+    work = tmp_path / "pages"
+    shutil.copytree(quick_run.workdir, work, symlinks=True)
+    pages = {p: [code for info, code in blocks(p, "python") if not not_run(info)] for p in PAGES}
+    pages = {p: codes for p, codes in pages.items() if codes}
+    assert ROOT / "docs" / "library" / "tutorial.md" in pages
+    for page, codes in pages.items():
+        script = work / f"{page.stem}_blocks.py"
+        script.write_text("\n\n".join(codes))
+        start = time.perf_counter()
+        proc = subprocess.run(
+            [sys.executable, str(script)],
+            cwd=work,
+            env=snakemake_env(),
+            capture_output=True,
+            text=True,
+        )
+        elapsed = time.perf_counter() - start
+        assert proc.returncode == 0, f"{page}:\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
+        if page.name == "tutorial.md":
+            assert elapsed < 120, f"the tutorial took {elapsed:.0f} s"

@@ -1,4 +1,4 @@
-"""``pdtorch.solve``: system, partition and actions to a V-function, checked against its
+"""``pdtorch.solver``: system, partition and actions to a V-function, checked against its
 pieces, and good enough on a small grid for the greedy policy to swing the pendulum up."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import torch
 from pdtorch import systems
 from pdtorch.fuzzy import FuzzyPartition, make_cores
 from pdtorch.sampling import action_grid, sample_transitions
-from pdtorch.solve import solve, solve_sampled
+from pdtorch.solver import solve, solve_sampled
 from pdtorch.vfunction import ValueFunction, VFunction
 from pdtorch.viteration import fuzzy_v_iteration
 

@@ -122,10 +122,16 @@ def build_partition(
             f"systems.{name}.grid: needs one entry per state dimension "
             f"({', '.join(system.state_names)}), got {grid!r}"
         )
+    return partition_from_grid(system, grid, f"systems.{name}.grid")
+
+
+def partition_from_grid(system: System, grid: list[dict[str, Any]], key: str) -> FuzzyPartition:
+    """The fuzzy partition of a grid spec (per state dimension ``{count, exponent?, center?}``
+    or ``{cores: [...]}``), centred on the system's goal; errors name ``key``."""
     low, high = system.state_bounds()
     cores = []
     for d, spec in enumerate(grid):
-        key = f"systems.{name}.grid[{d}] ({system.state_names[d]})"
+        axis = f"{key}[{d}] ({system.state_names[d]})"
         if "cores" in spec:
             cores.append(torch.tensor(spec["cores"], dtype=DTYPE))
             continue
@@ -146,11 +152,11 @@ def build_partition(
                 )
             )
         except (ValueError, KeyError) as exc:
-            raise ConfigError(f"{key}: {exc}") from exc
+            raise ConfigError(f"{axis}: {exc}") from exc
     try:
         return FuzzyPartition(cores, system.periodic)
     except ValueError as exc:
-        raise ConfigError(f"systems.{name}.grid: {exc}") from exc
+        raise ConfigError(f"{key}: {exc}") from exc
 
 
 def build_actions(config: dict[str, Any], name: str, system: System | None = None) -> torch.Tensor:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 
 from .fuzzy import FuzzyPartition
-from .sampling import Transitions, sample_transitions
+from .sampling import Transitions, action_grid, sample_transitions
 from .systems.base import System
 from .vfunction import VFunction
 from .viteration import fuzzy_v_iteration
@@ -20,18 +20,21 @@ from .viteration import fuzzy_v_iteration
 def solve(
     system: System,
     partition: FuzzyPartition,
-    actions: torch.Tensor,
+    actions: torch.Tensor | None = None,
     *,
     epsilon: float,
     max_iterations: int = 10_000,
     progress: bool = False,
 ) -> VFunction:
     """The fuzzy V-function of ``system`` on ``partition`` for the discrete set ``actions``
-    ``(M, m)``: sample, then V-iterate (discount ``system.gamma``) to ``||dV||_inf <= epsilon``.
+    ``(M, m)`` (default: the system's own set U): sample, then V-iterate (discount
+    ``system.gamma``) to ``||dV||_inf <= epsilon``.
 
     Stopping at ``max_iterations`` first is not an error: the result says
     ``converged=False``.
     """
+    if actions is None:
+        actions = action_grid(system.discrete_actions())
     transitions = sample_transitions(system, partition, actions, progress=progress)
     return solve_sampled(
         system,
