@@ -32,9 +32,10 @@ from .errors import InputError
 from .io import atomic_write_text
 
 FORMAT = "pdtorch.measured/1"
+# at the start of a line: an indented marker (an example in a code block) is not one
 MARKER = re.compile(
-    r"(?P<open><!-- table: (?P<path>[^ ]+?) -->\n)(?P<body>.*?)(?P<close><!-- end table -->)",
-    flags=re.S,
+    r"^(?P<open><!-- table: (?P<path>[^ ]+?) -->\n)(?P<body>.*?)(?P<close>^<!-- end table -->)",
+    flags=re.S | re.M,
 )
 
 

@@ -132,7 +132,8 @@ def test_every_data_file_names_its_machine_load_date_and_code():
         assert f"data/{path.name}" in used, f"{path} is rendered on no page"
 
 
-NUMBER = re.compile(r"\d+(?:[.,]\d+)+|\d+\s?(?:s|ms|min|µs|GiB|GB|MB|×|%)(?![\w])|\d+:\d\d")
+# decimals, times, memory, ratios (2.05×, not the grid product 50 × 51), percentages, clock times
+NUMBER = re.compile(r"\d+\.\d+|\d+\s?(?:s|ms|min|µs|GiB|GB|MB|%)(?!\w)|\d+×|\d+:\d\d")
 
 
 def _unmarked_tables(text: str) -> list[str]:

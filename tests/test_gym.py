@@ -32,6 +32,7 @@ from pdtorch.vfunction import VFunction
 from pdtorch.viteration import fuzzy_v_iteration
 
 ROOT = Path(__file__).resolve().parents[1]
+GYM_PAGE = ROOT / "docs" / "studies" / "gymnasium.md"  # its code blocks are run here
 
 
 def gym_step(env, state, action):
@@ -364,9 +365,8 @@ def test_agent_rejects_non_finite_observations(pendulum_vf, bad):
 
 
 def test_readme_gym_examples_run(tmp_path, pendulum_vf, monkeypatch):
-    readme = (ROOT / "README.md").read_text()
-    section = readme.split("\n## Gymnasium\n", 1)[1].split("\n## ", 1)[0]
-    # every pdtorch.gym name the README mentions exists
+    section = GYM_PAGE.read_text()
+    # every pdtorch.gym name the page mentions exists
     for dotted in set(re.findall(r"pdtorch\.gym(?:\.\w+)+", section)):
         parts = dotted.split(".")
         obj = importlib.import_module("pdtorch.gym")
@@ -375,7 +375,7 @@ def test_readme_gym_examples_run(tmp_path, pendulum_vf, monkeypatch):
                 obj = getattr(obj, attr)
             except AttributeError:
                 obj = importlib.import_module(".".join(parts[: i + 1]))
-    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    blocks = re.findall(r"```python[^\n]*\n(.*?)```", section, flags=re.S)
     # the envs, the module:id form (run in a fresh process by the test below), the agent
     assert len(blocks) == 3 and 'gymnasium.make("pdtorch.gym.envs:' in blocks[1]
     del blocks[1]
@@ -527,7 +527,8 @@ def test_the_readme_module_id_form_makes_an_env_in_a_fresh_process():
 
     from conftest import ROOT
 
-    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+    page = ROOT / "docs" / "studies" / "gymnasium.md"
+    blocks = re.findall(r"```python[^\n]*\n(.*?)```", page.read_text(), flags=re.S)
     (block,) = [b for b in blocks if 'gymnasium.make("pdtorch.gym.envs:' in b]
     assert "import pdtorch" not in block
     code = block + "\nassert env.reset(seed=0)[0].shape == (2,)\n"
