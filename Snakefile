@@ -40,6 +40,9 @@ EVALUATIONS = pdtorch.plan.evaluations(config)
 REPRESENTED = pdtorch.plan.represented(config)
 GAINS = pdtorch.plan.gains(config)
 GYM = pdtorch.plan.has_gym(config)
+# the code hashes of every class the evaluations use (pdtorch.identity; the stats tables' and
+# the report's rerun trigger)
+RUN_CODE = pdtorch.config.run_code(config, EVALUATIONS)
 PRIORITY = pdtorch.plan.PRIORITY
 viterate_threads = pdtorch.plan.viterate_threads
 

@@ -49,7 +49,12 @@ def cmd_sample(args: argparse.Namespace) -> None:
         time.perf_counter() - start,
         transitions.nbytes() / 1e6,
     )
-    transitions.save(args.out, system=system, config_hash=cfg.sampling_hash(config, args.system))
+    transitions.save(
+        args.out,
+        system=system,
+        config_hash=cfg.sampling_hash(config, args.system),
+        code=cfg.sampling_code(config, args.system),
+    )
 
 
 def cmd_viterate(args: argparse.Namespace) -> None:
@@ -65,6 +70,7 @@ def cmd_viterate(args: argparse.Namespace) -> None:
         args.transitions,
         config_hash=cfg.sampling_hash(config, args.system),
         system=cfg.model_name(config, args.system),
+        code=cfg.sampling_code(config, args.system),
     )
     epsilon = float(vconf["epsilon"])
     result = fuzzy_v_iteration(
@@ -106,6 +112,7 @@ def cmd_viterate(args: argparse.Namespace) -> None:
         result,
         epsilon,
         config_hash=cfg.viteration_hash(config, args.system),
+        code=cfg.viteration_code(config, args.system),
     ).save(args.out)
     if args.summary:
         from .io import atomic_write_text

@@ -333,7 +333,7 @@ def evaluation_settings(config: dict, system: str) -> dict:
 
 def cmd_evaluate(args: argparse.Namespace) -> None:
     from . import config as cfg
-    from .io import atomic_write
+    from .io import atomic_write, save_code_sidecar
     from .represent import load_value_function
 
     config = cfg.load(args.config)
@@ -356,6 +356,8 @@ def cmd_evaluate(args: argparse.Namespace) -> None:
     )
     text = csv_text(columns)  # no pandas in this job: see csv_text
     atomic_write(args.out_table, lambda tmp: Path(tmp).write_text(text))
+    code = cfg.evaluation_code(config, args.system, args.representation, args.method)
+    save_code_sidecar(args.out_table, code)
 
     def write_npz(tmp: str) -> None:
         with open(tmp, "wb") as f:  # a file object: np.savez would append ".npz" to a name

@@ -234,7 +234,7 @@ def gain_table(
 # ---------------------------------------------------------------------------- CLI
 def cmd_gain(args: argparse.Namespace) -> None:
     from .errors import ConfigError
-    from .io import atomic_write
+    from .io import atomic_write, save_code_sidecar
     from .represent import load_value_function
 
     config = cfg.load(args.config)
@@ -261,6 +261,7 @@ def cmd_gain(args: argparse.Namespace) -> None:
         confidence=float(config["stats"]["confidence"]),
     )
     atomic_write(args.out, lambda tmp: table.to_csv(tmp, index=False))
+    save_code_sidecar(args.out, cfg.gain_code(config, args.system, args.representation))
     for _, r in table.iterrows():
         log.info(
             "%s/%s/%s: gain error %.3g [%.3g, %.3g] on %d of %d states, rms residual %.3g",

@@ -92,7 +92,8 @@ class ImprovementResult:
         return len(self.changes)
 
     def info(self, method: str, params: dict[str, Any], tolerance: float) -> dict[str, Any]:
-        """The artifact's ``info``: JSON-able metadata plus the per-core actions tensor."""
+        """The artifact's ``info``: JSON-able metadata plus the per-core actions tensor (no
+        timings: :meth:`timings`)."""
         return {
             "improvement": {
                 "method": method,
@@ -104,12 +105,17 @@ class ImprovementResult:
                 "residuals": [[float(r) for r in rs] for rs in self.residuals],
                 "converged": bool(self.converged),
                 "rounds_converged": list(self.rounds_converged),
-                "derivation_seconds": list(self.derivation_seconds),
-                "sampling_seconds": list(self.sampling_seconds),
-                "iteration_seconds": list(self.iteration_seconds),
                 "evaluations_per_core": list(self.evaluations_per_core),
             },
             "core_actions": self.core_actions.clone(),
+        }
+
+    def timings(self) -> dict[str, list[float]]:
+        """Each round's seconds (the summary's, never the artifact's: see :mod:`pdtorch.io`)."""
+        return {
+            "derivation_seconds": list(self.derivation_seconds),
+            "sampling_seconds": list(self.sampling_seconds),
+            "iteration_seconds": list(self.iteration_seconds),
         }
 
 
@@ -256,6 +262,7 @@ def improved_vfunction(
     tolerance: float,
     epsilon: float,
     config_hash: str = "",
+    code: dict | None = None,
 ) -> VFunction:
     """The improved critic as a V-function artifact like V-iteration's (same class and
     format): its values, the last round's residuals, all rounds' backups, ``info``."""
@@ -272,6 +279,7 @@ def improved_vfunction(
         wall_time=sum(result.derivation_seconds + result.sampling_seconds)
         + sum(result.iteration_seconds),
         config_hash=config_hash,
+        code=dict(code or {}),
         info=result.info(method, params, tolerance),
     )
 
@@ -293,10 +301,16 @@ def cmd_improve(args: argparse.Namespace) -> None:
     name, method = cfg.improvement_method(config, args.system)
     model = cfg.model_name(config, args.system)
     base = VFunction.load(
-        args.vfunction, config_hash=cfg.viteration_hash(config, args.system), system=model
+        args.vfunction,
+        config_hash=cfg.viteration_hash(config, args.system),
+        system=model,
+        code=cfg.viteration_code(config, args.system),
     )
     transitions = Transitions.load(
-        args.transitions, config_hash=cfg.sampling_hash(config, args.system), system=model
+        args.transitions,
+        config_hash=cfg.sampling_hash(config, args.system),
+        system=model,
+        code=cfg.sampling_code(config, args.system),
     )
     vconf = cfg.system_config(config, args.system)["viteration"]
     epsilon = float(block["epsilon"] if block["epsilon"] is not None else vconf["epsilon"])
@@ -323,10 +337,11 @@ def cmd_improve(args: argparse.Namespace) -> None:
         tolerance=float(block["tolerance"]),
         epsilon=epsilon,
         config_hash=cfg.improvement_hash(config, args.system),
+        code=cfg.improvement_code(config, args.system),
     )
     improved.save(args.out)
     if args.summary:
-        summary = dict(improved.info["improvement"])
+        summary = {**improved.info["improvement"], **result.timings()}
         summary.pop("residuals")
         summary.update(system=args.system, num_cores=base.partition.num_cores)
         atomic_write_text(args.summary, json.dumps(summary, indent=2))

@@ -1,11 +1,16 @@
 """Artifact I/O: atomic writes, versioned formats, and checks that an artifact fits its use.
 
 Artifacts are ``torch.save`` dictionaries with a ``format`` tag (``pdtorch.<kind>/<version>``),
-the ``system`` they belong to and the ``config_hash`` of the configuration that produced them.
-Loading checks, in this order, so that the first failure names the true cause: the file
-exists; it is readable (else it is *corrupt*: moved aside to ``<name>.corrupt`` so that a
-rerun of Snakemake remakes it); its kind and version; its system; its config hash. Every
-failure is one line naming the path and the rule that remakes the artifact.
+the ``system`` they belong to, the ``config_hash`` of the configuration that produced them and
+the ``code`` record of the classes that did (:mod:`pdtorch.identity`). Loading checks, in this
+order, so that the first failure names the true cause: the file exists; it is readable (else
+it is *corrupt*: moved aside to ``<name>.corrupt`` so that a rerun of Snakemake remakes it);
+its kind and version; its system; its config hash; its code record. Every failure is one line
+naming the path and the rule that remakes the artifact.
+
+An artifact's bytes depend on its content only: the zip archive inside has a fixed name (not
+the temporary file's), and no timing is stored in it (timings go beside it, in the stage's
+summary or log), so two identical runs write identical files.
 
 A readable artifact that fails a later check is *wrong* for its place. A workflow job (the
 environment variable :data:`MOVE_WRONG_ASIDE` is set by the Snakefile) moves it aside to
@@ -18,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import json
 import os
 import shutil
 import tempfile
@@ -28,6 +34,7 @@ from typing import Any
 
 import torch
 
+from . import identity
 from .errors import UserError
 
 FORMAT_VERSION = 1
@@ -174,9 +181,45 @@ def staged_directory(path: str | os.PathLike) -> Iterator[Path]:
 def save_artifact(
     path: str | os.PathLike, kind: str, payload: dict[str, Any], *, version: int = FORMAT_VERSION
 ) -> None:
-    """Save ``payload`` as an artifact of ``kind`` (format ``version``, atomically)."""
+    """Save ``payload`` as an artifact of ``kind`` (format ``version``, atomically).
+
+    Saved through a file object, so that the archive inside is named ``archive`` whatever
+    the (random) temporary file's name: the same payload gives the same bytes."""
     data = {"format": f"pdtorch.{kind}/{version}", **payload}
-    atomic_write(path, lambda tmp: torch.save(data, tmp))
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            torch.save(data, f)
+
+    atomic_write(path, write)
+
+
+CodeRecord = Mapping[str, Mapping[str, Any]]
+
+
+def save_code_sidecar(table: str | os.PathLike, code: CodeRecord) -> None:
+    """Write a table's code record beside it (:func:`pdtorch.identity.sidecar`), atomically;
+    after the table, so that a crash between the two leaves a table that fails the check."""
+    text = json.dumps({"code": identity.merge(code)}, indent=1, sort_keys=True) + "\n"
+    atomic_write_text(identity.sidecar(table), text)
+
+
+def check_code(path: Path, found: Any, expected: CodeRecord | None, what: str, remade: str) -> None:
+    """Raise the :func:`wrong` error for ``path`` (a ``what``) unless its code record
+    ``found`` is the ``expected`` one (None: no check)."""
+    if expected is None:
+        return
+    problem = identity.stale_code(found, expected)
+    if problem is not None:
+        raise wrong(path, f"{what} {path} {problem}", remade)
+
+
+def table_code(table: str | os.PathLike) -> Any:
+    """The code record stored beside ``table`` (None if there is none or it is unreadable)."""
+    try:
+        return json.loads(identity.sidecar(table).read_text()).get("code")
+    except (OSError, ValueError, AttributeError):
+        return None
 
 
 def load_artifact(
@@ -188,6 +231,7 @@ def load_artifact(
     system: str | None = None,
     stage: str | None = None,
     expect: Mapping[str, Any] | None = None,
+    code: CodeRecord | Callable[[str], CodeRecord | None] | None = None,
 ) -> dict[str, Any]:
     """Load an artifact of ``kind`` and format ``version``; with ``system``/``config_hash``,
     insist it matches them.
@@ -195,7 +239,10 @@ def load_artifact(
     ``expect``: payload entries that are part of the kind (e.g. the representation of a
     V-function), checked with the format. ``config_hash`` may be a function of the
     artifact's system name (for a caller that learns the system from the file). ``stage``:
-    the rule that remakes it (default: ``STAGE[kind]``), named in every message.
+    the rule that remakes it (default: ``STAGE[kind]``), named in every message. ``code``:
+    the code record of the classes that make it with the installed code (or a function of
+    the artifact's system name giving it), compared with the artifact's own
+    (:func:`pdtorch.identity.stale_code`): a changed class is named.
 
     A file that cannot be read is corrupt: it is renamed to ``<path>.corrupt`` (kept for
     inspection, out of the way so that rerunning Snakemake remakes ``path``) and a
@@ -245,6 +292,9 @@ def load_artifact(
             f"config gives {config_hash!r}: it is stale",
             remake,
         )
+    if callable(code):
+        code = code(data.get("system"))
+    check_code(path, data.get("code"), code, f"{kind} artifact", remake)
     return data
 
 

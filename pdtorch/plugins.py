@@ -35,6 +35,7 @@ import sys
 from collections.abc import Iterable
 from typing import Any
 
+from . import identity
 from .errors import ConfigError
 
 # registry kind -> entry-point group
@@ -64,6 +65,10 @@ class Registry(collections.UserDict):
         self.base = base
         self.builtins = dict(builtins)
         self.origins: dict[str, str] = dict.fromkeys(builtins, "pdtorch (built in)")
+        # name -> "distribution version" of a plugin's class (None: pdtorch's, or a module
+        # that no installed distribution holds)
+        self.distributions: dict[str, str | None] = {}
+        self._identities: dict[str, tuple[type, dict[str, Any]]] = {}
         self._data: dict[str, type] | None = None
 
     @property
@@ -93,6 +98,8 @@ class Registry(collections.UserDict):
             raise PluginError(f"{what} failed to load: {type(exc).__name__}: {exc}") from exc
         self._check(cls, ep.name, what)
         self.add(data, ep.name, cls, package, what)
+        if dist is not None:
+            self.distributions.setdefault(ep.name, f"{dist.name} {dist.version}")
 
     def _check(self, cls: Any, name: str, what: str) -> None:
         if not (isinstance(cls, type) and issubclass(cls, self.base)):
@@ -114,6 +121,31 @@ class Registry(collections.UserDict):
             )
         data[name] = cls
         self.origins.setdefault(name, origin)
+
+    def identity(self, name: str) -> dict[str, Any]:
+        """The code identity of the class registered as ``name`` (:mod:`pdtorch.identity`),
+        with its plugin distribution; computed once per class and process."""
+        cls = self[name]
+        cached = self._identities.get(name)
+        if cached is None or cached[0] is not cls:
+            if name not in self.distributions and name not in self.builtins:
+                self.distributions[name] = distribution_of(cls)
+            cached = (cls, identity.identity(cls, self.distributions.get(name)))
+            self._identities[name] = cached
+        return cached[1]
+
+
+def distribution_of(cls: type) -> str | None:
+    """``"name version"`` of the installed distribution holding ``cls``'s top-level package,
+    or None (a module beside the config)."""
+    top = cls.__module__.split(".")[0]
+    names = importlib.metadata.packages_distributions().get(top) or []
+    for name in names:
+        try:
+            return f"{name} {importlib.metadata.version(name)}"
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return None
 
 
 def entry_points(group: str) -> list[importlib.metadata.EntryPoint]:

@@ -18,7 +18,8 @@ def load_value_function(config: dict, system: str | None, representation: str, p
     """The value function of ``representation`` at ``path``, checked against the run config.
 
     The one checked loader of every stage (represent, evaluate, gain, gym-eval, report): the
-    artifact's system must be the registered model of ``systems.<system>`` and its config
+    artifact's system must be the registered model of ``systems.<system>``, its code record
+    the installed classes' (:func:`pdtorch.config.representation_code`) and its config
     hash the one the config gives — ``multilinear`` is the V-iteration artifact itself (the
     V-function's hash; on a system with an ``improvement`` block the improved critic,
     :func:`pdtorch.config.critic_hash`), every other representation a ``pdtorch represent`` artifact
@@ -36,7 +37,10 @@ def load_value_function(config: dict, system: str | None, representation: str, p
         def expected_hash(name: str) -> str | None:
             return cfg.viteration_hash(config, name) if name in config["systems"] else None
 
-        return make(DEFAULT).load(path, config_hash=expected_hash)
+        def expected_code(name: str) -> dict | None:
+            return cfg.viteration_code(config, name) if name in config["systems"] else None
+
+        return make(DEFAULT).load(path, config_hash=expected_hash, code=expected_code)
     recipe = make(representation, **cfg.representation_params(config, system, representation))
     stage = None  # the rule that remakes the artifact: None is the representation's own
     if representation == DEFAULT:  # the improved critic's hash on a system with one
@@ -47,7 +51,8 @@ def load_value_function(config: dict, system: str | None, representation: str, p
         expected = cfg.representation_hash(config, system, representation)
     # the artifact names its registered system
     model = cfg.model_name(config, system)
-    return recipe.load(path, config_hash=expected, system=model, stage=stage)
+    code = cfg.representation_code(config, system, representation)
+    return recipe.load(path, config_hash=expected, system=model, stage=stage, code=code)
 
 
 def cmd_represent(args: argparse.Namespace) -> None:
@@ -68,6 +73,7 @@ def cmd_represent(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     value = recipe.build(base, progress=args.progress)
     value.config_hash = cfg.representation_hash(config, args.system, args.representation)
+    value.code = cfg.representation_code(config, args.system, args.representation)
     value.save(args.out)
     log.info(
         "%s: %s V-function built in %.2f s (%d cores)",

@@ -132,8 +132,11 @@ class Transitions(_TransitionShape):
             next_idx.view(N, M, k), next_w.view(N, M, k), self.reward, self.terminal, self.actions
         )
 
-    def save(self, path, *, system: System, config_hash: str = "") -> None:
-        """Write the transition artifact (atomically)."""
+    def save(
+        self, path, *, system: System, config_hash: str = "", code: dict | None = None
+    ) -> None:
+        """Write the transition artifact (atomically); ``code``: the code record of the classes
+        that made it (:mod:`pdtorch.identity`)."""
         save_artifact(
             path,
             "transitions",
@@ -141,6 +144,7 @@ class Transitions(_TransitionShape):
                 "system": system.name,
                 "params": system.params(),
                 "config_hash": config_hash,
+                "code": dict(code or {}),
                 **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)},
             },
             version=TRANSITIONS_FORMAT,
@@ -148,14 +152,21 @@ class Transitions(_TransitionShape):
 
     @classmethod
     def load(
-        cls, path, *, config_hash: str | None = None, system: str | None = None
+        cls,
+        path,
+        *,
+        config_hash: str | None = None,
+        system: str | None = None,
+        code: dict | None = None,
     ) -> Transitions:
-        """Read a transition artifact; with ``system``/``config_hash``, insist it matches them."""
+        """Read a transition artifact; with ``system``/``config_hash``/``code``, insist it
+        matches them."""
         data = load_artifact(
             path,
             "transitions",
             config_hash=config_hash,
             system=system,
+            code=code,
             version=TRANSITIONS_FORMAT,
         )
         return cls(**{f.name: data[f.name] for f in dataclasses.fields(cls)})

@@ -108,6 +108,7 @@ def _ordered(found: Iterable[str], preferred: Sequence[str] | None) -> list[str]
     return first + sorted(found - set(first))
 
 
+TABLE_KEY = ("system", "vfunction", "method")  # one evaluate job's table
 REFERENCE = DEFAULT  # the paper's V-function: the other representations are compared to it
 
 
@@ -116,15 +117,18 @@ def load_tables(
     *,
     system_order: Sequence[str] | None = None,
     method_order: Sequence[str] | None = None,
+    code=None,
 ) -> pd.DataFrame:
     """The episode tables concatenated and sorted by system, vfunction, method, initial state
-    (each checked by :func:`pdtorch.tables.read_table`: missing, cut off, another version's)."""
+    (each checked by :func:`pdtorch.tables.read_table`: missing, cut off, another version's;
+    with ``code``, a function of a table giving the code record it must have, made by the
+    installed classes)."""
     from .errors import InputError
     from .tables import read_table
 
     if not paths:
         raise InputError("no episode tables given")
-    frames = [read_table(path, "evaluation", TABLE_COLUMNS) for path in paths]
+    frames = [read_table(path, "evaluation", TABLE_COLUMNS, code=code) for path in paths]
     return sort_episodes(pd.concat(frames, ignore_index=True), system_order, method_order)
 
 
@@ -330,13 +334,25 @@ def _family(
 # ---------------------------------------------------------------------------- CLI
 def cmd_stats(args: argparse.Namespace) -> None:
     from . import config as cfg
-    from .io import atomic_write
+    from . import plan
+    from .io import atomic_write, save_code_sidecar
 
     config = cfg.load(args.config)
+
+    def made_by(table: pd.DataFrame) -> dict | None:
+        """The code record of an evaluate job's table (None: not of this config's plan)."""
+        if table.empty:
+            return None
+        system, vfunction, method = (str(table[k].iloc[0]) for k in TABLE_KEY)
+        if system not in config["systems"] or method not in config["methods"]:
+            return None  # check_plan names it
+        return cfg.evaluation_code(config, system, vfunction, method)
+
     episodes = load_tables(
         args.tables,
         system_order=list(config.get("systems") or {}),
         method_order=list(config.get("methods") or {}),
+        code=made_by,
     )
     from .coverage import EVERY_TABLE, check_plan
 
@@ -353,6 +369,7 @@ def cmd_stats(args: argparse.Namespace) -> None:
         "n_resamples": int(args.resamples or settings["resamples"]),
     }
     seed = int(config["seed"])
+    code = cfg.run_code(config, plan.evaluations(config))
     summary = summarize(episodes, seed, **ci)
     tests = compare(episodes, seed=seed, **ci)
     for path, table in [
@@ -361,6 +378,7 @@ def cmd_stats(args: argparse.Namespace) -> None:
         (args.out_tests, tests),
     ]:
         atomic_write(path, lambda tmp, table=table: table.to_csv(tmp, index=False))
+        save_code_sidecar(path, code)
     log.info(
         "stats: %d episodes, %d system x vfunction x method summaries, %d paired tests",
         len(episodes),

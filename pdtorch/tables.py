@@ -13,7 +13,13 @@ that names the true cause, and says in one line which file and which rule remake
    as a corrupt artifact is (:mod:`pdtorch.io`), so that rerunning Snakemake remakes it;
 3. its columns are this pdtorch's -- else it was written by another pdtorch version (or is
    another table), and a workflow job moves it aside to ``<name>.rejected``
-   (:func:`pdtorch.io.wrong`).
+   (:func:`pdtorch.io.wrong`);
+4. with the reader's ``code``, the code record beside it (``<name>.code.json``, written by
+   the table's stage: :func:`pdtorch.io.save_code_sidecar`) names the installed classes --
+   else it is stale, and the message names the class whose code changed (moved aside as 3.).
+   A sidecar rather than a column: the tables' bytes and columns stay what their readers
+   (and a byte-for-byte comparison of two runs' tables) know, and one record covers a
+   whole table instead of repeating on every row.
 
 Whether the tables together hold the config's whole plan is a question about the set of
 tables, not about one file, and not this module's.
@@ -24,13 +30,22 @@ from __future__ import annotations
 import dataclasses
 import os
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .io import ArtifactError, CorruptArtifactError, move_aside, remade_by, wrong
+from .io import (
+    ArtifactError,
+    CodeRecord,
+    CorruptArtifactError,
+    check_code,
+    move_aside,
+    remade_by,
+    table_code,
+    wrong,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,12 +100,17 @@ KINDS: dict[str, TableKind] = {
 
 
 def read_table(
-    path: str | os.PathLike, kind: str, columns: Sequence[str] | None = None
+    path: str | os.PathLike,
+    kind: str,
+    columns: Sequence[str] | None = None,
+    *,
+    code: CodeRecord | Callable[[pd.DataFrame], CodeRecord | None] | None = None,
 ) -> pd.DataFrame:
     """The table at ``path``, checked as a table of ``kind`` (a key of :data:`KINDS`) whose
     columns are ``columns``: the writer's list, passed by the reader, which sits above the
     writer in the layers (this module sits below them all); a kind with fixed columns needs
-    none.
+    none. ``code``: the code record the installed classes give the table (or a function of
+    the table giving it), compared with the one stored beside it (4. below).
 
     Raises :class:`~pdtorch.io.ArtifactError` (:class:`~pdtorch.io.CorruptArtifactError` for an
     incomplete file, moved aside) naming ``path`` and the rule that remakes it.
@@ -132,6 +152,9 @@ def read_table(
         short = _short_episodes(table)
         if short:
             raise _corrupt(path, spec, short, remake)
+    if callable(code):
+        code = code(table)
+    check_code(path, table_code(path), code, spec.title, remake)
     return table
 
 

@@ -10,9 +10,11 @@ V-iteration produces.
 The artifact (kind ``vfunction``, format version ``VFUNCTION_VERSION``) has the same keys for
 every representation: ``representation``, ``system``, ``system_params``, ``cores``,
 ``periodic``, ``values``, ``actions``, ``gamma``, ``params`` (the representation's),
-``info`` (provenance) and ``config_hash``. Loading checks, in this order: the file exists;
-it is readable (else corrupt, moved aside); its format version and representation; its
-system; its config hash; then that its contents make a V-function. Every failure is one line
+``info`` (provenance, no timings: the artifact's bytes depend on its content only),
+``config_hash`` and ``code`` (the record of the classes that made it, :mod:`pdtorch.identity`).
+Loading checks, in this order: the file exists; it is readable (else corrupt, moved aside);
+its format version and representation; its system; its config hash; its code record; then
+that its contents make a V-function. Every failure is one line
 naming the path and the rule that remakes it (the class's ``stage``).
 """
 
@@ -75,6 +77,7 @@ class GridVFunction:
     actions: torch.Tensor
     gamma: float
     config_hash: str
+    code: dict
 
     def artifact_params(self) -> dict[str, Any]:
         """The representation's parameters (stored as ``params``)."""
@@ -98,10 +101,15 @@ class GridVFunction:
 
     @classmethod
     def load(
-        cls, path: str | os.PathLike, *, config_hash: str | None = None, system: str | None = None
+        cls,
+        path: str | os.PathLike,
+        *,
+        config_hash: str | None = None,
+        system: str | None = None,
+        code: dict | None = None,
     ):
         """Load an artifact of this representation (see :func:`load_vfunction`)."""
-        return load_vfunction(path, cls, config_hash=config_hash, system=system)
+        return load_vfunction(path, cls, config_hash=config_hash, system=system, code=code)
 
 
 def save_vfunction(vf: GridVFunction, path: str | os.PathLike) -> None:
@@ -118,6 +126,7 @@ def save_vfunction(vf: GridVFunction, path: str | os.PathLike) -> None:
         "params": dict(vf.artifact_params()),
         "info": dict(vf.artifact_info()),
         "config_hash": vf.config_hash,
+        "code": dict(getattr(vf, "code", None) or {}),
     }
     save_artifact(path, KIND, payload, version=VFUNCTION_VERSION)
 
@@ -129,9 +138,11 @@ def load_vfunction(
     config_hash: str | Callable[[str], str | None] | None = None,
     system: str | None = None,
     stage: str | None = None,
+    code: dict | Callable[[str], dict | None] | None = None,
 ):
-    """Load a V-function artifact of class ``cls``; with ``system``/``config_hash``, insist it
-    matches them (``config_hash`` may be a function of the artifact's system name).
+    """Load a V-function artifact of class ``cls``; with ``system``/``config_hash``/``code``,
+    insist it matches them (``config_hash`` and ``code`` may be functions of the artifact's
+    system name).
 
     The checks run in the module docstring's order; each failure is an
     :class:`~pdtorch.io.ArtifactError` naming ``path`` and the rule that remakes it:
@@ -145,6 +156,7 @@ def load_vfunction(
         expect={"representation": cls.representation},
         system=system,
         config_hash=config_hash,
+        code=code,
     )
     try:
         return cls.from_artifact(
@@ -157,6 +169,7 @@ def load_vfunction(
             params=data["params"],
             info=data["info"],
             config_hash=data["config_hash"],
+            code=dict(data.get("code") or {}),
         )
     except (ValueError, KeyError, TypeError) as exc:
         raise ArtifactError(
@@ -188,9 +201,10 @@ class VFunction(GridVFunction):
     iterations: int
     residuals: list[float]
     converged: bool
-    wall_time: float
+    wall_time: float = float("nan")  # seconds; not stored in the artifact (its summary has it)
     config_hash: str = ""
     info: dict = dataclasses.field(default_factory=dict)
+    code: dict = dataclasses.field(default_factory=dict)
 
     @classmethod
     def from_iteration(
@@ -234,7 +248,6 @@ class VFunction(GridVFunction):
             "iterations": int(self.iterations),
             "residuals": [float(r) for r in self.residuals],
             "converged": bool(self.converged),
-            "wall_time": float(self.wall_time),
             **self.info,  # empty for plain V-iteration: its artifact is unchanged
         }
 

@@ -66,3 +66,20 @@ def quick_run(tmp_path_factory) -> QuickRun:
     workdir = tmp_path_factory.mktemp("quick_workflow")
     snakemake(workdir, "--cores", "2")
     return QuickRun(workdir)
+
+
+def write_code_sidecars(config_path, paths) -> None:
+    """Beside each hand-made episode table of ``paths``, the code record that `pdtorch
+    evaluate` writes (the installed classes' of its system, representation and method), as
+    if the evaluate job had made it; a table of another config's method gets none."""
+    import pandas as pd
+
+    from pdtorch import config as cfg
+    from pdtorch.io import save_code_sidecar
+
+    config = cfg.load(config_path)
+    for path in paths:
+        first = pd.read_csv(path).iloc[0]
+        if first["method"] in config["methods"] and first["system"] in config["systems"]:
+            code = cfg.evaluation_code(config, first["system"], first["vfunction"], first["method"])
+            save_code_sidecar(path, code)

@@ -237,7 +237,7 @@ def test_disk_full_simulated_write(tmp_path, monkeypatch):
     """The same without a tmpfs: torch.save's write fails as on a full disk."""
 
     def full(obj, f, *args, **kwargs):
-        Path(f).write_bytes(b"partial")
+        f.write(b"partial")  # pdtorch.io saves through a file object (a fixed archive name)
         raise RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 64 vs 0")
 
     monkeypatch.setattr(torch, "save", full)

@@ -131,10 +131,11 @@ def test_vfunction_round_trip(tmp_path):
         "iterations",
         "residuals",
         "converged",
-        "wall_time",
         "config_hash",
     ):
         assert getattr(back, name) == getattr(vf, name), name
+    # the timing is the summary's, not the artifact's: its bytes depend on its content only
+    assert vf.wall_time == 0.25 and math.isnan(back.wall_time)
     x = torch.tensor([[0.3, 1.0], [-3.0, -25.0]], dtype=F64)
     assert torch.equal(back(x), vf(x))
 

@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from conftest import write_code_sidecars
 from scipy import stats as sps
 
 from pdtorch import cli
@@ -358,6 +359,7 @@ def test_cli_stats_deterministic_bytes(tmp_path):
         path = tmp_path / f"{system}_{method}.csv"
         group.to_csv(path, index=False)
         tables.append(str(path))
+    write_code_sidecars(config, tables)
     outputs = {}
     for run, order in (("a", tables), ("b", tables[::-1]), ("c", tables)):
         out = [tmp_path / f"{run}_{name}.csv" for name in ("episodes", "summary", "tests")]
@@ -432,6 +434,7 @@ def test_cli_stats_reads_the_config_stats_block_seed_and_method_order(tmp_path):
             conf["seed"] = seed
         config = tmp_path / f"{name}.yaml"
         config.write_text(yaml.safe_dump(conf, sort_keys=False))
+        write_code_sidecars(config, tables)
         out = [tmp_path / f"{name}_{n}.csv" for n in ("episodes", "summary", "tests")]
         args = ["stats", "--config", str(config), "--tables", *tables]
         args += ["--out-episodes", str(out[0]), "--out-summary", str(out[1])]
@@ -601,6 +604,7 @@ def test_cli_stats_refuses_tables_that_are_not_the_plan(tmp_path, caplog):
         return line
 
     every = list(tables.values())
+    write_code_sidecars(config, every)
     assert cli.main(["stats", "--config", str(config), "--tables", *map(str, every), *out]) == 0
     (tmp_path / "e.csv").unlink()
     # the README's old glob: the pchip table is missing

@@ -31,12 +31,23 @@ ACTIONS = torch.tensor([[-2.0], [0.0], [2.0]], dtype=F64)
 STAGES = {"multilinear": "viterate", "pchip": "represent", "bspline": "represent"}
 
 
-def make(name: str, config_hash: str = "cafe", system=PENDULUM):
+def make(name: str, config_hash: str = "cafe", system=PENDULUM, code=None):
     """A small V-function of representation ``name`` (its values given, nothing iterated)."""
     if name == "multilinear":
         part = FuzzyPartition(CORES, system.periodic)
         return VFunction(
-            system, part, VALUES, ACTIONS, 0.98, 1e-5, 17, [1.0, 1e-6], True, 0.25, config_hash
+            system,
+            part,
+            VALUES,
+            ACTIONS,
+            0.98,
+            1e-5,
+            17,
+            [1.0, 1e-6],
+            True,
+            0.25,
+            config_hash,
+            code=dict(code or {}),
         )
     cls = representations.make(name).value_type
     return cls(
@@ -49,6 +60,7 @@ def make(name: str, config_hash: str = "cafe", system=PENDULUM):
         params=representations.make(name).params(),
         info={"base_iterations": 17},
         config_hash=config_hash,
+        code=dict(code or {}),
     )
 
 
@@ -103,6 +115,7 @@ def test_round_trip_with_one_payload(name, tmp_path):
             "params",
             "info",
             "config_hash",
+            "code",
         ]
     )
 
@@ -111,7 +124,7 @@ def test_the_multilinear_provenance_round_trips(tmp_path):
     vf = make("multilinear")
     vf.save(tmp_path / "v.pt")
     back = VFunction.load(tmp_path / "v.pt")
-    for field in ("epsilon", "iterations", "residuals", "converged", "wall_time"):
+    for field in ("epsilon", "iterations", "residuals", "converged"):
         assert getattr(back, field) == getattr(vf, field), field
 
 
@@ -198,7 +211,11 @@ def test_checked_loader_reads_the_system_from_the_file(tmp_path):
     """gym-eval's case: files without their systems, each read once and checked."""
     config = cfg.load(QUICK)
     path = tmp_path / "v.pt"
-    vf = make("multilinear", config_hash=cfg.viteration_hash(config, "pendulum"))
+    vf = make(
+        "multilinear",
+        config_hash=cfg.viteration_hash(config, "pendulum"),
+        code=cfg.viteration_code(config, "pendulum"),
+    )
     vf.save(path)
     assert load_value_function(config, None, "multilinear", path).system == PENDULUM
     make("multilinear", config_hash="old").save(path)

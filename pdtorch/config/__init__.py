@@ -48,6 +48,17 @@ from .builders import (
     system_config,
 )
 from .checks import check, check_gain_config, check_studies
+from .code import (
+    critic_code,
+    evaluation_code,
+    gain_code,
+    improvement_code,
+    method_class,
+    representation_code,
+    run_code,
+    sampling_code,
+    viteration_code,
+)
 from .keys import (
     MULTILINEAR_METHODS,
     critic_hash,
@@ -89,7 +100,16 @@ __all__ = [
     "check_method",
     "check_representation",
     "check_studies",
+    "critic_code",
     "critic_hash",
+    "evaluation_code",
+    "gain_code",
+    "improvement_code",
+    "method_class",
+    "representation_code",
+    "run_code",
+    "sampling_code",
+    "viteration_code",
     "critic_key",
     "gain_key",
     "gym_eval_key",

@@ -48,6 +48,8 @@ class Inputs:
     trajectories: dict[str, dict[str, Arrays]]
     gym: pd.DataFrame | None
     benchmarks: pd.DataFrame
+    # the code record of every class the run's evaluations used (pdtorch.identity)
+    code: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
     # summaries and tests on the representations other than multilinear (the rows the other
     # fields leave out: they hold multilinear, the paper's V-function, only)
     representation_summary: pd.DataFrame | None = None
@@ -77,10 +79,12 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     """Load the config, tables and artifacts of the run in ``results``."""
     layout = plan.Layout.at(results)
     config = cfg.load(config_path)
-    # every table checked like an artifact: missing, cut off, another version's (pdtorch.tables)
-    summary = read_table(layout.summary(), "summary", SUMMARY_COLUMNS)
-    tests = read_table(layout.tests(), "tests", TEST_COLUMNS)
-    episodes = read_table(layout.episodes(), "episodes", TABLE_COLUMNS)
+    # every table checked like an artifact: missing, cut off, another version's, made by
+    # other code (pdtorch.tables)
+    code = cfg.run_code(config, plan.evaluations(config))
+    summary = read_table(layout.summary(), "summary", SUMMARY_COLUMNS, code=code)
+    tests = read_table(layout.tests(), "tests", TEST_COLUMNS, code=code)
+    episodes = read_table(layout.episodes(), "episodes", TABLE_COLUMNS, code=code)
     reference = summary["vfunction"] == DEFAULT
     reference_tests = (tests["vfunction"] == DEFAULT) & (tests["baseline_vfunction"] == DEFAULT)
     rep_summary, rep_tests = summary[~reference], tests[~reference_tests]
@@ -121,11 +125,16 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         representation_tests=rep_tests,
         representation_episodes=rep_episodes,
         representation_trajectories=rep_trajectories,
-        gains=lqr_report.load_gains(layout.results, plan.gains(config)),
+        gains=lqr_report.load_gains(
+            layout.results,
+            plan.gains(config),
+            code=lambda system, rep: cfg.gain_code(config, system, rep),
+        ),
         gain_systems=plan.gain_systems(config),
         gain_skipped=plan.gain_skipped(config),
         gym=_gym_table(gym_path) if plan.has_gym(config) else None,
         benchmarks=load_benchmarks(layout.benchmarks()),
+        code=code,
     )
 
 

@@ -28,11 +28,14 @@ CLAIM_METHOD = "chebyshev"
 NUMBER = 5
 
 
-def load_gains(results: Path, pairs: Sequence[tuple[str, str]]) -> pd.DataFrame | None:
-    """The gain tables of ``pairs`` (system, representation) concatenated (None: no pairs)."""
+def load_gains(results: Path, pairs: Sequence[tuple[str, str]], code=None) -> pd.DataFrame | None:
+    """The gain tables of ``pairs`` (system, representation) concatenated (None: no pairs);
+    ``code``: a function of (system, representation) giving the code record each must have."""
     frames = []
     for system, rep in pairs:
-        frames.append(read_table(plan.Layout.at(results).gain(system, rep), "gain"))
+        expected = code(system, rep) if code is not None else None
+        path = plan.Layout.at(results).gain(system, rep)
+        frames.append(read_table(path, "gain", code=expected))
     return pd.concat(frames, ignore_index=True) if frames else None
 
 

@@ -1,4 +1,5 @@
-"""Provenance of a run for its report: package versions, the git commit, per-rule runtimes."""
+"""Provenance of a run for its report: package versions, the git commit, the plugin
+distributions and the code hashes of the classes the run used, per-rule runtimes."""
 
 from __future__ import annotations
 
@@ -6,9 +7,11 @@ import importlib.metadata
 import platform
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
+from .. import identity
 from ..plan import RULES
 
 PACKAGES = (
@@ -60,6 +63,53 @@ def package_versions() -> list[tuple[str, str]]:
         except importlib.metadata.PackageNotFoundError:
             out.append((name, "not installed"))
     return out
+
+
+ROLE_REGISTRY = {"system": "systems", "method": "derivation", "representation": "representations"}
+
+
+def code_rows(code: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per class of the run's code record (:mod:`pdtorch.identity`): role, name,
+    class, distribution (``pdtorch`` for a built-in) and code hash."""
+    return [
+        {
+            "role": role,
+            "name": name,
+            "class": ident.get("class", "?"),
+            "distribution": ident.get("distribution") or "pdtorch (built in)",
+            "hash": ident.get("hash", "?"),
+        }
+        for role in identity.ROLES
+        for name, ident in sorted((code.get(role) or {}).items())
+    ]
+
+
+def plugin_distributions() -> list[dict[str, Any]]:
+    """Every installed distribution that registers a pdtorch plugin (entry points): its name,
+    version, the SHA-256 of its packages' source files and the classes it registers."""
+    from .. import derivation, representations, systems
+
+    found: dict[str, dict[str, Any]] = {}
+    for reg in (systems.REGISTRY, derivation.REGISTRY, representations.REGISTRY):
+        for name in sorted(reg):
+            dist = reg.distributions.get(name)
+            if dist is None or name in reg.builtins:
+                continue
+            entry = found.setdefault(dist, {"classes": [], "packages": set()})
+            entry["classes"].append(f"{reg.kind} {name}")
+            entry["packages"].add(reg[name].__module__.split(".")[0])
+    rows = []
+    for dist, entry in sorted(found.items()):
+        dist_name, _, version = dist.rpartition(" ")
+        rows.append(
+            {
+                "distribution": dist_name,
+                "version": version,
+                "hash": identity.package_hash(sorted(entry["packages"])),
+                "classes": ", ".join(entry["classes"]),
+            }
+        )
+    return rows
 
 
 def git_commit(path: Path | None = None) -> str:

@@ -25,7 +25,13 @@ from . import claims as claims_mod
 from . import local_optimality as lqr_report
 from .figures import all_figures, embed
 from .inputs import Inputs, load_inputs
-from .provenance import git_commit, package_versions, runtime_tables
+from .provenance import (
+    code_rows,
+    git_commit,
+    package_versions,
+    plugin_distributions,
+    runtime_tables,
+)
 from .tables import (
     TEST_TABLE_COLUMNS,
     paired_test_tables,
@@ -89,7 +95,10 @@ def system_info(inputs: Inputs) -> list[dict]:
                 "iterations": vf.iterations,
                 "residual": vf.residuals[-1] if vf.residuals else float("nan"),
                 "converged": vf.converged,
-                "vi_seconds": vf.wall_time,
+                # the V-iteration's summary (timings are not stored in the artifact)
+                "vi_seconds": float(
+                    inputs.viteration.get(system, {}).get("wall_time_s", float("nan"))
+                ),
                 "evaluation": inputs.config["systems"][system].get("evaluation"),
             }
         )
@@ -156,6 +165,8 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             config_text=inputs.config_text,
             versions=package_versions(),
             commit=git_commit(),
+            plugins=plugin_distributions(),
+            code_rows=code_rows(inputs.code),
             per_rule=per_rule,
             per_job=per_job,
             n_episodes=len(inputs.episodes),

@@ -70,6 +70,7 @@ class CoreValueFunction(GridVFunction):
     params: dict[str, Any] = dataclasses.field(default_factory=dict)
     info: dict[str, Any] = dataclasses.field(default_factory=dict)
     config_hash: str = ""
+    code: dict[str, Any] = dataclasses.field(default_factory=dict)
     chunk_size: int = 1 << 14
 
     def __post_init__(self):

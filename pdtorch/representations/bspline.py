@@ -18,9 +18,11 @@ fuzzy partition saturates) is C1.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
 from collections.abc import Sequence
+from typing import ClassVar
 
 import torch
 
@@ -31,6 +33,8 @@ from ..systems.base import DTYPE
 from ..vfunction import VFunction
 from ..viteration import check_parameters, fuzzy_v_iteration
 from .base import TWO_PI, CoreValueFunction, Representation, base_info, wrap
+
+log = logging.getLogger("pdtorch.representations.bspline")
 
 _PAD = 3  # ghost cores on each side of a dimension
 
@@ -181,6 +185,8 @@ class BSpline(Representation):
 
     name = "bspline"
     value_type = BSplineVFunction
+    # imported inside build (layout "lean"): part of this class's code hash all the same
+    code_modules: ClassVar[tuple[str, ...]] = ("pdtorch.representations.bspline_lean",)
     epsilon: float | None = None
     max_iterations: int = 10_000
     warm_start: bool = True
@@ -238,10 +244,14 @@ class BSpline(Representation):
             "iterations": result.iterations,
             "residuals": [float(r) for r in result.residuals],
             "converged": bool(result.converged),
-            "sampling_time": sampling_time,
-            "viteration_time": result.wall_time,
             "transition_bytes": transitions.nbytes(),
         }
+        # timings go to the log, not into the artifact: its bytes depend on its content only
+        log.info(
+            "B-spline memberships sampled in %.2f s, V-iterated in %.2f s",
+            sampling_time,
+            result.wall_time,
+        )
         return BSplineVFunction(
             system=base.system,
             cores=base.partition.cores,

@@ -191,6 +191,11 @@ def as_key(obj) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
 
 
+def code_sidecar(table) -> Path:
+    """Where the code record of ``table`` lives (pdtorch.identity.sidecar)."""
+    return pdtorch.identity.sidecar(table)
+
+
 def evaluation_outputs(ext: str) -> list[Path]:
     """The ``.csv`` or ``.npz`` of every evaluate job."""
     return [LAYOUT.evaluation(s, r, m, ext) for s, r, m in EVALUATIONS]
@@ -236,6 +241,7 @@ reject_noop_overrides()
 use_this_environment()  # the rules run the `pdtorch` of the environment Snakemake runs in
 sys.path.insert(0, str(CHECKOUT))  # validate with this checkout's pdtorch ...
 import pdtorch.config  # noqa: E402
+import pdtorch.identity  # noqa: E402
 import pdtorch.io  # noqa: E402
 import pdtorch.plan  # noqa: E402
 

@@ -12,6 +12,8 @@ rule evaluate:
     output:
         # keep_last_good: a failing job leaves the last good table (common.smk)
         table=keep_last_good(LAYOUT.evaluation_dir("{system}") / "{evaluation}.csv"),
+        # the code record of the classes that made the table (pdtorch.identity.sidecar)
+        code=keep_last_good(LAYOUT.evaluation_dir("{system}") / "{evaluation}.code.json"),
         trajectories=keep_last_good(LAYOUT.evaluation_dir("{system}") / "{evaluation}.npz"),
     log:
         LAYOUT.log("evaluate", "{system}", "{evaluation}"),
@@ -36,6 +38,13 @@ rule evaluate:
             pdtorch.config.method_entry(config, wc.system, evaluation_part(1)(wc))
         ),
         evaluation=lambda wc: as_key(config["systems"][wc.system]["evaluation"]),
+        # the code hashes of the V-function's classes and the method's: a method edit
+        # re-runs that method's evaluations only
+        code=lambda wc: as_key(
+            pdtorch.config.evaluation_code(
+                config, wc.system, evaluation_part(0)(wc), evaluation_part(1)(wc)
+            )
+        ),
         seed=config["seed"],
         config=CONFIG,
     shell:

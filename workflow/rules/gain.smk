@@ -9,6 +9,7 @@ rule gain:
         vfunction=lambda wc: pdtorch.plan.critic(config, LAYOUT, wc.system, wc.vfunction),
     output:
         table=keep_last_good(LAYOUT.gain("{system}", "{vfunction}")),
+        code=keep_last_good(code_sidecar(LAYOUT.gain("{system}", "{vfunction}"))),
     log:
         LAYOUT.log("gain", "{system}", "{vfunction}"),
     benchmark:
@@ -26,6 +27,7 @@ rule gain:
         # the gain block, the methods on this representation, seed and bootstrap settings; the
         # V-function's own key is the input's business
         key=lambda wc: as_key(pdtorch.config.gain_key(config, wc.system, wc.vfunction)),
+        code=lambda wc: as_key(pdtorch.config.gain_code(config, wc.system, wc.vfunction)),
         config=CONFIG,
     shell:
         "pdtorch gain --config {params.config} --system {wildcards.system}"

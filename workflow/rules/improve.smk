@@ -29,6 +29,8 @@ rule improve:
         # the V-function's key + the resolved method and the improvement block: a method or
         # rounds change re-runs this rule and what follows, never sample or viterate
         key=lambda wc: as_key(pdtorch.config.improvement_key(config, wc.system)),
+        # the system's and the improvement method's code hashes
+        code=lambda wc: as_key(pdtorch.config.improvement_code(config, wc.system)),
         config=CONFIG,
     shell:
         "pdtorch improve --config {params.config} --system {wildcards.system}"

@@ -31,6 +31,8 @@ rule report:
     params:
         # the report shows the whole config (provenance), so any config change re-renders it
         config_key=as_key(config),
+        # and the code hashes of every class the run used (its provenance section)
+        code=as_key(RUN_CODE),
         config=CONFIG,
         results=LAYOUT.results,
     shell:

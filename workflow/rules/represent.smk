@@ -27,6 +27,10 @@ rule represent:
         key=lambda wc: as_key(
             pdtorch.config.representation_key(config, wc.system, wc.representation)
         ),
+        # the critic's classes' code hashes + this representation's
+        code=lambda wc: as_key(
+            pdtorch.config.representation_code(config, wc.system, wc.representation)
+        ),
         config=CONFIG,
     shell:
         "pdtorch represent --config {params.config} --system {wildcards.system}"

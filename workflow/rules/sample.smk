@@ -21,6 +21,8 @@ rule sample:
     params:
         # what the transition artifact depends on (params, grid, actions): nothing else re-runs it
         key=lambda wc: as_key(pdtorch.config.sampling_key(config, wc.system)),
+        # the code hash of the system's class (pdtorch.identity): a dynamics edit re-runs it
+        code=lambda wc: as_key(pdtorch.config.sampling_code(config, wc.system)),
         config=CONFIG,
     shell:
         "pdtorch sample --config {params.config} --system {wildcards.system} --out {output.transitions}"

@@ -8,6 +8,11 @@ rule stats:
         episodes=keep_last_good(LAYOUT.episodes()),
         summary=in_report(keep_last_good(LAYOUT.summary()), "summary"),
         tests=in_report(keep_last_good(LAYOUT.tests()), "tests"),
+        # the code records beside the tables (pdtorch.identity.sidecar)
+        codes=[
+            keep_last_good(code_sidecar(t))
+            for t in (LAYOUT.episodes(), LAYOUT.summary(), LAYOUT.tests())
+        ],
     log:
         LAYOUT.log("stats"),
     benchmark:
@@ -23,6 +28,8 @@ rule stats:
         seed=config["seed"],
         resamples=config["stats"]["resamples"],
         confidence=config["stats"]["confidence"],
+        # every evaluation's classes' code hashes
+        code=as_key(RUN_CODE),
         config=CONFIG,
     shell:
         "pdtorch stats --config {params.config} --tables {input.tables}"

@@ -26,6 +26,7 @@ rule viterate:
     params:
         # sampling key + the viteration block (epsilon, max_iterations)
         key=lambda wc: as_key(pdtorch.config.viteration_key(config, wc.system)),
+        code=lambda wc: as_key(pdtorch.config.viteration_code(config, wc.system)),
         config=CONFIG,
     shell:
         "pdtorch viterate --config {params.config} --system {wildcards.system}"
