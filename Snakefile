@@ -4,6 +4,7 @@
            improvement block)] -> represent (system x representation)
            -> evaluate (system x representation x method)
            -> gain (system with an LQR anchor x representation)
+           reference (2-D system with a reference block) -> regret (per run)
            -> stats (per run) -> report (reports/<run>/report.html)
 
 `snakemake --cores 2` is the full reproduction (workflow/config/default.yaml);
@@ -40,6 +41,7 @@ EVALUATIONS = pdtorch.plan.evaluations(config)
 REPRESENTED = pdtorch.plan.represented(config)
 GAINS = pdtorch.plan.gains(config)
 GYM = pdtorch.plan.has_gym(config)
+REFERENCED = pdtorch.plan.referenced(config)
 PRIORITY = pdtorch.plan.PRIORITY
 viterate_threads = pdtorch.plan.viterate_threads
 
@@ -74,6 +76,14 @@ include: "workflow/rules/gain.smk"
 include: "workflow/rules/stats.smk"
 
 
+# The reference optimum and regret (pdtorch.reference, pdtorch.regret): only for the systems
+# with a reference block.
+if REFERENCED:
+
+    include: "workflow/rules/reference.smk"
+    include: "workflow/rules/regret.smk"
+
+
 # Gymnasium hook: rule gym_eval -> results/<run>/gym_eval.csv; rule all and the report take
 # it only when the config has a gym_eval block.
 if GYM:
@@ -91,5 +101,6 @@ rule all:
         rules.stats.output.summary,
         rules.stats.output.tests,
         rules.gym_eval.output.table if GYM else [],
+        rules.regret.output.summary if REFERENCED else [],
         rules.report.output.html,
         rules.report.output.figures,

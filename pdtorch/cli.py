@@ -256,6 +256,8 @@ COMMAND_MODULES = {
     "represent": "pdtorch.represent",
     "improve": "pdtorch.improvement",
     "evaluate": "pdtorch.evaluation",
+    "reference": "pdtorch.reference",
+    "regret": "pdtorch.regret",
     "gain": "pdtorch.gain",
     "stats": "pdtorch.stats",
     "report": "pdtorch.report",

@@ -10,6 +10,9 @@ What runs (in the order the workflow schedules and the report shows it):
 - :func:`improved` -- the entries with an ``improvement`` block (rule ``improve``); on them
   :func:`critic` is the improved V-function, which their represent, evaluate and gain jobs
   read instead of V-iteration's;
+- :func:`referenced` -- the entries with a ``reference`` block (rule ``reference``: a
+  certified fine-grid optimum, :mod:`pdtorch.reference`; rule ``regret`` measures the
+  methods against it);
 - :func:`evaluated_systems` -- the entries with an ``evaluation`` block;
 - :func:`representations` -- the representations of one system (config order, ``DEFAULT``
   among them on an evaluated system);
@@ -39,6 +42,8 @@ Where results live: :class:`Layout` (``Layout.of(config)`` is ``results/<run>`` 
                                                       <system>/eval/<method>.<ext> (DEFAULT),
                                                       <system>/eval/<rep>/<method>.<ext>
     layout.gain(system, representation)               <system>/gain/<rep>.csv
+    layout.reference(system, ext="csv")               <system>/reference.<ext> (csv, json)
+    layout.regret(), .regret_summary()                regret.csv, regret_summary.csv
     layout.episodes(), .summary(), .tests()           episodes.csv, summary.csv, tests.csv
     layout.gym_table(), .gym_episodes()               gym_eval.csv, gym_eval_episodes.csv
     layout.report(), .figures()                       reports/<run>/report.html, figures/
@@ -81,6 +86,7 @@ __all__ = [
     "improved",
     "methods",
     "parse_evaluation",
+    "referenced",
     "represented",
     "representations",
     "studies",
@@ -115,6 +121,11 @@ def critic(config: dict[str, Any], layout: Layout, system: str, representation: 
     if representation == DEFAULT and cfg.improvement_block(config, system) is not None:
         return layout.improved_vfunction(system)
     return layout.vfunction(system, representation)
+
+
+def referenced(config: dict[str, Any]) -> list[str]:
+    """The system entries with a ``reference`` block, config order (rule ``reference``)."""
+    return [s for s in systems(config) if cfg.reference_block(config, s) is not None]
 
 
 def evaluated_systems(config: dict[str, Any]) -> list[str]:
@@ -245,6 +256,18 @@ class Layout:
         """An evaluate job's episode table (``csv``) or trajectories (``npz``)."""
         return self.evaluation_dir(system) / f"{evaluation_name(representation, method)}.{ext}"
 
+    def reference(self, system: str, ext: str = "csv") -> Path:
+        """Rule reference's episode table (``csv``) or summary (``json``)."""
+        return self.results / system / f"reference.{ext}"
+
+    def regret(self) -> Path:
+        """Rule regret's per-episode regret table."""
+        return self.results / "regret.csv"
+
+    def regret_summary(self) -> Path:
+        """Rule regret's summary: mean regret with its CI, the share of discrete's closed."""
+        return self.results / "regret_summary.csv"
+
     def gain(self, system: str, representation: str) -> Path:
         return self.results / system / "gain" / f"{representation}.csv"
 
@@ -300,10 +323,12 @@ PRIORITY = {
     "viterate": 10,
     "improve": 5,  # after the V-iterations, before represent: everything after waits for it
     "represent": 3,
+    "reference": 4,  # long and independent of the run's V-functions: start it early
     "evaluate": 0,
     "gain": 0,
     "gym_eval": 3,
     "stats": 0,
+    "regret": 0,
     "report": 0,
 }
 RULES = tuple(PRIORITY)

@@ -76,6 +76,21 @@ KINDS: dict[str, TableKind] = {
         exact=False,  # the gain and state columns are named after the system's variables
         columns=("system", "vfunction", "method", "ball_states", "gain_error"),
     ),
+    "reference": TableKind(
+        "reference table",
+        "reference",
+        ("system", "initial_state", "discounted_return"),
+    ),
+    "regret": TableKind(
+        "regret table",
+        "regret",
+        ("system", "vfunction", "method", "initial_state", "regret"),
+    ),
+    "regret_summary": TableKind(
+        "regret summary",
+        "regret",
+        ("system", "vfunction", "method", "n", "mean_regret"),
+    ),
     "gym": TableKind(
         "Gymnasium table",
         "gym_eval",

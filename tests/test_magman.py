@@ -175,6 +175,22 @@ def test_spaces_reward_start_and_no_lqr_anchor():
     assert low[0] == -0.035 and high[0] == 0.105
 
 
+def test_published_reward_variants_absolute_distance_and_action_cost():
+    x = torch.tensor([[0.035, 0.1], [0.0, 0.0], [0.1, -0.2]], dtype=F64)
+    u = torch.tensor([[0.0, 0.0], [0.3, 0.6], [0.6, 0.9]], dtype=F64)  # 0.9 is clipped to 0.6
+    s = systems.make("magman", n_coils=2, distance="absolute")
+    assert s.reward(x, u).tolist() == pytest.approx([0.0, -0.035, -0.065], abs=1e-18)
+    s = systems.make("magman", n_coils=2, distance="absolute", action_cost=0.5)
+    expected = [0.0, -0.035 - 0.5 * (0.09 + 0.36), -0.065 - 0.5 * (0.36 + 0.36)]
+    assert s.reward(x, u).tolist() == pytest.approx(expected, abs=1e-15)
+    s = systems.make("magman", n_coils=2, action_cost=0.5)  # quadratic distance, action cost
+    assert s.reward(x, u)[1].item() == pytest.approx(-(0.035**2) - 0.5 * 0.45, abs=1e-15)
+    with pytest.raises(ValueError, match="distance must be one of 'quadratic', 'absolute'"):
+        systems.make("magman", distance="l1")
+    with pytest.raises(ValueError, match="action_cost must be finite and >= 0, got -1"):
+        systems.make("magman", action_cost=-1.0)
+
+
 @pytest.mark.parametrize("bad", [0, 5, -1, 2.5, True, "4"])
 def test_bad_n_coils_is_a_clear_error(bad):
     with pytest.raises(ValueError, match=rf"n_coils must be an integer in 1-4.*got {bad!r}"):

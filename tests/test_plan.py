@@ -118,6 +118,8 @@ def test_the_workflow_schedules_the_plans_jobs(name, tmp_path):
         "evaluate": len(plan.evaluations(config)),
         "gain": len(plan.gains(config)),
         "gym_eval": int(plan.has_gym(config)),
+        "reference": len(plan.referenced(config)),
+        "regret": int(bool(plan.referenced(config))),
         "stats": 1,
         "report": 1,
         "all": 1,

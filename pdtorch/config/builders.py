@@ -173,6 +173,11 @@ def build_actions(config: dict[str, Any], name: str, system: System | None = Non
     return action_grid(values)
 
 
+def reference_block(config: dict[str, Any], name: str) -> dict[str, Any] | None:
+    """``systems.<name>.reference`` (defaults filled) or None: the reference optimum."""
+    return system_config(config, name).get("reference")
+
+
 def improvement_block(config: dict[str, Any], name: str) -> dict[str, Any] | None:
     """``systems.<name>.improvement`` (defaults filled) or None: the critic improvement."""
     return system_config(config, name).get("improvement")

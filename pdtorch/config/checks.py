@@ -23,6 +23,7 @@ from .builders import (
     improvement_block,
     improvement_method,
     model_name,
+    reference_block,
     split_method,
 )
 from .keys import MULTILINEAR_METHODS, representation_methods, representation_params, studies
@@ -55,6 +56,7 @@ def check(config: dict[str, Any]) -> None:
         check_gain_config(config, name, system)
         if improvement_block(config, name) is not None:
             improvement_method(config, name)  # the method and its parameters, named by key
+        check_reference(config, name, system)
     evaluated = [s for s, c in config["systems"].items() if c.get("evaluation")]
     for name in evaluated:
         # the report's tables, figures and claims are about the paper's V-function
@@ -160,4 +162,29 @@ def check_gain_config(config: dict[str, Any], name: str, system: System) -> None
         raise ConfigError(
             f"systems.{name}.gain.ball: needs {system.state_dim} positive half-axes "
             f"({', '.join(system.state_names)}), got {ball!r}"
+        )
+
+
+def check_reference(config: dict[str, Any], name: str, system: System) -> None:
+    """``systems.<name>.reference``: a 2-D state, at most 2 action dimensions (a fine
+    tensor grid of actions beyond that is intractable), an evaluation block (the reference
+    is rolled out from its initial states) and strictly finer second resolution."""
+    block = reference_block(config, name)
+    if block is None:
+        return
+    key = f"systems.{name}.reference"
+    if system.state_dim != 2:
+        raise ConfigError(f"{key}: needs a 2-D state, {name} has {system.state_dim}")
+    if system.action_dim > 2:
+        raise ConfigError(
+            f"{key}: at most 2 action dimensions (a fine action grid), {name} has "
+            f"{system.action_dim}; compare with the best method's return instead"
+        )
+    if not config["systems"][name].get("evaluation"):
+        raise ConfigError(f"{key}: needs the entry's evaluation block (its initial states)")
+    (f1, f2), (p1, p2) = block["factors"], block["action_points"]
+    if not (f2 >= f1 and p2 >= p1 and (f2, p2) != (f1, p1)):
+        raise ConfigError(
+            f"{key}: the second resolution must be finer, got factors {[f1, f2]} and "
+            f"action_points {[p1, p2]}"
         )

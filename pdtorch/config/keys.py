@@ -15,7 +15,13 @@ from typing import Any
 
 from ..errors import ConfigError
 from ..representations import DEFAULT
-from .builders import improvement_block, improvement_method, model_name, system_config
+from .builders import (
+    improvement_block,
+    improvement_method,
+    model_name,
+    reference_block,
+    system_config,
+)
 
 
 def stable_hash(obj: Any) -> str:
@@ -79,6 +85,24 @@ def critic_key(config: dict[str, Any], name: str) -> dict[str, Any]:
 
 def critic_hash(config: dict[str, Any], name: str) -> str:
     return stable_hash(critic_key(config, name))
+
+
+def reference_key(config: dict[str, Any], name: str) -> dict[str, Any]:
+    """What the reference of ``name`` depends on: the system and grid it refines (not the
+    run's action set or V-iteration), its block, the evaluation block and the seed."""
+    sk = sampling_key(config, name)
+    sc = system_config(config, name)
+    return {
+        **{k: v for k, v in sk.items() if k != "actions"},
+        "reference": reference_block(config, name),
+        "epsilon": sc.get("viteration", {}).get("epsilon"),
+        "evaluation": sc.get("evaluation"),
+        "seed": config.get("seed"),
+    }
+
+
+def reference_hash(config: dict[str, Any], name: str) -> str:
+    return stable_hash(reference_key(config, name))
 
 
 def representation_params(config: dict[str, Any], name: str, representation: str) -> dict:

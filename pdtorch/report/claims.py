@@ -311,6 +311,58 @@ def _note(claim: Claim) -> None:
     claim.note = " ".join(notes)
 
 
+def _with_regret(claim: Claim, regret: pd.DataFrame | None, vfunction: str) -> None:
+    """Regret beside the relative comparison (claims 1 and 4): each row gets the mean regret
+    of its method and baseline (``pdtorch.regret``, where the system has a reference), and a
+    system where the claim holds while every method compared there is within the
+    reference's certified tolerance is *vacuous here*: it counts as not holding, and when no
+    other system decides, the verdict is ``vacuous here``."""
+    if regret is None or regret.empty:
+        return
+    table = regret[regret["vfunction"] == vfunction].set_index(["system", "method"])
+    claim.columns = [*claim.columns, ("regret", "regret"), ("baseline regret", "baseline_regret")]
+    per_system: dict[str, bool | None] = {}
+    unresolved: dict[str, bool] = {}
+    for row in claim.rows:
+        system = row["system"]
+        for key, method in (("regret", row["method"]), ("baseline_regret", row["baseline"])):
+            hit = (system, method) in table.index
+            row[key] = float(table.loc[(system, method), "mean_regret"]) if hit else float("nan")
+            if row.get("decides"):
+                within = hit and not bool(table.loc[(system, method), "resolved"])
+                unresolved[system] = unresolved.get(system, True) and within
+        if row.get("decides") and system not in claim.underpowered:
+            per_system[system] = per_system.get(system, True) and bool(row["holds"])
+    vacuous = [s for s, holds in per_system.items() if holds and unresolved.get(s)]
+    if not vacuous:
+        return
+    claim.vacuous = vacuous
+    decided = {s: (None if s in vacuous else v) for s, v in per_system.items()}
+    others = dict.fromkeys([*claim.untestable, *claim.underpowered])
+    result = verdict({**decided, **others}, claim.underpowered)
+    claim.verdict = "vacuous here" if result.startswith("not testable") else result
+    tol = {
+        s: float(
+            regret[(regret["system"] == s) & (regret["vfunction"] == vfunction)]["tolerance"].iloc[
+                0
+            ]
+        )
+        for s in vacuous
+    }
+    where = ", ".join(f"{s} (±{tol[s]:.3g})" for s in vacuous)
+    claim.note = " ".join(
+        filter(
+            None,
+            [
+                claim.note,
+                f"Vacuous here on {where}: the claim holds, but every method it compares has a "
+                f"mean regret within the reference optimum's certified tolerance, so the "
+                f"comparison cannot tell the methods from the optimum (counted as not holding).",
+            ],
+        )
+    )
+
+
 def check_claims(
     summary: pd.DataFrame,
     tests: pd.DataFrame,
@@ -320,6 +372,7 @@ def check_claims(
     margin: float,
     confidence: float,
     vfunction: str = REFERENCE,
+    regret: pd.DataFrame | None = None,
 ) -> list[Claim]:
     """The four claims of the paper, each with its verdict and the numbers behind it.
 
@@ -328,13 +381,17 @@ def check_claims(
     come from the run config's ``stats`` block (``equivalence_margin``, ``confidence``).
     ``vfunction``: the representation the claims are checked on (its rows of the tables, its
     own test families); a system where a method a claim needs is missing is listed in the
-    claim's ``missing`` (system -> those methods).
+    claim's ``missing`` (system -> those methods). ``regret``: the regret summary
+    (``pdtorch.regret``), shown beside claims 1 and 4 (see :func:`_with_regret`).
     """
     view = _View(summary, tests, episodes, systems, vfunction)
     claims = [claim_1(view), claim_2(view), claim_3(view)]
     for claim in claims:
         _note(claim)
-    return [*claims, claim_4(view, margin, confidence)]
+    claims.append(claim_4(view, margin, confidence))
+    for claim in (claims[0], claims[3]):
+        _with_regret(claim, regret, vfunction)
+    return claims
 
 
 def representation_claims(

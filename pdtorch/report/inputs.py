@@ -10,6 +10,7 @@ benchmark files); what was run (systems, representations, methods, gains) from
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ import yaml
 from .. import config as cfg
 from .. import plan
 from ..evaluation import TABLE_COLUMNS
+from ..regret import SUMMARY_COLUMNS as REGRET_COLUMNS
 from ..represent import load_value_function
 from ..representations import DEFAULT
 from ..stats import SUMMARY_COLUMNS, TEST_COLUMNS
@@ -62,6 +64,9 @@ class Inputs:
     gains: pd.DataFrame | None = None
     gain_systems: list[str] = dataclasses.field(default_factory=list)
     gain_skipped: dict[str, str] = dataclasses.field(default_factory=dict)
+    # the regret summary (rule regret) and, per system with a reference, its JSON summary
+    regret: pd.DataFrame | None = None
+    references: dict[str, dict] = dataclasses.field(default_factory=dict)
 
 
 def _trajectories(layout: plan.Layout, system: str, representation: str, methods) -> dict:
@@ -105,6 +110,13 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
             for rep in reps
         }
     gym_path = layout.gym_table()
+    referenced = plan.referenced(config)
+    regret = (
+        read_table(layout.regret_summary(), "regret_summary", REGRET_COLUMNS)
+        if referenced
+        else None
+    )
+    references = {s: json.loads(layout.reference(s, "json").read_text()) for s in referenced}
     return Inputs(
         config=config,
         config_text=Path(config_path).read_text(),
@@ -126,6 +138,8 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         gain_skipped=plan.gain_skipped(config),
         gym=_gym_table(gym_path) if plan.has_gym(config) else None,
         benchmarks=load_benchmarks(layout.benchmarks()),
+        regret=regret,
+        references=references,
     )
 
 

@@ -29,6 +29,7 @@ from .provenance import git_commit, package_versions, runtime_tables
 from .tables import (
     TEST_TABLE_COLUMNS,
     paired_test_tables,
+    regret_tables,
     representation_tables,
     results_tables,
     significance_floors,
@@ -118,6 +119,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             methods=inputs.methods,
             system_info=system_info(inputs),
             tables=results_tables(inputs),
+            regret=regret_tables(inputs),
             representation_tables=representation_tables(inputs),
             test_tables=paired_test_tables(inputs),
             floors=significance_floors(inputs.tests, claims_mod.ALPHA),
@@ -125,7 +127,12 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             fewer=claims_mod.FEWER_FACTOR,
             figs=all_figures(inputs, figures_dir),
             claims=claims_mod.check_claims(
-                inputs.summary, inputs.tests, inputs.episodes, inputs.eval_systems, **stats
+                inputs.summary,
+                inputs.tests,
+                inputs.episodes,
+                inputs.eval_systems,
+                regret=inputs.regret,
+                **stats,
             ),
             studies=convergence.section(
                 inputs,

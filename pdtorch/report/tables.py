@@ -157,3 +157,59 @@ def paired_test_tables(inputs: Inputs) -> dict[str, list[dict]]:
             )
         out[system] = rows
     return out
+
+
+def regret_tables(inputs: Inputs, vfunction: str = "multilinear") -> dict[str, dict]:
+    """Per system with a reference: the reference's two resolutions (returns, difference,
+    cost) and one row per method of its regret (``regret_summary.csv``)."""
+    out: dict[str, dict] = {}
+    if inputs.regret is None:
+        return out
+    table = inputs.regret[inputs.regret["vfunction"] == vfunction]
+    for system, info in inputs.references.items():
+        sel = table[table["system"] == system]
+        rows = [
+            {
+                "method": r["method"],
+                "n": int(r["n"]),
+                "regret": number(r["mean_regret"], "mean_regret"),
+                "ci": (
+                    number(r["regret_ci_low"], "regret_ci_low"),
+                    number(r["regret_ci_high"], "regret_ci_high"),
+                ),
+                "relative": number(r["relative_regret"], "relative_regret", digits=3, scale=100.0),
+                "closed": number(r["closed_fraction"], "closed_fraction", digits=3, scale=100.0),
+                "resolved": bool(r["resolved"]),
+                "evals": number(r["evals_per_decision"], "evals_per_decision", digits=6),
+            }
+            for _, r in sel.iterrows()
+        ]
+        resolutions = [
+            {
+                "factor": res["factor"],
+                "points": res["action_points"],
+                "grid": " × ".join(map(str, res["grid"])),
+                "actions": res["actions"],
+                "return": number(res["mean_discounted_return"], "mean_discounted_return", digits=7),
+                "seconds": number(
+                    res["sample_seconds"] + res["viterate_seconds"], "seconds", digits=3
+                ),
+                "converged": res["converged"],
+            }
+            for res in info["resolutions"]
+        ]
+        out[system] = {
+            "rows": rows,
+            "resolutions": resolutions,
+            "difference": number(info["difference"], "difference"),
+            "relative": number(
+                info["relative_difference"], "relative_difference", digits=3, scale=100.0
+            ),  # fmt: skip
+            "tolerance": 100 * float(info["tolerance"]),
+            "seconds": number(info["seconds"], "seconds", digits=3),
+            "rss": number(info["peak_rss_bytes"] / 2**30, "peak_rss_gib", digits=3),
+            "abs_tolerance": number(
+                float(sel["tolerance"].iloc[0]) if len(sel) else float("nan"), "tolerance"
+            ),
+        }
+    return out

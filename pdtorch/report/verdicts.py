@@ -14,7 +14,7 @@ from ..stats import REFERENCE
 ALPHA = 0.05
 PAPER_METHODS = ("fine_grid", "chebyshev")
 FEWER_FACTOR = 10.0  # "far fewer evaluations": at most a tenth of fine_grid's
-VERDICTS = ("reproduced", "partly reproduced", "not reproduced", "not testable")
+VERDICTS = ("reproduced", "partly reproduced", "not reproduced", "not testable", "vacuous here")
 
 
 @dataclasses.dataclass
@@ -31,6 +31,9 @@ class Claim:
     missing: dict[str, list[str]] = dataclasses.field(default_factory=dict)
     # system -> (pairs n, smallest reachable p) where no comparison can be significant
     underpowered: dict[str, tuple[int, float]] = dataclasses.field(default_factory=dict)
+    # systems where the claim holds while every method it compares has a mean regret within
+    # the reference optimum's certified tolerance (pdtorch.regret): counted as not holding
+    vacuous: list[str] = dataclasses.field(default_factory=list)
     note: str = ""
 
     @property

@@ -319,6 +319,49 @@ $defs:
               the reference); the two agree within rounding.
             enum: [fused, eager]
             default: fused
+      reference:
+        description: >-
+          A certified reference optimum for a 2-D-state system with at most 2 action
+          dimensions and an evaluation block (pdtorch reference, results/<run>/<system>/
+          reference.csv): V-iteration with every run cell split factors[i] times per axis and
+          action_points[i] equidistant actions per action dimension, at two resolutions (the
+          second is the reference, the first its check), the greedy policy rolled out from the
+          run's initial states. The stage fails when the two mean discounted returns differ by
+          more than tolerance (a fraction of the reference's). Regret is measured against it.
+        type: object
+        additionalProperties: false
+        properties:
+          factors:
+            description: Cell splits per axis of the two resolutions (at least 4, increasing).
+            type: array
+            minItems: 2
+            maxItems: 2
+            items: {type: integer, minimum: 4}
+            default: [4, 6]
+          action_points:
+            description: Equidistant actions per action dimension of the two resolutions.
+            type: array
+            minItems: 2
+            maxItems: 2
+            items: {type: integer, minimum: 2}
+            default: [41, 61]
+          tolerance:
+            description: >-
+              Largest relative difference of the two resolutions' mean discounted returns.
+            type: number
+            exclusiveMinimum: 0
+            default: 0.001
+          epsilon:
+            description: V-iteration epsilon of both resolutions; null - the viteration block's.
+            type: [number, "null"]
+            exclusiveMinimum: 0
+            default: null
+          layout:
+            description: >-
+              The sweep kernel (as viteration.layout) - csr (faster) or lean (about a quarter
+              of the memory: for fine action grids on two action dimensions).
+            enum: [csr, lean]
+            default: csr
       method_params:
         description: >-
           Per-method parameter overrides on this system, merged over the methods block's entry

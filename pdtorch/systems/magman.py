@@ -10,6 +10,7 @@ import torch
 from .base import System, as_tensor, rk4
 
 MAX_COILS = 4
+DISTANCES = ("quadratic", "absolute")  # the public magman code's two position rewards
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,7 +26,10 @@ class Magman(System):
       the coils at ``x_i = coil_spacing i``, ``i = 1 .. n``; RK4 with ``substeps`` steps over
       ``dt``, u held constant. After the step the bound rule: a ball on or beyond a position
       bound is put on the bound with ``v = 0`` (the rail's end stops it).
-    - Reward ``-(x - goal_position)^2`` of the current state.
+    - Reward ``-(x - goal_position)^2`` of the current state (``distance = "quadratic"``, the
+      default) or ``-|x - goal_position|`` (``distance = "absolute"``), the public magman
+      code's two position rewards; minus ``action_cost * ||u||^2`` (default 0), which makes
+      modulating the currents pay.
     - Start: at rest at ``x = 0``. The goal ``(goal_position, 0)`` lies between coils 1 and 2;
       every state at rest is an equilibrium under ``u = 0`` (no force along the rail but the
       coils'), so all coils off holds the goal, and so do balanced pairs: coil 1 pulls back
@@ -54,6 +58,8 @@ class Magman(System):
     max_current: float = 0.6  # A, per coil
     goal_position: float = 0.035  # m
     substeps: int = 2  # RK4 steps of dt / 2, as published
+    distance: str = "quadratic"  # position reward: "quadratic" or "absolute" distance to the goal
+    action_cost: float = 0.0  # 1/A^2, weight of -||u||^2 in the reward
 
     def __post_init__(self):
         n = self.n_coils
@@ -65,6 +71,12 @@ class Magman(System):
             value = getattr(self, field)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{field} must be finite and > 0, got {value}")
+        if self.distance not in DISTANCES:
+            raise ValueError(
+                f"distance must be one of {', '.join(map(repr, DISTANCES))}, got {self.distance!r}"
+            )
+        if not (math.isfinite(self.action_cost) and self.action_cost >= 0):
+            raise ValueError(f"action_cost must be finite and >= 0, got {self.action_cost}")
         if not (math.isfinite(self.b) and self.b >= 0):
             raise ValueError(f"b must be finite and >= 0, got {self.b}")
         if not self.x_min < self.goal_position < self.x_max:
@@ -148,4 +160,8 @@ class Magman(System):
         )
 
     def reward(self, x, u, x_next=None):
-        return -((x[:, 0] - self.goal_position) ** 2)
+        error = x[:, 0] - self.goal_position
+        r = -error.abs() if self.distance == "absolute" else -(error**2)
+        if self.action_cost:  # the default reward keeps its bits
+            r = r - self.action_cost * (self.clip_action(u) ** 2).sum(dim=1)
+        return r

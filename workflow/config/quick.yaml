@@ -11,6 +11,7 @@ systems:
     actions: null
     viteration: {epsilon: 1.0e-5, max_iterations: 5000}
     evaluation: {horizon: 100, initial_states: 8, trajectories: 2}
+    reference: {factors: [4, 5], action_points: [21, 31], tolerance: 0.01}  # small: seconds
     representations:                # multilinear: the paper's V; pchip: shape-preserving C1
       multilinear: {}
       pchip: {methods: [discrete, fine_grid, chebyshev]}

@@ -11,6 +11,7 @@ rule report:
         trajectories=evaluation_outputs("npz"),
         gains=gain_outputs(),
         gym=rules.gym_eval.output.table if GYM else [],
+        regret=rules.regret.output.summary if REFERENCED else [],
     output:
         # keep_last_good (common.smk): a failing report leaves the last good one and its figures
         html=in_report(keep_last_good(LAYOUT.report()), "report"),

@@ -25,10 +25,12 @@ set-threads:
   viterate: 8
   improve: 1
   represent: 1
+  reference: 1
   evaluate: 2
   gain: 1
   gym_eval: 2
   stats: 1
+  regret: 1
   report: 1
 set-resources:
   sample:
@@ -47,6 +49,10 @@ set-resources:
     mem_mb: 4000
     runtime: 60
     cpus_per_task: 1
+  reference:
+    mem_mb: 4000
+    runtime: 60
+    cpus_per_task: 1
   evaluate:
     mem_mb: 4000
     runtime: 180
@@ -60,6 +66,10 @@ set-resources:
     runtime: 120
     cpus_per_task: 2
   stats:
+    mem_mb: 2000
+    runtime: 30
+    cpus_per_task: 1
+  regret:
     mem_mb: 2000
     runtime: 30
     cpus_per_task: 1
