@@ -41,6 +41,11 @@ SYSTEMS = (
         systems.make("mountain_car_3d", distance="huber", huber_width=0.05),
     ]
     + [systems.make("magman", n_coils=k) for k in (1, 2, 3) if "magman" in systems.names()]
+    + [
+        systems.make("magman", n_coils=2, distance="absolute"),
+        systems.make("magman", n_coils=3, distance="absolute", action_cost=0.02),
+        systems.make("magman", n_coils=1, action_cost=0.5),
+    ]
 )
 IDS = [f"{s.name}-{i}" for i, s in enumerate(SYSTEMS)]
 

@@ -499,13 +499,13 @@ inline bool gym_mountain_car_terminal(const double* p, double pos, double vel) {
 }
 
 // magman: p = [h/2, h, h/6, substeps, n_coils, -alpha, beta, b, mass, x_min, x_max, max_speed,
-//              goal_position, x_1, .., x_n]
+//              goal_position, distance (0 quadratic, 1 absolute), action_cost, x_1, .., x_n]
 template <class T>
 inline void magman_deriv(const double* p, const T* x, const T* u, T* dx) {
   const int coils = static_cast<int>(p[4]);
   T force = make<T>(0.0);
   for (int i = 0; i < coils; ++i) {
-    const T d = x[0] - p[13 + i];
+    const T d = x[0] - p[15 + i];
     const T q = d * d + p[6];
     const T g = (p[5] * d) / ((q * q) * q);  // torch's pow(q, 3) is q * q * q
     force = i == 0 ? u[0] * g : force + u[i] * g;
@@ -537,9 +537,16 @@ inline void magman_step(const double* p, const T* x0, const T* u, T* out) {
 }
 
 template <class T>
-inline T magman_reward(const double* p, const T* x, const T*) {
+inline T magman_reward(const double* p, const T* x, const T* u) {
   const T d = x[0] - p[12];
-  return -(d * d);
+  T r = p[13] == 1.0 ? -abs(d) : -(d * d);
+  if (p[14] != 0.0) {  // as the torch model: the default reward keeps its bits
+    const int coils = static_cast<int>(p[4]);
+    T sq = u[0] * u[0];
+    for (int i = 1; i < coils; ++i) sq = sq + u[i] * u[i];
+    r = r - p[14] * sq;
+  }
+  return r;
 }
 
 // ------------------------------------------------------------------ one transition

@@ -177,6 +177,83 @@ def overridden(config: dict[str, Any], levels: list[str]) -> list[dict[str, Any]
     ]
 
 
+def regret_rows(
+    regret: pd.DataFrame | None,
+    episodes: pd.DataFrame,
+    levels: list[str],
+    dims: dict[str, int],
+    *,
+    seed: int,
+    confidence: float,
+    resamples: int,
+) -> list[dict[str, Any]]:
+    """Per level and method: the mean regret with its CI and the share of discrete's regret
+    closed. Against the reference optimum where the level has one (``regret_summary.csv``,
+    2-D actions at most); else against the best method's mean discounted return on that
+    level (``yardstick`` says which), per initial state ``J_best - J_method`` with the best
+    method chosen by its mean."""
+    rows = []
+    for level in levels:
+        eps = episodes[episodes["system"] == level]
+        own = None
+        if regret is not None:  # the multilinear V-hat's rows, as the section's
+            own = regret[(regret["system"] == level) & (regret["vfunction"] == "multilinear")]
+        if own is not None and not own.empty:
+            for _, r in own.iterrows():
+                rows.append(
+                    {"level": level, "m": dims[level], "method": r["method"],
+                     "yardstick": "reference optimum", "regret": float(r["mean_regret"]),
+                     "ci_low": float(r["regret_ci_low"]), "ci_high": float(r["regret_ci_high"]),
+                     "relative": float(r["relative_regret"]),
+                     "closed": float(r["closed_fraction"]),
+                     "evals": float(r["evals_per_decision"]), "resolved": bool(r["resolved"])}
+                )  # fmt: skip
+            continue
+        returns = eps.pivot(index="initial_state", columns="method", values="discounted_return")
+        if returns.empty:
+            continue
+        best = returns.mean().idxmax()
+        gaps = {m: (returns[best] - returns[m]).to_numpy(float) for m in returns.columns}
+        base = float(np.mean(gaps["discrete"])) if "discrete" in gaps else math.nan
+        j_best = abs(float(returns[best].mean()))
+        evals = eps.groupby("method")["evals_per_decision"].mean()
+        for method in dict.fromkeys(eps["method"]):
+            x = gaps[method]
+            lo, hi = bootstrap_ci(x, np.mean, seed, confidence=confidence, n_resamples=resamples)
+            mean = float(np.mean(x))
+            rows.append(
+                {"level": level, "m": dims[level], "method": method,
+                 "yardstick": f"best method ({best})", "regret": mean, "ci_low": lo,
+                 "ci_high": hi, "relative": mean / j_best if j_best else math.nan,
+                 "closed": 1.0 - mean / base if base > 0 else math.nan,
+                 "evals": float(evals[method]), "resolved": None}
+            )  # fmt: skip
+    return rows
+
+
+def closes_most(rows: list[dict[str, Any]], config: dict[str, Any], level: str) -> dict:
+    """At ``level``: the Chebyshev variants that close most (over half) of discrete's regret
+    with at most 1/10 of fine_grid's evaluations per decision."""
+    at = {r["method"]: r for r in rows if r["level"] == level}
+    fine = at.get("fine_grid")
+    variants = []
+    for method in chebyshev_variants(config, list(at)):
+        r = at[method]
+        ratio = r["evals"] / fine["evals"] if fine else math.nan
+        cheap = bool(fine and ratio * claims_mod.FEWER_FACTOR <= 1.0)
+        most = bool(math.isfinite(r["closed"]) and r["closed"] > 0.5)
+        variants.append({**r, "evals_ratio": ratio, "closes": bool(cheap and most)})
+    yardstick = next(iter(at.values()))["yardstick"] if at else ""
+    discrete = at.get("discrete")
+    return {
+        "level": level,
+        "yardstick": yardstick,
+        "discrete_regret": discrete["regret"] if discrete else math.nan,
+        "variants": variants,
+        "closes": [v["method"] for v in variants if v["closes"]],
+    }
+
+
 def _lines(ax, table: pd.DataFrame, column: str, colors, order, ci: bool) -> None:
     for method in order:
         g = table[table["method"] == method].sort_values("m")
@@ -255,13 +332,22 @@ def section(
         for e in levels:
             found_claims = claims_mod.check_claims(
                 inputs.summary, inputs.tests, inputs.episodes, [e], margin=margin,
-                confidence=confidence,
+                confidence=confidence, regret=inputs.regret,
             )  # fmt: skip
             per_level.append(
                 {"level": e, "m": dims[e], "verdicts": {c.number: c.verdict for c in found_claims}}
             )
         methods = list(config.get("methods") or {})
         top = levels[-1]
+        regrets = regret_rows(
+            inputs.regret,
+            inputs.episodes,
+            levels,
+            dims,
+            seed=int(config["seed"]),
+            confidence=confidence,
+            resamples=int(settings["resamples"]),
+        )
         out.append(
             {
                 "study": study,
@@ -276,6 +362,8 @@ def section(
                     "ms": growth(table, "ms_per_decision"),
                 },
                 "answer": answer_at(config, table, inputs.episodes, top, margin=margin),
+                "regret": regrets,
+                "closes": closes_most(regrets, config, top),
                 "overridden": overridden(config, levels),
                 "cost_figure": embed(
                     cost_figure(table, study, methods),

@@ -24,6 +24,7 @@ from .base import DTYPE, System
 from .double_pendulum import DoublePendulum
 from .gym_mountain_car import GymMountainCar
 from .gym_pendulum import GymPendulum
+from .magman import DISTANCES as MAGMAN_DISTANCES
 from .mountain_car_3d import DISTANCES, MountainCar3D
 from .pendulum import Pendulum
 
@@ -104,6 +105,8 @@ def _magman(s) -> list[float]:
         s.x_max,
         s.max_speed,
         s.goal_position,
+        float(MAGMAN_DISTANCES.index(s.distance)),
+        s.action_cost,
         *coils,
     ]
 
