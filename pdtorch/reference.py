@@ -305,7 +305,7 @@ def check_certified(reference: Reference) -> None:
 def cmd_reference(args: argparse.Namespace) -> None:
     from . import config as cfg
     from .evaluation import csv_text, evaluation_settings
-    from .io import atomic_write_text
+    from .io import atomic_write_text, save_code_sidecar
 
     config = cfg.load(args.config)
     system = cfg.build_system(config, args.system)
@@ -347,6 +347,7 @@ def cmd_reference(args: argparse.Namespace) -> None:
     check_certified(reference)  # before writing: an uncertified reference leaves no table
     atomic_write_text(args.out_summary, json.dumps(summary, indent=2) + "\n")
     atomic_write_text(args.out_table, csv_text(reference.columns()))
+    save_code_sidecar(args.out_table, cfg.reference_code(config, args.system))
 
 
 def register_cli(sub, stage) -> None:

@@ -128,16 +128,16 @@ def summarize_regret(
     return table[SUMMARY_COLUMNS]
 
 
-def load_references(paths: Sequence[str]) -> tuple[pd.DataFrame, dict[str, float]]:
+def load_references(paths: Sequence[str], code=None) -> tuple[pd.DataFrame, dict[str, float]]:
     """The reference tables (``<system>/reference.csv``) and, from the JSON summary beside
-    each, its system's relative tolerance."""
+    each, its system's relative tolerance; ``code``: as :func:`pdtorch.tables.read_table`'s."""
     from pathlib import Path
 
     from .tables import read_table
 
     frames, tolerances = [], {}
     for path in paths:
-        table = read_table(path, "reference", REFERENCE_COLUMNS)
+        table = read_table(path, "reference", REFERENCE_COLUMNS, code=code)
         info = json.loads(Path(path).with_suffix(".json").read_text())
         tolerances[str(table["system"].iloc[0])] = float(info["tolerance"])
         frames.append(table)
@@ -146,16 +146,32 @@ def load_references(paths: Sequence[str]) -> tuple[pd.DataFrame, dict[str, float
 
 def cmd_regret(args: argparse.Namespace) -> None:
     from . import config as cfg
-    from .io import atomic_write
-    from .stats import load_tables
+    from . import plan
+    from .io import atomic_write, save_code_sidecar
+    from .stats import TABLE_KEY, load_tables
 
     config = cfg.load(args.config)
+
+    def made_by(table: pd.DataFrame) -> dict | None:
+        """The code record of an evaluate job's table (None: not of this config's plan)."""
+        if table.empty:
+            return None
+        system, vfunction, method = (str(table[k].iloc[0]) for k in TABLE_KEY)
+        if system not in config["systems"] or method not in config["methods"]:
+            return None
+        return cfg.evaluation_code(config, system, vfunction, method)
+
+    def reference_made_by(table: pd.DataFrame) -> dict | None:
+        system = str(table["system"].iloc[0]) if not table.empty else None
+        return cfg.reference_code(config, system) if system in config["systems"] else None
+
     episodes = load_tables(
         args.tables,
         system_order=list(config.get("systems") or {}),
         method_order=list(config.get("methods") or {}),
+        code=made_by,
     )
-    references, tolerances = load_references(args.references)
+    references, tolerances = load_references(args.references, code=reference_made_by)
     regret = regret_episodes(episodes[TABLE_COLUMNS], references)
     settings = config["stats"]
     summary = summarize_regret(
@@ -166,8 +182,10 @@ def cmd_regret(args: argparse.Namespace) -> None:
         confidence=float(settings["confidence"]),
         n_resamples=int(settings["resamples"]),
     )
+    code = cfg.regret_code(config, plan.evaluations(config), plan.referenced(config))
     for path, table in [(args.out_episodes, regret), (args.out_summary, summary)]:
         atomic_write(path, lambda tmp, table=table: table.to_csv(tmp, index=False))
+        save_code_sidecar(path, code)
     log.info("regret: %d episodes, %d summaries", len(regret), len(summary))
 
 

@@ -10,7 +10,9 @@ every loader compares it with the record of the installed code, naming the class
   V-function is the critic itself);
 - an evaluation table: its V-function's, plus the method's;
 - a gain table: its V-function's, plus every method evaluated on that representation;
-- the stats tables and the report: every evaluation's.
+- the reference table: the system's and the fine grid's (its greedy policy);
+- the stats tables and the report: every evaluation's (the regret tables: also the
+  references').
 """
 
 from __future__ import annotations
@@ -98,7 +100,22 @@ def gain_code(config: dict[str, Any], system: str, representation: str) -> Recor
     )
 
 
+def reference_code(config: dict[str, Any], system: str) -> Record:
+    """The classes that make ``system``'s reference optimum: its system and the fine grid
+    its greedy policy maximises over (:mod:`pdtorch.reference`)."""
+    return identity.merge(sampling_code(config, system), _method("fine_grid"))
+
+
 def run_code(config: dict[str, Any], evaluations) -> Record:
     """Every class that the ``evaluations`` ((system, representation, method) of every
     evaluate job, :func:`pdtorch.plan.evaluations`) use: the stats tables' record."""
     return identity.merge({}, *(evaluation_code(config, s, r, m) for s, r, m in evaluations))
+
+
+def regret_code(config: dict[str, Any], evaluations, referenced) -> Record:
+    """The regret tables' record: the evaluations of the ``referenced`` systems and their
+    references."""
+    return identity.merge(
+        run_code(config, [e for e in evaluations if e[0] in referenced]),
+        *(reference_code(config, s) for s in referenced),
+    )

@@ -8,6 +8,8 @@
 rule reference:
     output:
         table=keep_last_good(LAYOUT.reference("{system}")),
+        # the code record of the classes that made the table (pdtorch.identity.sidecar)
+        code=keep_last_good(code_sidecar(LAYOUT.reference("{system}"))),
         summary=keep_last_good(LAYOUT.reference("{system}", "json")),
     log:
         LAYOUT.log("reference", "{system}"),
@@ -25,6 +27,8 @@ rule reference:
     params:
         # the system, its grid, the reference block, the evaluation block and the seed
         key=lambda wc: as_key(pdtorch.config.reference_key(config, wc.system)),
+        # the system's and the fine grid's code hashes
+        code=lambda wc: as_key(pdtorch.config.reference_code(config, wc.system)),
         config=CONFIG,
     shell:
         "pdtorch reference --config {params.config} --system {wildcards.system}"

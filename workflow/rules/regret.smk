@@ -11,6 +11,8 @@ rule regret:
     output:
         episodes=keep_last_good(LAYOUT.regret()),
         summary=keep_last_good(LAYOUT.regret_summary()),
+        # the code records beside the tables (pdtorch.identity.sidecar)
+        codes=[keep_last_good(code_sidecar(t)) for t in (LAYOUT.regret(), LAYOUT.regret_summary())],
     log:
         LAYOUT.log("regret"),
     benchmark:
@@ -25,6 +27,8 @@ rule regret:
     params:
         seed=config["seed"],
         stats=as_key(config["stats"]),
+        # the referenced systems' evaluations' and references' code hashes
+        code=as_key(pdtorch.config.regret_code(config, EVALUATIONS, REFERENCED)),
         config=CONFIG,
     shell:
         "pdtorch regret --config {params.config} --tables {input.tables}"
