@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -243,3 +244,69 @@ def test_reference_block_defaults_and_checks():
     }
     with pytest.raises(cfg.ConfigError, match="needs a 2-D state"):
         cfg.validate(four)
+
+
+# ---------------------------------------------------------------------------- stages
+def test_reference_and_regret_stages_end_to_end(tmp_path, caplog):
+    """sample -> viterate -> evaluate (two methods) -> reference -> regret by the command
+    line: the regret table is the reference's return minus each episode's."""
+    import pandas as pd
+    import yaml
+
+    from pdtorch.cli import main
+
+    config = {
+        "run": "t",
+        "seed": 5,
+        "systems": {
+            "pendulum": {
+                "grid": [{"count": 20}, {"count": 21, "exponent": 1.5}],
+                "viteration": {"epsilon": 1e-4},
+                "evaluation": {"horizon": 30, "initial_states": 4, "trajectories": 1},
+                "reference": {"factors": [4, 5], "action_points": [11, 21], "tolerance": 0.5},
+            }
+        },
+        "methods": {"discrete": {}, "fine_grid": {"points": 11}, "chebyshev": {}},
+    }
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(config))
+    args = ["--config", str(path), "--system", "pendulum", "--threads", "1"]
+    tr, vf = tmp_path / "t.pt", tmp_path / "v.pt"
+    assert main(["sample", *args, "--out", str(tr)]) == 0
+    assert main(["viterate", *args, "--transitions", str(tr), "--out", str(vf)]) == 0
+    tables = []
+    for method in config["methods"]:
+        out = tmp_path / f"{method}.csv"
+        evaluate = ["evaluate", *args, "--method", method, "--vfunction", str(vf)]
+        assert main([*evaluate, "--out-table", str(out),
+                     "--out-trajectories", str(tmp_path / f"{method}.npz")]) == 0  # fmt: skip
+        tables.append(str(out))
+    ref, ref_json = tmp_path / "reference.csv", tmp_path / "reference.json"
+    assert main(["reference", *args, "--out-table", str(ref), "--out-summary", str(ref_json)]) == 0
+    info = json.loads(ref_json.read_text())
+    assert [r["grid"] for r in info["resolutions"]] == [
+        [80, 81],
+        [100, 101],
+    ]  # 20 x f; 20 cells x f + 1
+    assert [r["actions"] for r in info["resolutions"]] == [11, 21]
+    assert info["certified"] and info["peak_rss_bytes"] > 0
+    reg, summ = tmp_path / "regret.csv", tmp_path / "regret_summary.csv"
+    regret = ["regret", "--config", str(path), "--tables", *tables, "--references", str(ref)]
+    assert main([*regret, "--out-episodes", str(reg), "--out-summary", str(summ)]) == 0
+    r = pd.read_csv(reg)
+    j_ref = pd.read_csv(ref).set_index("initial_state")["discounted_return"]
+    for method in config["methods"]:
+        ep = pd.read_csv(tmp_path / f"{method}.csv").set_index("initial_state")
+        got = r[r["method"] == method].set_index("initial_state")["regret"]
+        assert np.allclose(got, j_ref - ep["discounted_return"], rtol=0, atol=1e-12)
+    s = pd.read_csv(summ).set_index("method")
+    assert s.loc["discrete", "mean_regret"] == pytest.approx(
+        float(r[r["method"] == "discrete"]["regret"].mean()), rel=1e-12
+    )
+    # a reference that the tolerance does not certify fails in one line and writes no table
+    config["systems"]["pendulum"]["reference"]["tolerance"] = 1e-9
+    path.write_text(yaml.safe_dump(config))
+    ref.unlink()
+    caplog.clear()
+    assert main(["reference", *args, "--out-table", str(ref), "--out-summary", str(ref_json)]) == 2
+    assert "not certified" in caplog.text and not ref.exists()
