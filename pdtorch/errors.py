@@ -25,3 +25,15 @@ class ConfigError(UserError, ValueError):
 
 class InputError(UserError, ValueError):
     """An input file (e.g. an episode table) does not have the expected content."""
+
+
+class NonFiniteError(UserError, FloatingPointError):
+    """A system's model (or a derivation method) produced NaN or infinity; the message names
+    the system, where (state, action, step) and which value."""
+
+    prefix = "non-finite value"
+
+
+def vector_text(values) -> str:
+    """A vector for a one-line message, 6 significant digits: ``[0.5, nan, -1.25]``."""
+    return "[" + ", ".join(f"{float(v):.6g}" for v in values) + "]"

@@ -42,6 +42,7 @@ import numpy as np
 import torch
 
 from .derivation.base import Method, Objective, make_objective
+from .errors import NonFiniteError, vector_text
 from .progress import bar as tqdm
 from .representations import DEFAULT
 from .systems.base import DTYPE, System, initial_states
@@ -103,11 +104,15 @@ def rollout(
     horizon: int,
     *,
     progress: bool = False,
+    label: str | None = None,
 ) -> Rollout:
     """Run ``method`` on ``objective`` in closed loop from each row of ``x0`` ``(B, n)``.
 
     ``horizon`` steps, one ``derive`` call per time step for all still-running rows; see
-    the module docstring for how terminal states freeze a row.
+    the module docstring for how terminal states freeze a row. Every step's actions, next
+    states and rewards must be finite: the first that is not raises
+    :class:`~pdtorch.errors.NonFiniteError` naming ``label`` (default ``system/method``),
+    the episode's initial state, the step, the state and the action.
     """
     system = objective.system
     if int(horizon) != horizon or horizon < 1:
@@ -120,6 +125,11 @@ def rollout(
         )
     b, n, m = x0.shape[0], system.state_dim, system.action_dim
     x = x0.to(DTYPE).clone()
+    label = label or f"{system.name}/{method.name}"
+    bad = ~torch.isfinite(x).all(1)
+    if bool(bad.any()):
+        i = int(bad.nonzero()[0])
+        raise NonFiniteError(f"{label}: initial state {i} is {vector_text(x[i].tolist())}")
     states = torch.empty(horizon + 1, b, n, dtype=DTYPE)
     actions = torch.zeros(horizon, b, m, dtype=DTYPE)
     rewards = torch.zeros(horizon, b, dtype=DTYPE)
@@ -148,6 +158,7 @@ def rollout(
         with torch.no_grad():
             u = system.clip_action(derivation.actions.detach().to(DTYPE))
             x_next, r, done = objective.transition(xa, u)
+        _check_finite(label, x0, rows, k, xa, u, x_next, r)
         if rows is None:
             x, u_last, rewards[k] = x_next, u, r
             rows = torch.arange(b)
@@ -170,6 +181,29 @@ def rollout(
         lengths=lengths,
         system=system,
         gamma=float(objective.gamma),
+    )
+
+
+def _check_finite(label, x0, rows, step, x, u, x_next, r) -> None:
+    """Raise :class:`NonFiniteError` for the first row of a step whose action, next state or
+    reward is NaN or infinite: one check over the whole batch per step."""
+    finite = torch.isfinite(u).all(1) & torch.isfinite(x_next).all(1) & torch.isfinite(r)
+    if bool(finite.all()):
+        return
+    i = int((~finite).nonzero()[0])
+    row = i if rows is None else int(rows[i])
+    if not bool(torch.isfinite(u[i]).all()):
+        cause = (
+            "the method derived a non-finite action (its objective G is NaN or infinite for "
+            "some candidate: the system's model or the V-function is not finite there)"
+        )
+    else:
+        cause = "the system's transition is not finite there (sampling checks only the cores)"
+    state, action, after = (vector_text(v[i].tolist()) for v in (x, u, x_next))
+    raise NonFiniteError(
+        f"{label}: the episode from initial state {row} {vector_text(x0[row].tolist())} at "
+        f"step {step}: state {state} under action {action} gave next state {after} and "
+        f"reward {float(r[i]):.6g}; {cause}"
     )
 
 
@@ -280,10 +314,12 @@ def evaluate_columns(
     bad = [r for r in rows if not 0 <= r < x0.shape[0]]
     if bad:
         raise ValueError(f"trajectory rows {bad} outside the {x0.shape[0]} initial states")
-    roll = rollout(make_objective(vfunction, objective), method, x0, horizon, progress=progress)
-    columns = episode_columns(
-        system_name or vfunction.system.name, method.name, roll, vfunction=representation
+    system_name = system_name or vfunction.system.name
+    label = f"system {system_name}, method {method.name} ({representation} V-function)"
+    roll = rollout(
+        make_objective(vfunction, objective), method, x0, horizon, progress=progress, label=label
     )
+    columns = episode_columns(system_name, method.name, roll, vfunction=representation)
     idx = torch.tensor(rows, dtype=torch.long)
     trajectories = {
         "states": roll.states[:, idx].permute(1, 0, 2).contiguous().numpy(),

@@ -21,8 +21,10 @@ The entry point's name is the registry name and must equal the class's ``name``.
 also name classes itself, ``plugins: [my_module:MyMethod]`` (see :func:`register_config`).
 Every ``pdtorch`` process finds the same entry points, so the Snakefile's validation, every
 job and the report see the same registry. A broken plugin (it does not import, is not a
-subclass of its kind, or its name clashes with a built-in or another plugin) is one line naming
-the entry point and its package.
+subclass of its kind, or its name clashes with a built-in or another plugin) is left out with a
+warning, one line naming the entry point and its package: configs that do not name it run, and
+``pdtorch plugins`` lists it as broken with the reason. A config that names it (or the name it
+clashes over: which class was meant is unknown) fails in that one line.
 """
 
 from __future__ import annotations
@@ -30,12 +32,15 @@ from __future__ import annotations
 import collections
 import importlib
 import importlib.metadata
+import logging
 import os
 import sys
 from collections.abc import Iterable
 from typing import Any
 
 from .errors import ConfigError
+
+log = logging.getLogger("pdtorch.plugins")
 
 # registry kind -> entry-point group
 GROUPS = {
@@ -64,6 +69,7 @@ class Registry(collections.UserDict):
         self.base = base
         self.builtins = dict(builtins)
         self.origins: dict[str, str] = dict.fromkeys(builtins, "pdtorch (built in)")
+        self.broken: dict[str, str] = {}  # name -> why its entry point was left out (one line)
         self._data: dict[str, type] | None = None
 
     @property
@@ -73,11 +79,27 @@ class Registry(collections.UserDict):
             self._data = data  # before loading: a plugin that imports pdtorch sees the built-ins
             try:
                 for ep in entry_points(GROUPS[self.kind]):
-                    self._add_entry_point(data, ep)
+                    try:
+                        self._add_entry_point(data, ep)
+                    except PluginError as exc:
+                        self._leave_out(data, ep.name, exc.one_line())
             except BaseException:
                 self._data = None  # report it again on the next access
                 raise
         return self._data
+
+    def _leave_out(self, data: dict[str, type], name: str, reason: str) -> None:
+        """Record a broken entry point (and warn, one line); a plugin it clashed with goes
+        too, since which of the two a config means is unknown."""
+        if name in data and name not in self.builtins:
+            del data[name]
+        self.broken[name] = reason
+        log.warning("%s; left out: a config that names %r fails", reason, name)
+
+    def unusable(self, name: str) -> str | None:
+        """Why ``name`` cannot be used (its plugin is broken, or clashes), else None."""
+        self.data  # noqa: B018 - load the entry points first
+        return self.broken.get(name)
 
     @data.setter
     def data(self, value: dict[str, type]) -> None:  # UserDict.__init__ is not called
@@ -174,9 +196,12 @@ def register_config(specs: Iterable[str] | None, registries: Iterable[Registry])
 
 
 def describe(registries: Iterable[Registry]) -> list[str]:
-    """One line per registered class: kind, name, where it comes from (``pdtorch plugins``)."""
+    """One line per registered class: kind, name, where it comes from (``pdtorch plugins``);
+    then one per broken entry point: kind, name, ``broken:`` and the reason."""
     lines = []
     for reg in registries:
         for name in sorted(reg):
             lines.append(f"{reg.kind}\t{name}\t{reg.origins.get(name, '?')}")
+        for name in sorted(reg.broken):
+            lines.append(f"{reg.kind}\t{name}\tbroken: {reg.broken[name]}")
     return lines

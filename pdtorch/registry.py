@@ -8,6 +8,10 @@ from typing import Any
 
 def build(registry: dict[str, type], kind: str, name: str, params: dict[str, Any]) -> Any:
     """``registry[name](**params)``, with errors that list the valid names and parameters."""
+    unusable = getattr(registry, "unusable", None)  # a plugin registry's broken entry points
+    reason = unusable(name) if unusable else None
+    if reason:
+        raise ValueError(f"{kind} {name!r} cannot be used: {reason}")
     if name not in registry:
         raise ValueError(f"unknown {kind} {name!r}; valid {kind}s: {', '.join(sorted(registry))}")
     cls = registry[name]

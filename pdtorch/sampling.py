@@ -10,6 +10,7 @@ from collections.abc import Iterator, Sequence
 
 import torch
 
+from .errors import NonFiniteError, vector_text
 from .fuzzy import FuzzyPartition
 from .io import load_artifact, save_artifact
 from .progress import bar as tqdm
@@ -253,10 +254,7 @@ def sample_core_actions(
         for s in range(0, n_states, chunk_size):
             e = min(s + chunk_size, n_states)
             x_next, r, done = system.transition(states[s:e], actions[s:e].to(DTYPE))
-            if not torch.isfinite(x_next).all() or not torch.isfinite(r).all():
-                raise FloatingPointError(
-                    f"{system.name}: non-finite transition from a core under its own action"
-                )
+            _check_finite(system, states[s:e], actions[s:e].to(DTYPE), x_next, r, s)
             lo, t = partition.cells(x_next)
             base[s:e, 0] = (lo * ext_strides).sum(0).to(torch.int32)
             frac[:, s:e, 0] = t
@@ -383,11 +381,21 @@ def _next_states(system: System, states, actions, chunk_size: int, progress: boo
             x = states[s:e].repeat_interleave(n_actions, dim=0)
             u = actions.repeat(e - s, 1)
             x_next, r, done = system.transition(x, u)
-            if not torch.isfinite(x_next).all() or not torch.isfinite(r).all():
-                bad = (~torch.isfinite(x_next).all(1)) | (~torch.isfinite(r))
-                i = int(bad.nonzero()[0])
-                raise FloatingPointError(
-                    f"{system.name}: non-finite transition from state {x[i].tolist()} "
-                    f"under action {u[i].tolist()}"
-                )
+            _check_finite(system, x, u, x_next, r, s, n_actions)
             yield s, e, x_next, r, done
+
+
+def _check_finite(system: System, x, u, x_next, r, first: int, per_core: int = 1) -> None:
+    """Raise :class:`NonFiniteError` naming the first transition ``(x, u) -> (x_next, r)`` of a
+    chunk that is NaN or infinite; ``first`` is the chunk's first core, ``per_core`` the
+    transitions per core (the chunk's rows are core-major)."""
+    finite = torch.isfinite(x_next).all(1) & torch.isfinite(r)
+    if bool(finite.all()):
+        return
+    i = int((~finite).nonzero()[0])
+    state, action, after = (vector_text(v[i].tolist()) for v in (x, u, x_next))
+    raise NonFiniteError(
+        f"{system.name}: sampling core {first + i // per_core} at state {state} under action "
+        f"{action} gave next state {after} and reward {float(r[i]):.6g}; the system's "
+        f"transition must be finite on the whole grid (check its model there, or the grid)"
+    )

@@ -7,13 +7,17 @@ that names the true cause, and says in one line which file and which rule remake
 
 1. the file exists;
 2. it is complete: not empty, its last line ends (a cut file's does not), it parses as CSV,
-   no row lacks a value in a key column, and an episode table holds, per system, the same
-   initial states ``0 .. n-1`` for every method (a file cut at a line end loses the end of
-   its last method's episodes) -- else it is *corrupt* and moved aside to ``<name>.corrupt``,
-   as a corrupt artifact is (:mod:`pdtorch.io`), so that rerunning Snakemake remakes it;
+   no row lacks a value in a key column (a column that names the row, not a metric), and an
+   episode table holds, per system, the same initial states ``0 .. n-1`` for every method (a
+   file cut at a line end loses the end of its last method's episodes) -- else it is
+   *corrupt* and moved aside to ``<name>.corrupt``, as a corrupt artifact is
+   (:mod:`pdtorch.io`), so that rerunning Snakemake remakes it;
 3. its columns are this pdtorch's -- else it was written by another pdtorch version (or is
    another table), and a workflow job moves it aside to ``<name>.rejected``
-   (:func:`pdtorch.io.wrong`).
+   (:func:`pdtorch.io.wrong`);
+4. its metrics are finite -- a NaN or infinite metric is not corruption but a closed loop that
+   went non-finite, which this pdtorch's evaluation refuses (naming the state and step): the
+   table is *wrong* and moved aside to ``<name>.rejected`` in a workflow job, like 3.
 
 Whether the tables together hold the config's whole plan is a question about the set of
 tables, not about one file, and not this module's.
@@ -43,26 +47,31 @@ class TableKind:
     exact: bool = True  # the columns in order, else at least these
     episodes: bool = False  # one row per (system, vfunction, method, initial_state)
     columns: tuple[str, ...] = ()  # fixed columns; else the reader passes its writer's list
+    metrics: tuple[str, ...] = ()  # measured columns, finite in every row
 
 
-_EPISODE_KEYS = ("system", "method", "vfunction", "initial_state", "avg_reward")
+_EPISODE_KEYS = ("system", "method", "vfunction", "initial_state")
+_EPISODE_METRICS = ("avg_reward", "discounted_return", "ss_error", "chattering")
 KINDS: dict[str, TableKind] = {
     "evaluation": TableKind(
         "episode table",
         "evaluate",
         _EPISODE_KEYS,
         episodes=True,
+        metrics=_EPISODE_METRICS,
     ),
     "episodes": TableKind(
         "episode table",
         "stats",
         _EPISODE_KEYS,
         episodes=True,
+        metrics=_EPISODE_METRICS,
     ),
     "summary": TableKind(
         "summary table",
         "stats",
-        ("system", "method", "vfunction", "n", "mean_avg_reward"),
+        ("system", "method", "vfunction", "n"),
+        metrics=("mean_avg_reward",),
     ),
     "tests": TableKind(
         "test table",
@@ -132,6 +141,9 @@ def read_table(
         short = _short_episodes(table)
         if short:
             raise _corrupt(path, spec, short, remake)
+    non_finite = _non_finite(table, spec)
+    if non_finite:
+        raise wrong(path, f"{spec.title} {path}: {non_finite}", remake)
     return table
 
 
@@ -153,6 +165,29 @@ def _short_episodes(table: pd.DataFrame) -> str | None:
                     f"methods {n}"
                 )
     return None
+
+
+def _non_finite(table: pd.DataFrame, spec: TableKind) -> str | None:
+    """The first row with a NaN or infinite metric, described, or None. Not corruption (the
+    file is whole): the evaluation that wrote it reached NaN, which this pdtorch's refuses."""
+    if not spec.metrics:
+        return None
+    values = table[list(spec.metrics)].apply(pd.to_numeric, errors="coerce").to_numpy(float)
+    bad = ~np.isfinite(values)
+    if not bad.any():
+        return None
+    row, col = (int(i[0]) for i in np.nonzero(bad))
+    where = "/".join(str(table[k].iloc[row]) for k in ("system", "vfunction", "method"))
+    if "initial_state" in table:
+        where += f", initial state {table['initial_state'].iloc[row]}"
+    metric = spec.metrics[col]
+    raw = table[metric].iloc[row]
+    shown = "empty, i.e. NaN" if pd.isna(raw) else str(raw)  # NaN is written as an empty cell
+    return (
+        f"line {row + 2} ({where}) holds a non-finite {metric} ({shown}), "
+        f"from a closed loop that reached NaN or infinity (this pdtorch's evaluate job fails "
+        f"there instead, naming the state and step)"
+    )
 
 
 def read_trajectories(path: str | os.PathLike) -> dict[str, np.ndarray]:

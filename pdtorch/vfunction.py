@@ -21,13 +21,14 @@ from __future__ import annotations
 import dataclasses
 import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import torch
 
 from . import systems
 from .fuzzy import CoreGrid, FuzzyPartition
-from .io import ArtifactError, load_artifact, remade_by, save_artifact
+from .io import load_artifact, remade_by, save_artifact, wrong
 from .systems.base import System
 
 KIND = "vfunction"
@@ -159,9 +160,12 @@ def load_vfunction(
             config_hash=data["config_hash"],
         )
     except (ValueError, KeyError, TypeError) as exc:
-        raise ArtifactError(
-            f"{path}: not a valid {cls.representation} V-function ({exc}); remake it with "
-            f"{remade_by(KIND, cls.stage)}"
+        # readable, but not what this pdtorch's classes make of it (e.g. a system parameter
+        # renamed since): wrong, so that a workflow job moves it aside and a rerun remakes it
+        raise wrong(
+            Path(path),
+            f"{path}: not a valid {cls.representation} V-function ({exc})",
+            remade_by(KIND, stage or cls.stage),
         ) from None
 
 

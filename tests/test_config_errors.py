@@ -143,8 +143,10 @@ def test_snakemake_gives_the_same_line_and_starts_no_job(kind, tmp_path, caplog)
     workdir.mkdir()
     proc = snakemake(workdir, "--cores", "1", configfile=path, check=False)
     text = proc.stdout + proc.stderr
-    assert proc.returncode != 0
+    assert proc.returncode == 2
     line = _message(text)
+    # the message is all Snakemake prints: no "WorkflowError in file ...", no frames after it
+    assert proc.stderr.splitlines() == [line] and not proc.stdout.strip(), text
     for word in words:
         assert word in line, f"{kind}: {word!r} not in:\n{text[-2000:]}"
     assert not (workdir / "results").exists(), "a job (or the run) started"
@@ -297,9 +299,41 @@ def test_config_override_of_a_block_by_an_empty_mapping_is_refused(tmp_path):
     """``--config methods={}`` would merge into methods and change nothing: refused."""
     proc = snakemake(tmp_path, "-n", "--config", "methods={}", check=False)
     text = proc.stdout + proc.stderr
-    assert proc.returncode != 0 and "Building DAG" not in text
+    assert proc.returncode == 2 and "Building DAG" not in text
     assert "invalid config: --config methods={} changes nothing" in text
     assert "--configfile" in _message(text)
+    assert proc.stderr.splitlines() == [_message(text)], text  # one line, nothing after it
+
+
+@pytest.fixture
+def read_only_results(tmp_path):
+    """A working directory whose (empty) results/ is a read-only bind mount (needs root and
+    mount permission; skipped, saying why, elsewhere)."""
+    results = tmp_path / "results"
+    results.mkdir()
+    proc = subprocess.run(["mount", "--bind", str(results), str(results)], capture_output=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot bind-mount here: {proc.stderr.decode().strip()}")
+    try:
+        subprocess.run(["mount", "-o", "remount,bind,ro", str(results)], check=True)
+        yield tmp_path
+    finally:
+        subprocess.run(["umount", str(results)], check=False)
+
+
+@pytest.mark.slow
+def test_an_unwritable_results_directory_is_the_last_line_and_nothing_after(read_only_results):
+    """The check runs when jobs are about to start (Snakemake's banner and job table come
+    first); its one line ends the output, exit 2 (before: a WorkflowError header, the line,
+    then the Snakefile's frames)."""
+    proc = snakemake(read_only_results, "--cores", "1", check=False)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    assert lines[-1] == (
+        "cannot write to results: Read-only file system; nothing was run and nothing was "
+        "removed (make results writable, or run elsewhere with --directory)"
+    ), proc.stderr[-3000:]
+    assert "WorkflowError" not in proc.stderr and "Traceback" not in proc.stderr
 
 
 @pytest.mark.slow
@@ -330,6 +364,8 @@ def test_a_snakefile_of_another_checkout_is_refused_in_one_line(tmp_path):
     cmd[cmd.index("--snakefile") + 1] = str(clone / "Snakefile")
     proc = subprocess.run(cmd, capture_output=True, text=True, env=snakemake_env())
     text = proc.stdout + proc.stderr
-    assert proc.returncode != 0 and "Building DAG" not in text
+    assert proc.returncode == 2 and "Building DAG" not in text
     assert "runs pdtorch from" in text and str(ROOT / "pdtorch") in text
     assert str(clone / "pdtorch") in text and "pip install -e" in text
+    (line,) = proc.stderr.splitlines()  # the message only: no WorkflowError header, no frames
+    assert line.startswith("the jobs' `pdtorch` (") and not proc.stdout.strip(), text

@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from pdtorch import cli, derivation, systems
 from pdtorch import config as cfg
 from pdtorch.derivation.base import Derivation, Method, Objective
+from pdtorch.errors import NonFiniteError, UserError
 from pdtorch.evaluation import (
     TABLE_COLUMNS,
     Rollout,
@@ -205,6 +206,56 @@ def test_all_rows_terminal_at_start_take_no_decisions():
     assert method.calls == []
     assert roll.lengths.tolist() == [0, 0]
     assert (roll.rewards == 0).all() and torch.equal(roll.states[-1], x0)
+
+
+# ------------------------------------------------------------------ non-finite closed loop
+@dataclasses.dataclass(frozen=True)
+class HoleyWalk(Walk):
+    """Walk whose model is NaN (next state) from states in (0.6, 0.9): between any cores."""
+
+    name = "holey_walk"
+    reward_hole: bool = False
+
+    def transition(self, x, u):
+        x_next, r, done = super().transition(x, u)
+        hole = (x[:, 0] > 0.6) & (x[:, 0] < 0.9)
+        if self.reward_hole:
+            return x_next, torch.where(hole, torch.inf, r), done
+        return torch.where(hole[:, None], torch.nan, x_next), r, done
+
+
+def _roll(system, method, x0, horizon=8):
+    objective = types.SimpleNamespace(system=system, gamma=0.9, transition=system.transition)
+    return rollout(objective, method, torch.tensor(x0, dtype=torch.float64), horizon)
+
+
+def test_a_nan_next_state_names_the_episode_step_state_and_action():
+    # row 0 ends at step 0 (terminal), so at step 2 the running rows are 1 and 2: the message
+    # must name row 2 (its initial state), not the second running row's index
+    with pytest.raises(NonFiniteError) as err:
+        _roll(HoleyWalk(), Push(), [[0.5], [-2.0], [-0.2]])
+    assert err.value.one_line() == (
+        "non-finite value: holey_walk/push: the episode from initial state 2 [-0.2] at step 2: "
+        "state [0.8] under action [0.5] gave next state [nan] and reward -1; the system's "
+        "transition is not finite there (sampling checks only the cores)"
+    )
+    assert isinstance(err.value, UserError)
+
+
+def test_a_non_finite_reward_and_a_nan_action_are_named_too():
+    with pytest.raises(NonFiniteError, match=r"initial state 1 \[0.3\] at step 1: state \[0.8\].*"
+                       r"next state \[1.3\] and reward inf"):  # fmt: skip
+        _roll(HoleyWalk(reward_hole=True), Push(), [[-2.0], [0.3]])
+    with pytest.raises(NonFiniteError, match=r"at step 0: .*under action \[nan\].*the method "
+                       r"derived a non-finite action"):  # fmt: skip
+        _roll(Walk(), Push(value=math.nan), [[-1.0]])
+    with pytest.raises(NonFiniteError, match=r"walk/push: initial state 1 is \[nan\]"):
+        _roll(Walk(), Push(), [[0.0], [math.nan]])
+
+
+def test_a_finite_rollout_is_unchanged_by_the_check():
+    roll = _roll(HoleyWalk(), Push(), [[-2.0], [1.5]], horizon=3)  # never in the hole
+    assert roll.states[:, 0, 0].tolist() == [-2.0, -1.5, -1.0, -0.5]
 
 
 # ------------------------------------------------------------------ metrics

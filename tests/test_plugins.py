@@ -15,6 +15,7 @@ from conftest import QUICK, ROOT, snakemake_env
 from pdtorch import config as cfg
 from pdtorch import derivation, representations, systems
 from pdtorch.plugins import PluginError, Registry, entry_points, register_config
+from pdtorch.registry import build
 from pdtorch.systems.base import System
 
 EXAMPLE = ROOT / "examples" / "cartpole_swingup"
@@ -107,29 +108,45 @@ def test_an_entry_point_joins_the_registry_naming_its_package(plugin_path):
         ("fakeplug:Misnamed", "is named 'something_else'"),
     ],
 )
-def test_a_broken_entry_point_is_one_line_naming_it_and_its_package(plugin_path, value, expected):
+def test_a_broken_entry_point_is_left_out_in_one_line_naming_it_and_its_package(
+    plugin_path, value, expected, caplog
+):
     name = "something" if "Misnamed" not in value else "bad_name"
     fake_distribution(plugin_path, "broken-plug", {"pdtorch.systems": {name: value}})
-    with pytest.raises(PluginError) as err:
-        dict(systems_registry())
-    line = err.value.one_line()
+    reg = systems_registry()
+    with caplog.at_level("WARNING", logger="pdtorch.plugins"):
+        names = set(reg)  # loading does not raise: the built-ins and good plugins stay usable
+    assert name not in names and {"pendulum", "double_pendulum"} <= names
+    (record,) = caplog.records
+    line = record.getMessage()
     assert "\n" not in line and line.startswith("plugin error: system plugin")
     assert f"{name!r}" in line and "broken-plug 1.0" in line and value in line
-    assert expected in line
+    assert expected in line and line.endswith(f"left out: a config that names {name!r} fails")
+    # naming it fails in that line (the registry's builder, which every config check uses)
+    with pytest.raises(ValueError, match="cannot be used: plugin error: system plugin") as err:
+        build(reg, "system", name, {})
+    assert expected in str(err.value) and "broken-plug 1.0" in str(err.value)
+    assert reg.unusable("pendulum") is None and build(reg, "system", "pendulum", {}).name
 
 
-def test_a_name_clash_names_both_sides(plugin_path):
+def test_a_name_clash_names_both_sides_and_makes_the_name_unusable(plugin_path, caplog):
     fake_distribution(
         plugin_path, "clash-plug", {"pdtorch.systems": {"pendulum": "fakeplug:Imposter"}}
     )
-    with pytest.raises(PluginError) as err:
-        dict(systems_registry())
-    line = err.value.one_line()
+    reg = systems_registry()
+    with caplog.at_level("WARNING", logger="pdtorch.plugins"):
+        assert reg["pendulum"] is systems.REGISTRY.builtins["pendulum"]  # never replaced
+    line = reg.unusable("pendulum")
     assert "system plugin 'pendulum' (fakeplug:Imposter" in line and "clash-plug 1.0" in line
     assert "clashes with the system 'pendulum' of pdtorch (built in)" in line
+    assert caplog.records[0].getMessage().startswith(line)
+    # which of the two a config means is unknown: it fails, naming the clash
+    with pytest.raises(ValueError, match="system 'pendulum' cannot be used: .*clashes"):
+        build(reg, "system", "pendulum", {})
+    assert reg.unusable("double_pendulum") is None  # the other built-ins run
 
 
-def test_a_clash_between_two_plugins_names_both_packages(plugin_path):
+def test_a_clash_between_two_plugins_names_both_packages_and_leaves_both_out(plugin_path):
     fake_distribution(
         plugin_path / "a", "first-plug", {"pdtorch.systems": {"slow_pendulum": "fakeplug:Slow"}}
     )
@@ -138,11 +155,11 @@ def test_a_clash_between_two_plugins_names_both_packages(plugin_path):
     )
     sys.path[:0] = [str(plugin_path / "a"), str(plugin_path / "b")]
     try:
-        with pytest.raises(PluginError) as err:
-            dict(systems_registry())
+        reg = systems_registry()
+        assert "slow_pendulum" not in reg
     finally:
         del sys.path[:2]
-    line = err.value.one_line()
+    line = reg.unusable("slow_pendulum")
     assert "first-plug 1.0" in line and "second-plug 1.0" in line and "clashes" in line
 
 
@@ -229,17 +246,84 @@ def test_a_config_plugin_in_the_working_directory_reaches_every_command(tmp_path
     assert "a valid config" in proc.stderr
 
 
-def test_a_broken_installed_plugin_is_one_line_from_the_command_line(tmp_path):
-    fake_distribution(tmp_path, "broken-plug", {"pdtorch.methods": {"oops": "nosuchmodule:Thing"}})
+def _pdtorch(args: list[str], pythonpath: Path, cwd: Path | None = None):
     env = snakemake_env()
-    env["PYTHONPATH"] = str(tmp_path)
+    env["PYTHONPATH"] = str(pythonpath)
+    return subprocess.run(
+        [sys.executable, "-m", "pdtorch.cli", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+    )
+
+
+BROKEN_METHOD = "derivation method plugin 'oops' (nosuchmodule:Thing, entry point pdtorch.methods"
+
+
+def test_a_broken_installed_plugin_warns_in_one_line_and_other_configs_run(tmp_path):
+    """Before, a broken entry point stopped every config, quick.yaml too, with exit 2."""
+    fake_distribution(tmp_path, "broken-plug", {"pdtorch.methods": {"oops": "nosuchmodule:Thing"}})
+    proc = _pdtorch(["check", "--config", str(QUICK)], tmp_path)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+    (warning,) = [line for line in proc.stderr.splitlines() if "WARNING" in line]
+    assert f"plugin error: {BROKEN_METHOD} of broken-plug 1.0) failed to load" in warning
+    assert "ModuleNotFoundError" in warning and "left out" in warning
+    assert "a valid config" in proc.stderr
+
+
+def test_pdtorch_plugins_lists_a_broken_plugin_with_its_reason(tmp_path):
+    fake_distribution(tmp_path, "broken-plug", {"pdtorch.methods": {"oops": "nosuchmodule:Thing"}})
+    proc = _pdtorch(["plugins"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert "system\tpendulum\tpdtorch (built in)" in lines
+    (broken,) = [line for line in lines if "\toops\t" in line]
+    kind, name, origin = broken.split("\t")
+    assert (kind, name) == ("derivation method", "oops")
+    assert origin.startswith(f"broken: plugin error: {BROKEN_METHOD} of broken-plug 1.0)")
+    assert "ModuleNotFoundError" in origin
+
+
+def test_a_config_naming_a_broken_plugin_fails_in_one_line_naming_it(tmp_path):
+    fake_distribution(tmp_path, "broken-plug", {"pdtorch.methods": {"oops": "nosuchmodule:Thing"}})
+    config = quick_pendulum_config()
+    config["methods"]["oops"] = {}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
+    proc = _pdtorch(["check", "--config", "c.yaml"], tmp_path, cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    (error,) = [line for line in proc.stderr.splitlines() if " ERROR " in line]
+    assert "invalid config: methods.oops: derivation method 'oops' cannot be used:" in error
+    assert f"{BROKEN_METHOD} of broken-plug 1.0) failed to load" in error
+
+
+@pytest.mark.slow  # two Snakemake start-ups
+def test_the_snakefile_runs_other_configs_and_names_the_broken_plugin_of_one(tmp_path):
+    """The Snakefile's own validation: quick.yaml plans its jobs (one warning line); a config
+    naming the broken method stops in one line, before any job."""
+    from conftest import snakemake_command
+
+    plug = tmp_path / "plug"
+    fake_distribution(plug, "broken-plug", {"pdtorch.methods": {"oops": "nosuchmodule:Thing"}})
+    env = snakemake_env()
+    env["PYTHONPATH"] = str(plug)
+    work = tmp_path / "work"
+    work.mkdir()
     proc = subprocess.run(
-        [sys.executable, "-m", "pdtorch.cli", "check", "--config", str(QUICK)],
+        snakemake_command(work, "-n", "--cores", "1"), env=env, capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert f"plugin error: {BROKEN_METHOD} of broken-plug 1.0) failed" in proc.stderr
+    config = yaml.safe_load(QUICK.read_text())
+    config["methods"]["oops"] = {}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
+    proc = subprocess.run(
+        snakemake_command(work, "-n", "--cores", "1", configfile=tmp_path / "c.yaml"),
         env=env,
         capture_output=True,
         text=True,
     )
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
-    (line,) = proc.stderr.strip().splitlines()
-    assert "plugin error: derivation method plugin 'oops'" in line and "broken-plug 1.0" in line
-    assert "ModuleNotFoundError" in line
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("invalid config: methods.oops: derivation method 'oops' cannot be used")
+    assert "broken-plug 1.0" in last and "Traceback" not in proc.stderr

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
 import torch
 
 from pdtorch import systems
+from pdtorch.errors import NonFiniteError, UserError
 from pdtorch.fuzzy import FuzzyPartition, make_cores
 from pdtorch.sampling import Transitions, action_grid, sample_transitions
+from pdtorch.systems.pendulum import Pendulum
 
 F64 = torch.float64
 
@@ -126,8 +129,45 @@ def test_non_finite_transition_is_reported():
     part = FuzzyPartition(
         [make_cores(-math.pi, math.pi, 4, periodic=True), torch.tensor([-1.0, 1.0])], [True, False]
     )
-    with pytest.raises(FloatingPointError, match="non-finite transition"):
-        sample_transitions(system, part, action_grid(system.discrete_actions()))
+    with pytest.raises(NonFiniteError, match="non-finite value: pendulum: sampling core 0 at"):
+        try:
+            sample_transitions(system, part, action_grid(system.discrete_actions()))
+        except NonFiniteError as exc:
+            raise NonFiniteError(exc.one_line()) from None
+
+
+@dataclasses.dataclass(frozen=True)
+class NanAtOneCore(Pendulum):
+    """NaN next state at one core, under one action only."""
+
+    name = "nan_at_one_core"
+
+    def transition(self, x, u):
+        x_next, r, done = super().transition(x, u)
+        core = pendulum_setup()[1].core_states()[BAD_CORE]
+        hit = (x == core).all(1) & (u[:, 0] == BAD_ACTION)
+        return torch.where(hit[:, None], torch.nan, x_next), r, done
+
+
+BAD_CORE, BAD_ACTION = 13, 3.0
+
+
+@pytest.mark.parametrize("chunk_size", [1, 4, 5, 4096])
+def test_a_nan_at_one_core_names_that_core_state_and_action(chunk_size):
+    """The core index counts across chunks and actions (rows are core-major)."""
+    _, part, actions = pendulum_setup()
+    system = NanAtOneCore()
+    x = part.core_states()[BAD_CORE]
+    with pytest.raises(NonFiniteError) as err:
+        sample_transitions(system, part, actions, chunk_size=chunk_size)
+    expected = (
+        f"non-finite value: nan_at_one_core: sampling core {BAD_CORE} at state "
+        f"[{x[0]:.6g}, {x[1]:.6g}] under action [{BAD_ACTION:g}] gave next state [nan, nan] and "
+        f"reward "
+    )
+    line = err.value.one_line()
+    assert line.startswith(expected) and "\n" not in line, line
+    assert isinstance(err.value, UserError)  # one line and exit status 2 from the command line
 
 
 def test_save_load_round_trip(tmp_path):

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pandas as pd
 import pytest
 from conftest import QUICK
 from test_io import make_vfunction
@@ -74,6 +75,47 @@ def test_another_versions_columns_are_wrong_and_moved_aside_only_in_a_job(
     with pytest.raises(ArtifactError, match=r"moved it to episodes.csv.rejected; rerun snakemake"):
         read_table(episodes_csv, "episodes", TABLE_COLUMNS)
     assert not episodes_csv.exists()
+
+
+@pytest.mark.parametrize("metric", ["avg_reward", "discounted_return", "ss_error", "chattering"])
+@pytest.mark.parametrize("value", [np.nan, np.inf])
+def test_a_non_finite_metric_is_named_not_called_corrupt(episodes_csv, monkeypatch, metric, value):
+    """Before, a NaN avg_reward was "corrupt: line 2 lacks a value in a key column", and the
+    rerun the message asked for wrote the same NaN: a loop that never named the cause."""
+    table = _episodes(n=6)
+    table.loc[7, metric] = value
+    table.to_csv(episodes_csv, index=False)
+    row = table.iloc[7]
+    where = (
+        f"{row['system']}/{row['vfunction']}/{row['method']}, initial state {row['initial_state']}"
+    )
+    with pytest.raises(ArtifactError) as info:
+        read_table(episodes_csv, "episodes", TABLE_COLUMNS)
+    msg = info.value.one_line()
+    assert not isinstance(info.value, CorruptArtifactError) and "corrupt" not in msg, msg
+    assert msg.startswith(
+        f"episode table {episodes_csv}: line 9 ({where}) holds a non-finite {metric} "
+        f"({'empty, i.e. NaN' if np.isnan(value) else 'inf'}), from a closed loop that "
+        "reached NaN or infinity"
+    ), msg
+    assert msg.endswith("remake it with rule stats (`pdtorch stats`)"), msg
+    assert episodes_csv.exists()  # by hand: left where it is
+    monkeypatch.setenv(MOVE_WRONG_ASIDE, "1")
+    with pytest.raises(ArtifactError, match=r"moved it to episodes.csv.rejected; rerun snakemake"):
+        read_table(episodes_csv, "episodes", TABLE_COLUMNS)
+    assert not episodes_csv.exists()
+
+
+def test_a_nan_summary_mean_is_named_not_called_corrupt(tmp_path):
+    path = tmp_path / "summary.csv"
+    rows = {c: [1.0, 2.0] for c in SUMMARY_COLUMNS}
+    rows.update(system=["pendulum"] * 2, method=["discrete", "chebyshev"], vfunction=["m"] * 2)
+    rows["mean_avg_reward"] = [-1.0, np.nan]
+    pd.DataFrame(rows).to_csv(path, index=False)
+    with pytest.raises(ArtifactError, match=r"line 3 \(pendulum/m/chebyshev\) holds a non-finite "
+                       r"mean_avg_reward \(empty, i.e. NaN\)") as info:  # fmt: skip
+        read_table(path, "summary", SUMMARY_COLUMNS)
+    assert not isinstance(info.value, CorruptArtifactError)
 
 
 def test_a_wrong_vfunction_is_moved_aside_in_a_job(tmp_path, monkeypatch):

@@ -42,8 +42,11 @@ def check(config: dict[str, Any]) -> None:
         raise ConfigError("systems: at least one system is needed")
     for name in config["systems"]:
         model = model_name(config, name)
+        key = f"systems.{name}" + (".model" if model != name else "")
+        reason = systems.REGISTRY.unusable(model)
+        if reason:
+            raise ConfigError(f"{key}: system {model!r} cannot be used: {reason}")
         if model not in systems.REGISTRY:
-            key = f"systems.{name}" + (".model" if model != name else "")
             hint = "" if model != name else " (or give its model: a registered system)"
             raise ConfigError(
                 f"{key}: unknown system {model!r}{hint}; valid systems: "

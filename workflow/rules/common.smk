@@ -10,12 +10,19 @@ import tempfile
 from pathlib import Path
 
 import yaml
-from snakemake.exceptions import WorkflowError
 
 # The pdtorch checkout of this workflow: two levels above this file (workflow/rules/), wherever
 # the main Snakefile is (`snakemake -s <checkout>/Snakefile --directory myproject`, or a user's
 # Snakefile that uses this one as a module: then workflow.basedir is the user's directory).
 CHECKOUT = Path(str(workflow.current_basedir)).resolve().parents[1]
+
+
+def stop(message: str) -> None:
+    """Stop the workflow with ``message``: one line on stderr, exit status 2 (pdtorch's for a
+    user error). Not a WorkflowError: Snakemake prints that after a "WorkflowError in file
+    ..., line ...:" header and with the file's frames below it."""
+    print(" ".join(message.split()), file=sys.stderr)
+    sys.exit(2)
 
 
 def use_this_environment() -> None:
@@ -28,7 +35,7 @@ def reject_noop_overrides() -> None:
     """Refuse ``--config key={}``: Snakemake merges nested mappings, so it would change nothing."""
     for key, value in (workflow.config_settings.config or {}).items():
         if isinstance(value, dict) and not value:
-            raise WorkflowError(
+            stop(
                 f"invalid config: --config {key}={{}} changes nothing (--config merges "
                 f"mappings into the config's {key} block, it does not replace it); to run with "
                 f"another {key} block, write a config file and pass it with --configfile"
@@ -50,7 +57,7 @@ def check_jobs_run_this_checkout() -> None:
     here = CHECKOUT / "pdtorch"
     exe = shutil.which("pdtorch")
     if exe is None:
-        raise WorkflowError(
+        stop(
             f"no `pdtorch` command on PATH for the jobs to run: install this checkout "
             f"(pip install -e {CHECKOUT}) in the environment Snakemake runs in"
         )
@@ -67,7 +74,7 @@ def check_jobs_run_this_checkout() -> None:
     origin = proc.stdout.strip()
     there = Path(origin).resolve().parent if origin else None
     if there != here:
-        raise WorkflowError(
+        stop(
             f"the jobs' `pdtorch` ({exe}) runs pdtorch from {there or 'nowhere (not importable)'}, "
             f"but this workflow validates the config with {here}: install this checkout "
             f"(pip install -e {CHECKOUT}) or run the installed copy's Snakefile"
@@ -78,8 +85,8 @@ def validated(config: dict) -> dict:
     """The config checked and with its defaults filled in by pdtorch.config (one line if bad)."""
     try:
         return pdtorch.config.validate(config)
-    except pdtorch.config.ConfigError as exc:
-        raise WorkflowError(exc.one_line()) from None
+    except pdtorch.errors.UserError as exc:  # a bad key, or a broken plugin it names
+        stop(exc.one_line())
 
 
 def write_effective_config(path: Path) -> None:
@@ -113,10 +120,10 @@ def check_writable(directory: Path) -> None:
         with tempfile.TemporaryFile(dir=existing):
             pass
     except OSError as exc:
-        raise WorkflowError(
+        stop(
             f"cannot write to {existing}: {exc.strerror or exc}; nothing was run and nothing "
             f"was removed (make {existing} writable, or run elsewhere with --directory)"
-        ) from None
+        )
 
 
 # An output flagged `update` (Snakemake >= 9, which the Snakefile requires) is not deleted
@@ -236,6 +243,7 @@ reject_noop_overrides()
 use_this_environment()  # the rules run the `pdtorch` of the environment Snakemake runs in
 sys.path.insert(0, str(CHECKOUT))  # validate with this checkout's pdtorch ...
 import pdtorch.config  # noqa: E402
+import pdtorch.errors  # noqa: E402
 import pdtorch.io  # noqa: E402
 import pdtorch.plan  # noqa: E402
 
