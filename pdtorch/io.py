@@ -207,8 +207,15 @@ def load_artifact(
         raise ArtifactError(f"{kind} artifact {path} does not exist; {remake} makes it")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-    except OSError as exc:  # an I/O error is not corruption: leave the file alone
-        raise ArtifactError(f"cannot read {kind} artifact {path}: {exc.strerror or exc}") from None
+    except OSError as exc:
+        # torch reports many a cut file as OSError(EINVAL); an I/O error is not corruption
+        # (leave the file alone), and it shows when the bytes are read again
+        failed = read_error(path)
+        if failed is None:
+            raise _corrupt(path, kind, remake) from None
+        raise ArtifactError(
+            f"cannot read {kind} artifact {path}: {failed.strerror or exc.strerror or exc}"
+        ) from None
     except Exception:  # noqa: BLE001 - any unpickling failure means a corrupt file
         raise _corrupt(path, kind, remake) from None
     expected = f"pdtorch.{kind}/{version}"
@@ -246,6 +253,18 @@ def load_artifact(
             remake,
         )
     return data
+
+
+def read_error(path: str | os.PathLike) -> OSError | None:
+    """The error of reading every byte of ``path``, or None: whether a reader's OSError was
+    the disk's (it recurs) or the content's (a cut file that the reader seeks beyond)."""
+    try:
+        with open(path, "rb") as f:
+            while f.read(1 << 20):
+                pass
+    except OSError as exc:
+        return exc
+    return None
 
 
 def moving_wrong_aside() -> bool:

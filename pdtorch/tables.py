@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .io import ArtifactError, CorruptArtifactError, move_aside, remade_by, wrong
+from .io import ArtifactError, CorruptArtifactError, move_aside, read_error, remade_by, wrong
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,10 +199,11 @@ def read_trajectories(path: str | os.PathLike) -> dict[str, np.ndarray]:
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except OSError as exc:
-        if exc.errno is not None:  # an I/O error is not corruption: leave the file alone
-            raise ArtifactError(f"cannot read trajectories {path}: {exc}") from None
-        arrays = None
+    except OSError:
+        failed = read_error(path)
+        if failed is not None:  # an I/O error is not corruption: leave the file alone
+            raise ArtifactError(f"cannot read trajectories {path}: {failed}") from None
+        arrays = None  # the content's (a cut file), not the disk's
     except (ValueError, EOFError, KeyError, zipfile.BadZipFile):
         arrays = None
     if arrays is None or "states" not in arrays:

@@ -36,7 +36,6 @@ CONFIG = {
             "actions": None,
             "viteration": {"epsilon": 1.0e-3, "max_iterations": 2000},
             "evaluation": {"horizon": 40, "initial_states": 4, "trajectories": 1},
-            "representations": {"multilinear": {}, "pchip": {"methods": ["discrete"]}},
         }
     },
     "methods": {"discrete": {}, "fine_grid": {"points": 5}, "chebyshev": {"degree": 4}},
@@ -126,12 +125,6 @@ CASES = {
         _edit_artifact("system_params", {"no_such_constant": 1.0}),
         "pdtorch/vfunction.py:load_vfunction",
         "results/heal/pendulum/vfunction.pt: not a valid multilinear V-function",
-    ),
-    "cut PCHIP V-function": (
-        PENDULUM / "vfunction.pchip.pt",
-        _cut,
-        "pdtorch/io.py:load_artifact",
-        "vfunction artifact results/heal/pendulum/vfunction.pchip.pt is corrupt",
     ),
     "cut episode table": (
         PENDULUM / "eval" / "fine_grid.csv",

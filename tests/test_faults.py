@@ -21,6 +21,7 @@ import yaml
 from conftest import QUICK, ROOT, snakemake
 from test_io import make_vfunction
 
+import pdtorch.io
 from pdtorch.io import (
     ArtifactError,
     CorruptArtifactError,
@@ -106,9 +107,25 @@ def test_an_io_error_is_not_taken_for_corruption(tmp_path, monkeypatch):
         raise OSError(errno.EIO, "Input/output error")
 
     monkeypatch.setattr(torch, "load", eio)
+    monkeypatch.setattr(pdtorch.io, "open", eio, raising=False)  # the disk's: it recurs
     with pytest.raises(ArtifactError, match="cannot read vfunction artifact .*Input/output"):
         load_artifact(path, "vfunction")
     assert path.exists()  # left alone
+
+
+def test_a_cut_file_that_torch_reports_as_an_os_error_is_corrupt(tmp_path):
+    """torch.load reports most cuts of a larger file as OSError(EINVAL, no file name): before,
+    that was taken for an I/O error, the file stayed, and every rerun failed the same way."""
+    good = tmp_path / "good.pt"
+    save_artifact(good, "transitions", {"values": torch.arange(5000, dtype=torch.float64)})
+    raw = good.read_bytes()
+    path = tmp_path / "t.pt"
+    path.write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(OSError):
+        torch.load(path, weights_only=True)  # the premise (torch 2.13)
+    with pytest.raises(CorruptArtifactError, match="moved it to t.pt.corrupt; rerun snakemake"):
+        load_artifact(path, "transitions")
+    assert not path.exists()
 
 
 def run_cli(argv: list[str], capsys=None) -> tuple[int, str]:
