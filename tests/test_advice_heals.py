@@ -120,6 +120,12 @@ CASES = {
         "pdtorch/io.py:load_artifact",
         "was made from config hash '0123456789abcdef' but the current config gives",
     ),
+    "V-function made before code hashes were recorded": (
+        PENDULUM / "vfunction.pt",
+        _edit_artifact("code", {}),
+        "pdtorch/io.py:check_code",
+        "vfunction artifact results/heal/pendulum/vfunction.pt records no code hash of",
+    ),
     "V-function this pdtorch cannot build": (
         PENDULUM / "vfunction.pt",
         _edit_artifact("system_params", {"no_such_constant": 1.0}),
