@@ -72,6 +72,8 @@ def _documented_columns(section: str) -> list[str]:
         ("`summary.csv`", "pdtorch.stats", "SUMMARY_COLUMNS"),
         ("`tests.csv`", "pdtorch.stats", "TEST_COLUMNS"),
         ("`gym_eval.csv`", "pdtorch.gym.evaluate", "GYM_EVAL_COLUMNS"),
+        ("`<system>/reference.csv`", "pdtorch.reference", "TABLE_COLUMNS"),
+        ("`regret.csv`", "pdtorch.regret", "EPISODE_COLUMNS"),
     ],
 )
 def test_the_tables_page_lists_every_column_of_the_code(section, module, name):
@@ -81,6 +83,10 @@ def test_the_tables_page_lists_every_column_of_the_code(section, module, name):
         from pdtorch.gym.evaluate import EPISODE_COLUMNS
 
         columns = [*columns, *EPISODE_COLUMNS]
+    if module == "pdtorch.regret":  # and that one both regret tables
+        from pdtorch.regret import SUMMARY_COLUMNS
+
+        columns = [*columns, *SUMMARY_COLUMNS]
     assert sorted(set(documented)) == sorted(set(columns))
 
 

@@ -35,6 +35,7 @@ from .provenance import (
 from .tables import (
     TEST_TABLE_COLUMNS,
     paired_test_tables,
+    regret_tables,
     representation_tables,
     results_tables,
     significance_floors,
@@ -127,6 +128,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             methods=inputs.methods,
             system_info=system_info(inputs),
             tables=results_tables(inputs),
+            regret=regret_tables(inputs),
             representation_tables=representation_tables(inputs),
             test_tables=paired_test_tables(inputs),
             floors=significance_floors(inputs.tests, claims_mod.ALPHA),
@@ -134,7 +136,12 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             fewer=claims_mod.FEWER_FACTOR,
             figs=all_figures(inputs, figures_dir),
             claims=claims_mod.check_claims(
-                inputs.summary, inputs.tests, inputs.episodes, inputs.eval_systems, **stats
+                inputs.summary,
+                inputs.tests,
+                inputs.episodes,
+                inputs.eval_systems,
+                regret=inputs.regret,
+                **stats,
             ),
             studies=convergence.section(
                 inputs,
