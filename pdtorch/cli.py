@@ -139,6 +139,10 @@ def cmd_check(args: argparse.Namespace) -> None:
         len(config["systems"]),
         len(config["methods"]),
     )
+    from .config.method_budget import undeclared_costs
+
+    for line in undeclared_costs(config):
+        log.warning("%s", line)
     try:
         limit = memory.parse_limit(args.memory_limit) if args.memory_limit else None
     except ValueError as exc:

@@ -280,7 +280,17 @@ def evaluate_columns(
     bad = [r for r in rows if not 0 <= r < x0.shape[0]]
     if bad:
         raise ValueError(f"trajectory rows {bad} outside the {x0.shape[0]} initial states")
-    roll = rollout(make_objective(vfunction, objective), method, x0, horizon, progress=progress)
+    g = make_objective(vfunction, objective)
+    kind, why = g.route()
+    log.info(
+        "%s/%s/%s: objective %s (%s)",
+        system_name or vfunction.system.name,
+        representation,
+        method.name,
+        kind,
+        why,
+    )
+    roll = rollout(g, method, x0, horizon, progress=progress)
     columns = episode_columns(
         system_name or vfunction.system.name, method.name, roll, vfunction=representation
     )
@@ -290,6 +300,9 @@ def evaluate_columns(
         "actions": roll.actions[:, idx].permute(1, 0, 2).contiguous().numpy(),
         "rewards": roll.rewards[:, idx].T.contiguous().numpy(),
         "initial_state": np.asarray(rows, dtype=np.int64),
+        # what G ran as, for the report (strings: read back without pickle)
+        "objective": np.asarray([kind]),
+        "objective_reason": np.asarray([why]),
     }
     return columns, trajectories
 

@@ -33,14 +33,21 @@ method is never compared with itself, and a pair of methods is compared once: ``
   signed-rank test, and the one statistic that decides the *direction* of a comparison
   everywhere (report markers and claims): ``hl_shift > 0`` means the method's values are higher;
 - the probability of improvement ``P(X_method > X_baseline)`` over the paired episodes, ties
-  counting 1/2.
+  counting 1/2;
+- a practical-equivalence floor per outcome (:func:`floor`, config ``stats.floors``): a
+  comparison whose Hodges-Lehmann shift lies within it, ``|hl_shift| <= floor``, is *equal*
+  (column ``equal``) whatever its p-value - a difference below any physical meaning (a
+  chattering of 2e-11 against 0) decides nothing. Defaults (:data:`FLOORS`): ``avg_reward``
+  1e-4 of the pair's mean ``|avg_reward|`` (the reward's own scale on that system: rounding,
+  not control, below it); ``ss_error`` 0.01 of the system's ``success_tolerance``;
+  ``chattering`` (already ``|du|`` per step over the action span) 1e-3 of the action span.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -97,7 +104,11 @@ TEST_COLUMNS = [
     "mean_diff_ci_high",
     "hl_shift",
     "prob_improvement",
+    "floor",
+    "equal",
 ]
+# the practical-equivalence floors' defaults (config stats.floors), see floor()
+FLOORS = {"avg_reward": 1e-4, "ss_error": 0.01, "chattering": 1e-3}
 
 
 # ---------------------------------------------------------------------------- tables
@@ -217,6 +228,28 @@ def comparisons(
     return pairs
 
 
+def floor(
+    outcome: str,
+    x: np.ndarray,
+    y: np.ndarray,
+    fractions: Mapping[str, float] = FLOORS,
+    tolerance: float = 0.0,
+) -> float:
+    """The practical-equivalence floor of a comparison of paired ``x`` and ``y`` on ``outcome``:
+    ``fractions[outcome]`` of the outcome's scale - for ``avg_reward`` the mean of
+    ``(|x| + |y|) / 2`` (symmetric: a pair read either way has one floor), for ``ss_error`` the
+    system's success ``tolerance``, for ``chattering`` the action span (its unit). An outcome
+    without a fraction has floor 0 (only an exactly zero shift is equal)."""
+    fraction = float(fractions.get(outcome, 0.0))
+    if outcome == "avg_reward":
+        scale = float(np.mean((np.abs(x) + np.abs(y)) / 2)) if len(x) else 0.0
+    elif outcome == "ss_error":
+        scale = float(tolerance)
+    else:
+        scale = 1.0
+    return fraction * scale
+
+
 def paired_test(
     x: np.ndarray,
     y: np.ndarray,
@@ -249,6 +282,8 @@ def compare(
     seed: int = 0,
     confidence: float = 0.95,
     n_resamples: int = 9999,
+    floors: Mapping[str, float] = FLOORS,
+    tolerances: Mapping[str, float] | None = None,
 ) -> pd.DataFrame:
     """Paired tests of every method against every present baseline, for every outcome, within
     each (system, vfunction); then every method on a representation other than ``multilinear``
@@ -256,9 +291,12 @@ def compare(
 
     One row per test, columns :data:`TEST_COLUMNS`; Holm within each family (system, vfunction,
     outcome) of the within-representation tests, and within each (system, vfunction, outcome)
-    of the cross-representation ones.
+    of the cross-representation ones. ``floors``: the fractions of :func:`floor` per outcome;
+    ``tolerances``: system -> its success tolerance (the ``ss_error`` floor's scale; a system
+    without one has an ``ss_error`` floor of 0).
     """
     ci = {"seed": seed, "confidence": confidence, "n_resamples": n_resamples}
+    ci |= {"floors": floors, "tolerances": tolerances or {}}
     rows: list[dict] = []
     groups = list(episodes.groupby(["system", "vfunction"], sort=False))
     for (system, vfunction), eps in groups:
@@ -282,6 +320,9 @@ def _family(
     eps: pd.DataFrame,
     pairs: list[tuple[tuple[str, str], tuple[str, str]]],
     outcomes: Sequence[str],
+    *,
+    floors: Mapping[str, float],
+    tolerances: Mapping[str, float],
     **ci,
 ) -> list[dict]:
     """The paired tests of ``pairs`` ((method, vfunction) vs (baseline, baseline_vfunction))
@@ -308,7 +349,10 @@ def _family(
                 )
             if paired.empty:
                 raise ValueError(f"{system}: {label_a} and {label_b} share no initial state")
-            result = paired_test(paired["x"].to_numpy(float), paired["y"].to_numpy(float), **ci)
+            x, y = paired["x"].to_numpy(float), paired["y"].to_numpy(float)
+            result = paired_test(x, y, **ci)
+            result["floor"] = floor(outcome, x, y, floors, tolerances.get(system, 0.0))
+            result["equal"] = bool(abs(result["hl_shift"]) <= result["floor"])
             rows.append(
                 {
                     "system": system,
@@ -354,7 +398,11 @@ def cmd_stats(args: argparse.Namespace) -> None:
     }
     seed = int(config["seed"])
     summary = summarize(episodes, seed, **ci)
-    tests = compare(episodes, seed=seed, **ci)
+    tolerances = {
+        name: float(cfg.build_system(config, name).success_tolerance)
+        for name in dict.fromkeys(episodes["system"])
+    }
+    tests = compare(episodes, seed=seed, floors=settings["floors"], tolerances=tolerances, **ci)
     for path, table in [
         (args.out_episodes, episodes),
         (args.out_summary, summary),

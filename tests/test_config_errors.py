@@ -177,7 +177,12 @@ def test_load_fills_every_default_the_commands_read(tmp_path):
     path.write_text(yaml.safe_dump(minimal))
     config = cfg.load(path)
     assert config["seed"] == 0
-    assert config["stats"] == {"resamples": 9999, "confidence": 0.95, "equivalence_margin": 0.01}
+    assert config["stats"] == {
+        "resamples": 9999,
+        "confidence": 0.95,
+        "equivalence_margin": 0.01,
+        "floors": {"avg_reward": 1e-4, "ss_error": 0.01, "chattering": 1e-3},
+    }
     sc = config["systems"]["pendulum"]
     assert sc["params"] == {} and sc["actions"] is None
     assert sc["viteration"] == {

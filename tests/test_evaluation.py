@@ -49,6 +49,8 @@ TINY = {
     "methods": {"discrete": {}, "fine_grid": {"points": 5}},
 }
 
+OBJECTIVE_RECORD = ("objective", "objective_reason")  # what G ran as, for the report
+
 
 @pytest.fixture(scope="module")
 def vfunction() -> VFunction:
@@ -279,7 +281,7 @@ def test_evaluate_returns_table_and_trajectories(vfunction):
     x0 = initial_states(vfunction.system, 4, seed=2)
     table, traj = evaluate(vfunction, derivation.make("fine_grid", points=5), x0, 10, range(2))
     assert len(table) == 4 and (table["method"] == "fine_grid").all()
-    assert set(traj) == {"states", "actions", "rewards", "initial_state"}
+    assert set(traj) == {"states", "actions", "rewards", "initial_state", *OBJECTIVE_RECORD}
     assert traj["states"].shape == (2, 11, 2) and traj["actions"].shape == (2, 10, 1)
     assert traj["rewards"].shape == (2, 10) and traj["initial_state"].tolist() == [0, 1]
     np.testing.assert_allclose(traj["states"][:, 0], x0[:2].numpy())
@@ -329,7 +331,10 @@ def test_cli_evaluate_round_trip(tiny_run):
     assert (table["system"] == "pendulum").all() and (table["method"] == "fine_grid").all()
     assert (table["evals_per_decision"] == 5).all() and table["success"].dtype == bool
     with np.load(root / "fine_grid.npz") as npz:
-        assert sorted(npz.files) == sorted(["states", "actions", "rewards", "initial_state"])
+        assert sorted(npz.files) == sorted(
+            ["states", "actions", "rewards", "initial_state", *OBJECTIVE_RECORD]
+        )
+        assert npz["objective"].tolist() == ["fused/compiled"]  # pendulum has a kernel
         assert npz["states"].shape == (2, 13, 2) and npz["actions"].shape == (2, 12, 1)
         assert npz["rewards"].shape == (2, 12) and npz["initial_state"].tolist() == [0, 1]
         # the same seeded start states as the library gives, canonical first

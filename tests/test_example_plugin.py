@@ -132,3 +132,127 @@ def test_the_entry_points_name_the_classes():
     }
     assert meta["pdtorch.methods"] == {"local_grid": "cartpole_swingup.local_grid:LocalGrid"}
     assert CartPoleSwingUp.name == "cartpole_swingup" and LocalGrid.name == "local_grid"
+
+
+# ------------------------------------------------------------------ the hooks, each exercised
+@pytest.fixture
+def registered(monkeypatch):
+    """The example's classes (and a method that does not declare its cost) registered in this
+    process only, installed or not."""
+    import dataclasses
+
+    from pdtorch import systems
+    from pdtorch.derivation.base import Derivation, Method
+
+    @dataclasses.dataclass(frozen=True)
+    class Golden(Method):  # the issue's golden-section method: no evaluations_per_decision
+        name = "golden"
+        iterations: int = 10
+
+        def derive(self, objective, x):
+            return Derivation(objective.low.expand(x.shape[0], -1).to(x.dtype), self.iterations)
+
+    for reg, extra in (
+        (systems.REGISTRY, {"cartpole_swingup": CartPoleSwingUp}),
+        (derivation.REGISTRY, {"local_grid": LocalGrid, "golden": Golden}),
+    ):
+        monkeypatch.setattr(reg, "_data", {**reg.data, **extra})
+        monkeypatch.setattr(reg, "origins", {**reg.origins, **dict.fromkeys(extra, "test")})
+
+
+def example_config(**methods) -> dict:
+    import yaml
+
+    config = yaml.safe_load((EXAMPLE / "config.yaml").read_text())
+    config["methods"].update(methods)
+    return config
+
+
+def test_units_label_the_figures():
+    from pdtorch.report.plots import _with_unit
+
+    s = CartPoleSwingUp()
+    assert len(s.state_units) == s.state_dim and len(s.action_units) == s.action_dim
+    labels = [_with_unit(n, s.state_units, d) for d, n in enumerate(s.state_names)]
+    assert [label.split(" ", 1)[1] for label in labels] == ["(m)", "(m/s)", "(rad)", "(rad/s)"]
+    assert _with_unit("force", s.action_units, 0) == "force (N)"
+
+
+def test_as_batch_checks_shapes_and_clips_and_the_old_name_still_works():
+    s = CartPoleSwingUp()
+    x = torch.zeros(2, 4, dtype=torch.float64)
+    _, u = s.as_batch(x, torch.tensor([[25.0], [-3.0]], dtype=torch.float64))
+    assert u[:, 0].tolist() == [10.0, -3.0]  # clipped by clip_action to ±max_force
+    with pytest.raises(ValueError, match=r"cartpole_swingup: states must have shape \(B, 4\)"):
+        s.as_batch(torch.zeros(2, 3), u)
+    with pytest.raises(ValueError, match=r"actions must have shape \(2, 1\)"):
+        s.step(x, torch.zeros(2, 2))
+    assert torch.equal(s._as_batch(x, u)[1], u)  # the former private name
+
+
+def test_clip_action_bounds_what_the_reward_charges():
+    s = CartPoleSwingUp()
+    x = torch.tensor([[0.1, 0.0, 0.2, 0.0]], dtype=torch.float64)
+    big, limit = torch.tensor([[40.0]]), torch.tensor([[10.0]])
+    assert torch.equal(s.reward(x, big.double()), s.reward(x, limit.double()))
+    assert torch.equal(s.step(x, big.double()), s.step(x, limit.double()))
+    assert s.clip_action(torch.tensor([[-40.0]]).double()).item() == -10.0
+
+
+def test_local_grid_declares_the_cost_it_counts():
+    s = CartPoleSwingUp()
+    for points in (2, 5, 9):
+        method = LocalGrid(points=points)
+        assert method.evaluations_per_decision(1, 3) == 3 + points
+        assert method.evaluations_per_decision(2, 9) == 9 + points**2
+    objective = CountingObjective(
+        Objective(
+            type(
+                "V",
+                (),
+                {
+                    "system": s,
+                    "gamma": s.gamma,
+                    "actions": torch.tensor([[-10.0], [0.0], [10.0]], dtype=torch.float64),
+                    "__call__": lambda self, x: -(x**2).sum(-1),
+                },
+            )()
+        )
+    )
+    x = torch.zeros(3, 4, dtype=torch.float64)
+    result = LocalGrid(points=7).derive(objective, x)
+    assert result.evaluations == LocalGrid(points=7).evaluations_per_decision(1, 3)
+    assert objective.total == result.evaluations * x.shape[0]
+
+
+def test_the_budget_check_applies_to_the_plugin_method(registered):
+    from pdtorch import config as cfg
+
+    config = example_config(local_grid={"points": 400})
+    config["max_candidates"] = 100
+    with pytest.raises(cfg.ConfigError, match=r"methods.local_grid \(points: 400\) needs 403"):
+        cfg.validate(config)
+    assert cfg.method_budget.undeclared_costs(cfg.validate(example_config())) == []
+
+
+def test_a_method_that_does_not_declare_its_cost_is_one_warning(registered, tmp_path, caplog):
+    import logging
+
+    import yaml
+
+    from pdtorch import cli
+    from pdtorch import config as cfg
+
+    config = example_config(golden={"iterations": 200000})
+    lines = cfg.method_budget.undeclared_costs(cfg.validate(config))
+    assert lines == [
+        "methods.golden: golden does not declare its model evaluations per decision "
+        "(Method.evaluations_per_decision returns None), so max_candidates = 100,000 is not "
+        "checked for it on cartpole_swingup"
+    ]
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(config))
+    with caplog.at_level(logging.WARNING):
+        cli.main(["check", "--config", str(path)])
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert warned.count(lines[0]) == 1

@@ -523,7 +523,7 @@ def test_find_test_reads_both_directions_and_only_its_outcome():
                 0.4,
             ],
         ],
-        columns=TEST_COLUMNS,
+        columns=TEST_COLUMNS[: TEST_COLUMNS.index("floor")],  # find_test needs no floor
     )
     direct = find_test(tests, "s", "fine_grid", "discrete")
     assert direct["mirrored"] is False and direct["outcome"] == "avg_reward"

@@ -49,8 +49,13 @@ def max_candidates(config: dict[str, Any]) -> int:
     return int(config.get("max_candidates", DEFAULT_MAX_CANDIDATES))
 
 
-def check(config: dict[str, Any]) -> None:
-    """Every system's method overrides and every evaluated method's candidates per decision."""
+def check(config: dict[str, Any]) -> list[str]:
+    """Every system's method overrides and every evaluated method's candidates per decision.
+
+    Returns one warning line per method that does not declare its cost on a system
+    (``evaluations_per_decision`` is ``None``), where the cap cannot be checked:
+    ``pdtorch check`` and the workflow's validation print them (:func:`undeclared_costs`)."""
+    undeclared: list[str] = []
     from . import builders, keys
     from .params import check_method
 
@@ -88,6 +93,12 @@ def check(config: dict[str, Any]) -> None:
                 except ValueError as exc:
                     raise ConfigError(f"{key}: {exc} (system {system})") from exc
             need = built.evaluations_per_decision(model.action_dim, discrete)
+            if need is None:
+                undeclared.append(
+                    f"{key}: {registered} does not declare its model evaluations per decision "
+                    f"(Method.evaluations_per_decision returns None), so max_candidates = "
+                    f"{cap:,} is not checked for it on {system}"
+                )
             if need is not None and need > cap:
                 shown = ", ".join(f"{k}: {v}" for k, v in params.items()) or "defaults"
                 raise ConfigError(
@@ -96,3 +107,10 @@ def check(config: dict[str, Any]) -> None:
                     f"than max_candidates = {cap:,}: set smaller ones for it in "
                     f"systems.{system}.method_params.{method} or raise max_candidates"
                 )
+    return undeclared
+
+
+def undeclared_costs(config: dict[str, Any]) -> list[str]:
+    """The warning lines of :func:`check` for a validated config (one per method and system
+    where the method does not declare its cost)."""
+    return check(config)

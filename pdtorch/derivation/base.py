@@ -63,6 +63,12 @@ class Objective:
     def action_dim(self) -> int:
         return self.system.action_dim
 
+    def route(self) -> tuple[str, str]:
+        """``(kind, why)``: which objective this is - ``"fused/compiled"``, ``"fused"`` or
+        ``"eager"`` (:class:`~pdtorch.derivation.fused_objective.FusedObjective` says which
+        of its parts are compiled) - and why, for the evaluate job's log and the report."""
+        return "eager", "evaluation.objective: eager (torch ops throughout, the reference)"
+
     def __call__(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """G for states ``x`` ``(B, n)`` and candidates ``u`` ``(B, K, m)``: returns ``(B, K)``.
 
@@ -121,11 +127,16 @@ class Method(abc.ABC):
     def evaluations_per_decision(self, action_dim: int, discrete_actions: int) -> int | None:
         """Model evaluations of G one decision makes on an ``action_dim``-dimensional box with
         ``discrete_actions`` actions in U (the ``evaluations`` of :meth:`derive`), known before
-        running; ``None`` when the method cannot say (then no budget check applies)."""
+        running; ``None`` when the method cannot say: then the ``max_candidates`` check cannot
+        apply, and ``pdtorch check`` and the workflow's validation warn about it."""
         return None
 
-    def _init_generator(self) -> None:
-        """Validate ``self.seed`` and attach the generator of a randomised method.
+    # Optional hook, looked up by the config check: ``check_action_dim(m)`` raises ValueError
+    # (its message names the limit) when the method cannot run on an m-dimensional action box.
+
+    def init_generator(self) -> None:
+        """Validate ``self.seed`` and attach the generator of a randomised method (call it in
+        ``__post_init__``; draw from ``self._generator``).
 
         Not a field: random state that advances across calls (the dataclass stays frozen).
         """
@@ -133,6 +144,8 @@ class Method(abc.ABC):
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ValueError(f"seed must be an int, got {seed!r}")
         object.__setattr__(self, "_generator", torch.Generator().manual_seed(seed))
+
+    _init_generator = init_generator  # its former name, kept working
 
 
 def box_grid(low: torch.Tensor, high: torch.Tensor, points: int | list[int]) -> torch.Tensor:

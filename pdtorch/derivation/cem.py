@@ -37,7 +37,7 @@ class CEM(Method):
             raise ValueError(
                 f"elites must lie in [1, population={self.population}], got {self.elites}"
             )
-        self._init_generator()
+        self.init_generator()
 
     def derive(self, objective, x):
         dtype = x.dtype

@@ -122,6 +122,31 @@ class FusedObjective(Objective):
         if self.model is not None:
             kernels.library()  # built (or loaded) now: a build failure is reported up front
 
+    def route(self) -> tuple[str, str]:
+        """``(kind, why)``: ``fused/compiled`` (the model step and V_hat compiled), ``fused``
+        (the model step compiled, V_hat by torch) or ``eager`` (the system has no kernel)."""
+        name = self.system.name
+        if self.model is None:
+            from ..systems import REGISTRY
+            from ..systems.fused import KERNELS
+
+            if name in KERNELS and type(self.system) is not REGISTRY.get(name):
+                cls = type(self.system).__qualname__
+                why = f"{cls} is not the class that the kernel of {name} mirrors"
+            else:
+                why = f"system {name} has no compiled step (pdtorch/systems/fused.py)"
+            return "eager", f"{why}: model step and V̂ by torch ops"
+        if self.grid is not None:
+            return "fused/compiled", "model step, reward and the multilinear V̂ in one compiled call"
+        representation = getattr(self.vfunction, "representation", type(self.vfunction).__name__)
+        if self.interpolant is not None:
+            return "fused/compiled", f"compiled model step and {representation} V̂"
+        return (
+            "fused",
+            f"compiled model step; {representation} V̂ by torch (it has no compiled interpolant "
+            f"for {self.system.state_dim} state dimensions)",
+        )
+
     def _kernel_objective(self, x, u, k, *, gradient):
         u = u.detach().contiguous()
         rows, m = u.shape

@@ -26,7 +26,7 @@ class MonteCarlo(Method):
     def __post_init__(self):
         if self.samples < 1:
             raise ValueError(f"samples must be at least 1, got {self.samples}")
-        self._init_generator()
+        self.init_generator()
 
     def derive(self, objective, x):
         dtype = x.dtype

@@ -23,7 +23,9 @@ family per system and outcome, each pair of methods once), and its *direction* i
 the Hodges-Lehmann shift of the paired differences (the estimate that goes with that test).
 A row whose mean difference has the other sign is flagged (``disagrees``) and named in the
 claim's note: there the mean and the median-type shift tell different stories, and the
-criterion says that the shift decides.
+criterion says that the shift decides. A comparison whose shift lies within the outcome's
+practical-equivalence floor (``tests.csv``'s ``floor`` and ``equal``, config ``stats.floors``)
+is *equal*: it holds for no directional claim, whatever its p-value, and is named in the note.
 Claim 4 is an equivalence claim: the two one-sided exact signed-rank tests (TOST) of the paired
 differences chebyshev - fine_grid against a margin of ``margin`` x |fine_grid's mean|, each at
 ``ALPHA``, plus the ratio of model evaluations per decision.
@@ -77,13 +79,17 @@ def _directional(
         hl = float(t["hl_shift"]) if t else float("nan")
         ph = float(t["p_holm"]) if t else float("nan")
         p = float(t["p_value"]) if t else float("nan")
-        holds = bool(sign * hl > 0 and significant(ph))
+        # inside the practical-equivalence floor the two are equal: neither better nor worse
+        equal = bool(t["equal"]) if t and "equal" in t else False
+        holds = bool(sign * hl > 0 and significant(ph) and not equal)
         if decides and not blocked:
             per_system.setdefault(system, []).append(holds)
         md = float(t["mean_diff"]) if t else float("nan")
         claim.rows.append(
             claim_row(system, method, baseline, m[summary_column], b[summary_column], t,
                  p_value=p, p_holm=ph, holds=holds, decides=decides,
+                 floor=float(t["floor"]) if t and "floor" in t else float("nan"),
+                 equal="yes" if equal else "no",
                  disagrees=bool(md * hl < 0))  # the mean and the HL shift differ in sign
         )  # fmt: skip
     return per_system
@@ -94,13 +100,16 @@ _EFFECT_COLUMNS = [
     ("HL shift", "hl_shift"),
     ("p", "p_value"),
     ("p (Holm)", "p_holm"),
+    ("floor", "floor"),
+    ("equal", "equal"),
 ]
 
 DIRECTION = (
     "the Hodges–Lehmann shift of the paired differences decides the direction (not the mean; "
     "a row where the mean difference has the other sign is flagged ⚑), the Holm-corrected "
-    f"exact paired Wilcoxon test (p < {ALPHA}) the significance; a system where no comparison "
-    f"can reach p < {ALPHA} is underpowered, not a failure"
+    f"exact paired Wilcoxon test (p < {ALPHA}) the significance; a shift within the outcome's "
+    f"practical-equivalence floor (stats.floors) is equal, neither better nor worse; a system "
+    f"where no comparison can reach p < {ALPHA} is underpowered, not a failure"
 )
 
 
@@ -299,6 +308,14 @@ def _note(claim: Claim) -> None:
             f"Underpowered on {where}: no comparison there can reach p < {ALPHA}, whatever the "
             f"policies do; more initial states (evaluation.initial_states) make it "
             f"testable.{counted}"
+        )
+    equal = [f"{r['system']}: {r['method']} vs {r['baseline']}" for r in claim.rows
+             if r.get("equal") == "yes" and r.get("decides")]  # fmt: skip
+    if equal:
+        notes.append(
+            f"Equal within the practical-equivalence floor (|HL shift| ≤ floor, stats.floors): "
+            f"{', '.join(equal)}; such a difference is below any practical meaning and decides "
+            f"neither way (the claim does not hold there)."
         )
     flagged = [f"{r['system']}: {r['method']}" for r in claim.rows
                if r.get("disagrees") and r.get("decides")]  # fmt: skip

@@ -19,8 +19,8 @@ from .. import plan
 from ..derivation.base import Objective
 from ..representations import DEFAULT
 from ..systems.base import DTYPE
+from . import comparison, plots
 from . import local_optimality as lqr_report
-from . import plots
 from .inputs import Inputs
 
 # The state of the paper's Fig. 2, per system with a 2-D action box (a named choice):
@@ -111,6 +111,7 @@ def _trajectory_figure(
         state_units=s.state_units,
         action_units=s.action_units,
         time_unit=s.time_unit,
+        mine=comparison.user_methods(inputs.config),
     )
     reference = rep == "multilinear"
     on = "" if reference else f" on the {rep} V̂"
@@ -175,7 +176,8 @@ def all_figures(inputs: Inputs, figures_dir: Path | None) -> dict[str, Any]:
             inputs.summary,
             "cost_vs_return",
             "Mean average reward (bars: 95 % bootstrap CI) against model evaluations of G per "
-            "decision (log scale): up and to the left is better.",
+            "decision (log scale): up and to the left is better. Methods with the same "
+            "evaluations per decision are set side by side around their common value.",
         ),
     }
     for section, (plot, data, name, caption) in per_method.items() if inputs.eval_systems else ():

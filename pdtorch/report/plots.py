@@ -155,18 +155,21 @@ def trajectories(
     action_units: Sequence[str] = (),
     time_unit: str = "s",
     front: Sequence[str] = FRONT,
+    mine: Sequence[str] = (),
 ) -> plt.Figure:
     """States and actions vs time from the canonical start, one line per method.
 
     Labels carry the units (``state_units``/``action_units``, as the system gives them);
     angles (``periodic``) are drawn on [-π, π] without the vertical jump where they wrap; the
     time axis is in seconds, or in steps for a map (``time_unit="step"``). The ``front``
-    methods are drawn last and bold, the others thin behind them, so that nine lines stay
-    legible.
+    methods are drawn bold, the others thin behind them, so that nine lines stay legible;
+    the user's own methods (``mine``) are drawn boldest, on top and first in the legend.
     """
     n, m = len(state_names), len(action_names)
     rows = n + m
-    order = [k for k in runs if k not in front] + [k for k in front if k in runs]
+    front = [k for k in front if k not in mine]
+    order = [k for k in runs if k not in front and k not in mine]
+    order += [k for k in front if k in runs] + [k for k in mine if k in runs]
     with plt.rc_context(STYLE):
         fig, axes = plt.subplots(
             rows, 1, figsize=(7.6, 1.3 * rows + 0.9), sharex=True, layout="constrained"
@@ -181,6 +184,8 @@ def trajectories(
             style = {"color": colors.get(method), "label": method, "lw": 0.8, "alpha": 0.55}
             if method in front:
                 style.update(lw=1.5, alpha=1.0, zorder=3)
+            if method in mine:
+                style.update(lw=2.2, alpha=1.0, zorder=4)
             for d in range(n):
                 y, t = states[:, d], t_x
                 if periodic[d]:
@@ -199,7 +204,8 @@ def trajectories(
         axes[-1].set_xlabel("time (s)" if time_unit == "s" else f"time ({time_unit}s)")
         handles, labels = axes[0].get_legend_handles_labels()
         by_label = dict(zip(labels, handles, strict=True))
-        shown = [k for k in front if k in by_label] + [k for k in runs if k not in front]
+        first = [k for k in mine if k in by_label] + [k for k in front if k in by_label]
+        shown = first + [k for k in runs if k not in first]
         fig.legend(
             [by_label[k] for k in shown], shown, loc="outside upper center", ncol=min(len(runs), 5)
         )
@@ -323,20 +329,49 @@ def distributions(
     return fig
 
 
+def dodge(x: np.ndarray, step: float = 0.07) -> np.ndarray:
+    """Positive ``x`` with each group of equal values spread side by side on a log axis:
+    ``k`` equal values move to ``x * 10**(step * (i - (k - 1) / 2))``, ``i = 0 .. k-1``."""
+    x = np.asarray(x, dtype=float)
+    out = x.copy()
+    for value in np.unique(x):
+        idx = np.flatnonzero(x == value)
+        if idx.size > 1 and value > 0:
+            out[idx] = value * 10.0 ** (step * (np.arange(idx.size) - (idx.size - 1) / 2))
+    return out
+
+
+def log_ticks(axis, low: float, high: float) -> None:
+    """Labelled ticks of a log axis over [low, high]: at 1, 2, 5 x 10^k - or finer (1, 1.5, 2,
+    3, 5, 7) over less than 1.5 decades, only powers of 10 over more than 3 - as plain numbers
+    (``20``, ``100000``)."""
+    decades = np.log10(high / low)
+    subs = (1.0,) if decades > 3 else (1.0, 2.0, 5.0) if decades >= 1.5 else (1, 1.5, 2, 3, 5, 7)
+    axis.set_major_locator(matplotlib.ticker.LogLocator(base=10, subs=subs))
+    axis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+
+
 def cost_vs_return(
     summary: pd.DataFrame, systems: Sequence[str], methods: Sequence[str], colors
 ) -> plt.Figure:
-    """Mean average reward (95 % CI) against model evaluations per decision (log x)."""
+    """Mean average reward (95 % CI) against model evaluations per decision (log x).
+
+    Methods with the same evaluations per decision are dodged side by side (:func:`dodge`), each
+    with its own marker, so that none hides another; the x axis is labelled with several
+    ticks however narrow its range (:func:`log_ticks`)."""
     with plt.rc_context(STYLE):
         fig, panels = _panels(systems, 3.8, 3.3)
         for ax, system in panels:
             rows = summary[summary["system"] == system].set_index("method")
-            for j, method in enumerate(m for m in methods if m in rows.index):
+            shown = [m for m in methods if m in rows.index]
+            xs = dodge(rows.loc[shown, "evals_per_decision"].to_numpy(float))
+            for j, method in enumerate(shown):
                 r = rows.loc[method]
                 y = r["mean_avg_reward"]
                 err = [[y - r["mean_ci_low"]], [r["mean_ci_high"] - y]]
                 ax.errorbar(
-                    r["evals_per_decision"],
+                    xs[j],
                     y,
                     yerr=np.abs(err),
                     fmt=MARKERS[j % len(MARKERS)],
@@ -349,9 +384,9 @@ def cost_vs_return(
                 )
             ax.set_xscale("log")
             evals = rows["evals_per_decision"].to_numpy(float)
-            if evals.size and np.all(evals > 0):  # at least a decade, labelled at powers of 10
+            if evals.size and np.all(evals > 0):
                 ax.set_xlim(evals.min() / 2, evals.max() * 2)
-            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+                log_ticks(ax.xaxis, evals.min() / 2, evals.max() * 2)
             ax.set_title(system)
             ax.set_xlabel("model evaluations per decision")
             ax.set_ylabel("mean average reward")

@@ -20,7 +20,7 @@ import jinja2
 import numpy as np
 
 from ..io import atomic_write_text, staged_directory
-from . import action_scaling, convergence, smoothness
+from . import action_scaling, comparison, convergence, smoothness
 from . import claims as claims_mod
 from . import local_optimality as lqr_report
 from .figures import all_figures, embed
@@ -28,6 +28,7 @@ from .inputs import Inputs, load_inputs
 from .provenance import git_commit, package_versions, runtime_tables
 from .tables import (
     TEST_TABLE_COLUMNS,
+    objective_rows,
     paired_test_tables,
     representation_tables,
     results_tables,
@@ -107,6 +108,8 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
         "margin": float(settings["equivalence_margin"]),
         "confidence": float(settings["confidence"]),
     }
+    # the paper's claims are about the paper's systems; the others lead with their comparison
+    claim_systems = comparison.paper_systems(inputs.config, inputs.eval_systems)
     html = (
         environment()
         .get_template("report.html")
@@ -117,6 +120,11 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             eval_systems=inputs.eval_systems,
             methods=inputs.methods,
             system_info=system_info(inputs),
+            objectives=objective_rows(inputs),
+            objective_setting={
+                s: (inputs.config["systems"][s].get("evaluation") or {}).get("objective")
+                for s in inputs.eval_systems
+            },
             tables=results_tables(inputs),
             representation_tables=representation_tables(inputs),
             test_tables=paired_test_tables(inputs),
@@ -124,9 +132,14 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             test_columns=TEST_TABLE_COLUMNS,
             fewer=claims_mod.FEWER_FACTOR,
             figs=all_figures(inputs, figures_dir),
+            claim_systems=claim_systems,
+            own_systems=comparison.section(inputs),
+            outcome_labels=comparison.LABEL,
             claims=claims_mod.check_claims(
-                inputs.summary, inputs.tests, inputs.episodes, inputs.eval_systems, **stats
-            ),
+                inputs.summary, inputs.tests, inputs.episodes, claim_systems, **stats
+            )
+            if claim_systems
+            else [],
             studies=convergence.section(
                 inputs,
                 lambda fig, name, caption: embed(fig, name, caption, figures_dir),
@@ -138,15 +151,21 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
                 **stats,
             ),
             smoothness_studies=smoothness.section(inputs, **stats),
-            representation_claims=claims_mod.representation_claims(
+            representation_claims=[]
+            if not claim_systems
+            else claims_mod.representation_claims(
                 inputs.config,
-                inputs.eval_systems,
+                claim_systems,
                 inputs.representation_summary,
                 inputs.representation_tests,
                 inputs.representation_episodes,
                 **stats,
             ),
-            lqr_claim=lqr_report.lqr_claim(inputs.gains, inputs.gain_systems, inputs.gain_skipped),
+            lqr_claim=lqr_report.lqr_claim(
+                inputs.gains,
+                comparison.paper_systems(inputs.config, inputs.gain_systems),
+                inputs.gain_skipped,
+            ),
             lqr=lqr_report.section(
                 inputs.gains, inputs.gain_systems, inputs.gain_skipped, inputs.vfunctions
             ),
@@ -159,6 +178,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             per_rule=per_rule,
             per_job=per_job,
             n_episodes=len(inputs.episodes),
+            equivalence_floors=settings["floors"],
             **stats,
         )
     )

@@ -31,6 +31,18 @@ def number(
     return {"text": text, "value": repr(v), "col": column, "digits": digits, "scale": scale}
 
 
+def _direction(cell: dict, t, sign: float) -> None:
+    """A p-value cell's marks: ``equal`` when the shift is within the practical-equivalence
+    floor (then never significant), else ``significant`` and ``better`` (``sign`` = +1: higher
+    is better) by the Hodges-Lehmann shift, the one direction statistic."""
+    equal = bool(t["equal"]) if "equal" in t else False
+    cell["equal"] = equal
+    cell["floor"] = float(t["floor"]) if "floor" in t else float("nan")
+    cell["significant"] = claims_mod.significant(float(t["p_holm"])) and not equal
+    cell["better"] = sign * float(t["hl_shift"]) > 0
+    cell["hl"] = float(t["hl_shift"])
+
+
 def results_tables(
     inputs: Inputs, vfunction: str = "multilinear", summary: pd.DataFrame | None = None
 ) -> dict[str, list[dict]]:
@@ -72,9 +84,7 @@ def results_tables(
                     cells[baseline] = None
                     continue
                 cell = number(t["p_holm"], "p_holm", digits=2)
-                cell["significant"] = claims_mod.significant(float(t["p_holm"]))
-                cell["better"] = float(t["hl_shift"]) > 0  # the one direction statistic
-                cell["hl"] = float(t["hl_shift"])
+                _direction(cell, t, 1.0)
                 cells[baseline] = cell
             rows.append(cells)
         tables[system] = rows
@@ -105,11 +115,8 @@ def representation_tables(inputs: Inputs) -> list[dict]:
                     if not sel.empty:
                         t = sel.iloc[0]
                         cell = number(t["p_holm"], "p_holm", digits=2)
-                        cell["significant"] = claims_mod.significant(float(t["p_holm"]))
                         # higher avg_reward is better, lower chattering is
-                        sign = 1.0 if outcome == "avg_reward" else -1.0
-                        cell["better"] = sign * float(t["hl_shift"]) > 0
-                        cell["hl"] = float(t["hl_shift"])
+                        _direction(cell, t, 1.0 if outcome == "avg_reward" else -1.0)
                     r[f"vs_multilinear_{outcome}"] = cell
             out.append({"system": system, "vfunction": vfunction, "rows": rows})
     return out
@@ -136,6 +143,7 @@ TEST_TABLE_COLUMNS = [
     ("CI high", "mean_diff_ci_high", 3),
     ("HL shift", "hl_shift", 3),
     ("P(improvement)", "prob_improvement", 3),
+    ("floor", "floor", 2),
 ]
 
 
@@ -152,8 +160,32 @@ def paired_test_tables(inputs: Inputs) -> dict[str, list[dict]]:
                     "baseline": t["baseline"],
                     "n": int(t["n"]),
                     "cells": [number(t[col], col, digits=d) for _, col, d in TEST_TABLE_COLUMNS],
-                    "significant": claims_mod.significant(float(t["p_holm"])),
+                    "equal": bool(t["equal"]),
+                    "significant": claims_mod.significant(float(t["p_holm"]))
+                    and not bool(t["equal"]),
                 }
             )
         out[system] = rows
     return out
+
+
+def objective_rows(inputs: Inputs) -> list[dict]:
+    """Which objective G each evaluation ran as, and why, from what the evaluate jobs recorded
+    in their trajectories (``objective``, ``objective_reason``): one row per system,
+    representation and (kind, reason), naming its methods."""
+    rows: list[dict] = []
+    for system, per_rep in inputs.representation_trajectories.items():
+        for vfunction, per_method in per_rep.items():
+            groups: dict[tuple[str, str], list[str]] = {}
+            for method, arrays in per_method.items():
+                if "objective" in arrays:
+                    key = (str(arrays["objective"][0]), str(arrays["objective_reason"][0]))
+                else:
+                    key = ("not recorded", "the evaluation predates this record: rerun it")
+                groups.setdefault(key, []).append(method)
+            for (kind, why), methods in groups.items():
+                rows.append(
+                    {"system": system, "vfunction": vfunction, "objective": kind, "why": why,
+                     "methods": ", ".join(methods)}
+                )  # fmt: skip
+    return rows

@@ -71,6 +71,33 @@ properties:
         exclusiveMinimum: 0
         maximum: 1
         default: 0.01
+      floors:
+        description: >-
+          Practical-equivalence floors per outcome: a paired comparison (tests.csv, claims,
+          report) whose Hodges-Lehmann shift is within its floor is "equal", whatever its
+          p-value; a larger one decides as before.
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          avg_reward:
+            description: >-
+              A fraction of the compared pair's mean |avg_reward| (the reward's own scale on
+              that system).
+            type: number
+            minimum: 0
+            default: 1.0e-4
+          ss_error:
+            description: A fraction of the system's success tolerance.
+            type: number
+            minimum: 0
+            default: 0.01
+          chattering:
+            description: >-
+              A fraction of the action span (chattering is |du| per step over the action span).
+            type: number
+            minimum: 0
+            default: 1.0e-3
   max_candidates:
     description: >-
       Cap on the model evaluations of G (candidate actions) one decision of a method may make

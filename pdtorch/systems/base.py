@@ -153,6 +153,9 @@ class System(abc.ABC):
         return x_next, self.reward(x, u, x_next), self.terminal(x_next)
 
     def clip_action(self, u: torch.Tensor) -> torch.Tensor:
+        """``u`` clipped to :meth:`action_bounds` (what :meth:`as_batch` applies; a ``reward``
+        that is called with unclipped actions clips them too). Override for another
+        saturation (e.g. a norm bound); the closed loop applies the clipped action."""
         low, high = self.action_bounds()
         return torch.clamp(u, low.to(u), high.to(u))
 
@@ -169,7 +172,10 @@ class System(abc.ABC):
         """The overridable constants (dataclass fields) and their values."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
-    def _as_batch(self, x: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def as_batch(self, x: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(x, clip_action(u))`` after checking that ``x`` is ``(B, n)`` and ``u`` ``(B, m)``:
+        the first line of a ``step`` (one clear error for a wrongly shaped batch, and the
+        action clipped to the box as ``step`` promises)."""
         if x.ndim != 2 or x.shape[1] != self.state_dim:
             raise ValueError(
                 f"{self.name}: states must have shape (B, {self.state_dim}), got {tuple(x.shape)}"
@@ -180,6 +186,8 @@ class System(abc.ABC):
                 f"got {tuple(u.shape)}"
             )
         return x, self.clip_action(u)
+
+    _as_batch = as_batch  # its former name, kept working for systems written against it
 
 
 def as_tensor(values, dtype=DTYPE) -> torch.Tensor:

@@ -115,7 +115,7 @@ class DoublePendulum(System):
         return kinetic + g1 * torch.cos(th1) + g2 * torch.cos(th1 + th2)
 
     def step(self, x, u):
-        x, u = self._as_batch(x, u)
+        x, u = self.as_batch(x, u)
         x = rk4(self.derivative, x, u, self.dt, self.substeps)
         s = self.max_speed
         return torch.stack(

@@ -81,7 +81,7 @@ class GymMountainCar(System):
         return as_tensor([-0.6, 0.0]), as_tensor([-0.4, 0.0])
 
     def step(self, x, u):
-        x, u = self._as_batch(x, u)
+        x, u = self.as_batch(x, u)
         pos, vel = x[:, 0], x[:, 1]
         vel = (vel + self.power * u[:, 0] - self.gravity * torch.cos(3 * pos)).clamp(
             -self.max_speed, self.max_speed

@@ -70,7 +70,7 @@ class GymPendulum(System):
         return as_tensor([-math.pi, -1.0]), as_tensor([math.pi, 1.0])
 
     def step(self, x, u):
-        x, u = self._as_batch(x, u)
+        x, u = self.as_batch(x, u)
         theta, omega = x[:, 0], x[:, 1]
         acc = (
             3.0 * self.g / (2.0 * self.l) * torch.sin(theta) + 3.0 / (self.m * self.l**2) * u[:, 0]

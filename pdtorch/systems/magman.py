@@ -131,7 +131,7 @@ class Magman(System):
         return 0.5 * self.mass * x[:, 1] ** 2 + potential
 
     def step(self, x, u):
-        x, u = self._as_batch(x, u)
+        x, u = self.as_batch(x, u)
         x = rk4(self.derivative, x, u, self.dt, self.substeps)
         pos, vel = x[:, 0], x[:, 1]
         at_bound = (pos <= self.x_min) | (pos >= self.x_max)

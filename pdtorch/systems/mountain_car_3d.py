@@ -84,7 +84,7 @@ class MountainCar3D(System):
         return as_tensor([-0.9, -0.9, 0.0, 0.0]), as_tensor([-0.2, -0.2, 0.0, 0.0])
 
     def step(self, x, u):
-        x, u = self._as_batch(x, u)
+        x, u = self.as_batch(x, u)
         pos, vel = x[:, :2], x[:, 2:]
         vel = (vel + self.power * u - self.gravity * torch.cos(3 * pos)).clamp(
             -self.max_speed, self.max_speed

@@ -84,7 +84,7 @@ class Pendulum(System):
         return 0.5 * self.J * x[:, 1] ** 2 + self.m * self.g * self.l * torch.cos(x[:, 0])
 
     def step(self, x, u):
-        x, u = self._as_batch(x, u)
+        x, u = self.as_batch(x, u)
         x = rk4(self.derivative, x, u, self.dt, self.substeps)
         return torch.stack(
             [wrap_angle(x[:, 0]), x[:, 1].clamp(-self.max_speed, self.max_speed)], dim=1

@@ -246,6 +246,9 @@ os.environ[pdtorch.io.MOVE_WRONG_ASIDE] = "1"
 _config = validated(config)
 config.clear()
 config.update(_config)
+# on the terminal: a method that does not declare its cost escapes the max_candidates check
+for _line in pdtorch.config.method_budget.undeclared_costs(config):
+    print(f"warning: {_line}", file=sys.stderr)
 
 
 def warn_unconverged() -> None:

@@ -24,6 +24,10 @@ class LocalGrid(Method):
         if not 0 < self.width <= 1:
             raise ValueError(f"width must lie in (0, 1], got {self.width}")
 
+    def evaluations_per_decision(self, action_dim: int, discrete_actions: int) -> int:
+        """#U + points^m: what ``derive`` counts, declared so that ``max_candidates`` applies."""
+        return discrete_actions + self.points**action_dim
+
     def derive(self, objective, x):
         low, high = objective.low.to(x.dtype), objective.high.to(x.dtype)
         actions = objective.actions.to(x.dtype)

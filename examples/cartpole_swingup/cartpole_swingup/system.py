@@ -39,6 +39,8 @@ class CartPoleSwingUp(System):
     name = "cartpole_swingup"
     state_names = ("x", "x_dot", "theta", "theta_dot")
     action_names = ("force",)
+    state_units = ("m", "m/s", "rad", "rad/s")  # the figures' axis labels carry them
+    action_units = ("N",)
     periodic = (False, False, True, False)
     goal = (0.0, 0.0, 0.0, 0.0)
     error_dims = (0, 2)
@@ -100,7 +102,7 @@ class CartPoleSwingUp(System):
         return torch.stack([pos, vel, x[:, 2], x[:, 3]], dim=1)
 
     def step(self, x, u):
-        x, u = self._as_batch(x, u)
+        x, u = self.as_batch(x, u)  # (B, 4) and (B, 1) checked, the force clipped
         h = self.dt / self.substeps
         for _ in range(self.substeps):  # the end stop acts within the step, not only after it
             k1 = self.derivative(x, u)
@@ -122,7 +124,7 @@ class CartPoleSwingUp(System):
         return None  # has one: upright is an equilibrium at force 0 and the reward is quadratic
 
     def reward(self, x, u, x_next=None):
-        u = self.clip_action(u)
+        u = self.clip_action(u)  # the force applied, as in step: a larger request costs no more
         return -(
             wrap_angle(x[:, 2]) ** 2
             + 0.1 * x[:, 3] ** 2
