@@ -10,7 +10,9 @@ decision does not depend on them), then, side by side in one process,
 - the largest relative difference of G and of dG/du between the compiled and the eager
   transition on the candidates of one decision,
 - milliseconds per decision of whole closed-loop rollouts of ``discrete``, ``fine_grid`` and
-  ``chebyshev`` on the eager objective and on the one with the compiled step (medians of
+  ``chebyshev`` on the objective a plugin system gets (``objective: fused`` without a kernel:
+  the torch step and V_hat, the methods' own kernels compiled) and on the same with the
+  compiled step (medians of
   ``--rounds`` rounds, the two alternating so that the machine's load hits both alike).
 
 It prints one line per measurement; nothing is written. ``--only eager|compiled --method M``
@@ -28,7 +30,7 @@ import torch
 
 from pdtorch import config as cfg
 from pdtorch import derivation
-from pdtorch.derivation.base import Objective
+from pdtorch.derivation.base import Objective, make_objective
 from pdtorch.evaluation import rollout
 from pdtorch.systems.base import DTYPE, initial_states
 from pdtorch.vfunction import VFunction
@@ -36,6 +38,8 @@ from pdtorch.vfunction import VFunction
 
 class CompiledStepObjective(Objective):
     """The eager objective with the system's ``transition`` replaced by its compiled form."""
+
+    compiled = True  # the methods' own kernels, as a plugin system gets them with objective: fused
 
     def __init__(self, vfunction, transition):
         super().__init__(vfunction)
@@ -76,7 +80,10 @@ def main() -> None:
     config = cfg.load(args.config)
     vf = smooth_vfunction(config, args.system)
     system = vf.system
-    eager = Objective(vf)
+    # what a plugin system gets today: the fused objective without a kernel, i.e. the torch
+    # step and V_hat with the methods' own compiled kernels (the Chebyshev maximiser)
+    eager = make_objective(vf, "fused")
+    assert eager.route()[0] == "eager", eager.route()
     if args.only:
         objective = eager
         if args.only == "compiled":

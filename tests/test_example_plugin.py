@@ -256,3 +256,43 @@ def test_a_method_that_does_not_declare_its_cost_is_one_warning(registered, tmp_
         cli.main(["check", "--config", str(path)])
     warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
     assert warned.count(lines[0]) == 1
+
+
+GOLDEN = """
+import dataclasses
+
+from pdtorch.derivation.base import Derivation, Method
+
+
+@dataclasses.dataclass(frozen=True)
+class Golden(Method):
+    name = "golden"
+    iterations: int = 10
+
+    def derive(self, objective, x):
+        return Derivation(objective.low.expand(x.shape[0], -1).to(x.dtype), self.iterations)
+"""
+
+
+def test_the_workflows_validation_warns_once_about_an_undeclared_cost(tmp_path):
+    """`snakemake -n` (the workflow's own validation) prints the warning line: the issue's
+    `golden: {iterations: 200000}` no longer passes the budget check silently."""
+    import yaml
+    from conftest import QUICK, snakemake
+
+    (tmp_path / "goldenplug.py").write_text(GOLDEN)
+    config = yaml.safe_load(QUICK.read_text())
+    config["systems"] = {"pendulum": config["systems"]["pendulum"]}
+    config["systems"]["pendulum"]["representations"] = {"multilinear": {}}
+    config["methods"] = {"discrete": {}, "golden": {"iterations": 200000}}
+    config.pop("gym_eval", None)
+    config["plugins"] = ["goldenplug:Golden"]
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(config))
+    proc = snakemake(tmp_path, "-n", configfile=path)
+    line = (
+        "warning: methods.golden: golden does not declare its model evaluations per decision "
+        "(Method.evaluations_per_decision returns None), so max_candidates = 100,000 is not "
+        "checked for it on pendulum"
+    )
+    assert proc.stderr.count(line) == 1, proc.stderr[-2000:]
