@@ -36,6 +36,7 @@ from .tables import (
     TEST_TABLE_COLUMNS,
     objective_rows,
     paired_test_tables,
+    regret_tables,
     representation_tables,
     results_tables,
     significance_floors,
@@ -135,6 +136,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
                 for s in inputs.eval_systems
             },
             tables=results_tables(inputs),
+            regret=regret_tables(inputs),
             representation_tables=representation_tables(inputs),
             test_tables=paired_test_tables(inputs),
             floors=significance_floors(inputs.tests, claims_mod.ALPHA),
@@ -145,7 +147,12 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             own_systems=comparison.section(inputs),
             outcome_labels=comparison.LABEL,
             claims=claims_mod.check_claims(
-                inputs.summary, inputs.tests, inputs.episodes, claim_systems, **stats
+                inputs.summary,
+                inputs.tests,
+                inputs.episodes,
+                claim_systems,
+                regret=inputs.regret,
+                **stats,
             )
             if claim_systems
             else [],
