@@ -316,9 +316,10 @@ def evaluate_columns(
         raise ValueError(f"trajectory rows {bad} outside the {x0.shape[0]} initial states")
     system_name = system_name or vfunction.system.name
     label = f"system {system_name}, method {method.name} ({representation} V-function)"
-    roll = rollout(
-        make_objective(vfunction, objective), method, x0, horizon, progress=progress, label=label
-    )
+    g = make_objective(vfunction, objective)
+    kind, why = g.route()
+    log.info("%s/%s/%s: objective %s (%s)", system_name, representation, method.name, kind, why)
+    roll = rollout(g, method, x0, horizon, progress=progress, label=label)
     columns = episode_columns(system_name, method.name, roll, vfunction=representation)
     idx = torch.tensor(rows, dtype=torch.long)
     trajectories = {
@@ -326,6 +327,9 @@ def evaluate_columns(
         "actions": roll.actions[:, idx].permute(1, 0, 2).contiguous().numpy(),
         "rewards": roll.rewards[:, idx].T.contiguous().numpy(),
         "initial_state": np.asarray(rows, dtype=np.int64),
+        # what G ran as, for the report (strings: read back without pickle)
+        "objective": np.asarray([kind]),
+        "objective_reason": np.asarray([why]),
     }
     return columns, trajectories
 
@@ -345,8 +349,9 @@ def evaluate(
     the system's) and ``objective`` (``"fused"`` or ``"eager"``, :func:`make_objective`).
 
     The trajectories of ``trajectory_rows`` (default: none) are numpy arrays ``states``
-    ``(K, T+1, n)``,
-    ``actions`` ``(K, T, m)``, ``rewards`` ``(K, T)`` and ``initial_state`` ``(K,)``.
+    ``(K, T+1, n)``, ``actions`` ``(K, T, m)``, ``rewards`` ``(K, T)`` and ``initial_state``
+    ``(K,)``, and ``objective``/``objective_reason`` ``(1,)`` strings: which objective G ran as
+    and why (:meth:`~pdtorch.derivation.base.Objective.route`).
     """
     columns, trajectories = evaluate_columns(
         vfunction, method, x0, horizon, trajectory_rows, **options
