@@ -58,6 +58,13 @@ def check_plugin_rows(project: Path) -> pd.DataFrame:
     assert (local["evals_per_decision"] == 3 + 5).all()  # #U + points^m of its config
     html = (project / "reports" / config["run"] / "report.html").read_text()
     assert "cartpole_swingup" in html and "local_grid" in html
+    # not a paper system: its comparison leads, the user's method first, and no claim verdicts
+    assert html.index('id="own-systems"') < html.index('id="claims"')
+    assert 'id="no-claims"' in html and 'class="verdict"' not in html
+    table = html[html.index('class="own-comparison"') :]
+    assert table.index('data-method="local_grid"') < table.index('data-method="fine_grid"')
+    # the objective each evaluation ran as, and why
+    assert "system cartpole_swingup has no compiled step" in html
     return episodes.drop(columns="ms_per_decision")
 
 
