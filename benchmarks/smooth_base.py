@@ -64,6 +64,7 @@ def base_vfunction(system_name: str, overrides: dict, progress: bool = False) ->
         converged=result.converged,
         wall_time=result.wall_time,
         config_hash=cfg.viteration_hash(config, system_name),
+        code=cfg.viteration_code(config, system_name),
     )
 
 

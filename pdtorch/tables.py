@@ -178,8 +178,11 @@ def _short_episodes(table: pd.DataFrame) -> str | None:
     return None
 
 
-def read_trajectories(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """The arrays of an evaluate job's ``.npz`` trajectories, checked as an artifact."""
+def read_trajectories(
+    path: str | os.PathLike, *, code: CodeRecord | None = None
+) -> dict[str, np.ndarray]:
+    """The arrays of an evaluate job's ``.npz`` trajectories, checked as an artifact (with
+    ``code``: against the code record its job wrote beside it and its table)."""
     path = Path(path)
     remake = remade_by("trajectories", "evaluate")
     if not path.exists():
@@ -199,6 +202,7 @@ def read_trajectories(path: str | os.PathLike) -> dict[str, np.ndarray]:
         raise CorruptArtifactError(
             f"trajectories {path} are corrupt: not a complete .npz file, {size} bytes; {moved}"
         )
+    check_code(path, table_code(path), code, "trajectories", remake)
     return arrays
 
 

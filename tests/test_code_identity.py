@@ -179,6 +179,14 @@ def test_each_stage_records_the_classes_that_make_it():
     pchip = cfg.representation_code(config, system, "pchip")
     assert pchip["representation"] == {"pchip": representations.REGISTRY.identity("pchip")}
     assert "method" not in pchip
+    # a representation's code is in its own jobs' records only: a pchip edit leaves the
+    # multilinear evaluations alone, a chebyshev edit the discrete ones
+    on_pchip = cfg.evaluation_code(config, system, "pchip", "chebyshev")
+    assert on_pchip["representation"] == pchip["representation"]
+    assert "representation" not in code
+    assert (
+        "chebyshev" not in cfg.evaluation_code(config, system, "multilinear", "discrete")["method"]
+    )
     run = cfg.run_code(config, plan.evaluations(config))
     assert set(run["method"]) == {cfg.method_class(config, system, m) for m in config["methods"]}
 
@@ -432,3 +440,33 @@ def test_two_identical_runs_write_identical_artifacts(tmp_path):
     # the timings went beside the artifacts
     assert json.loads((tmp_path / "a" / "pendulum.json").read_text())["wall_time_s"] > 0
     assert len(json.loads((tmp_path / "a" / "improved.json").read_text())["iteration_seconds"]) == 1
+
+
+# ------------------------------------------------------------ the report's provenance
+def test_the_provenance_lists_plugin_distributions_and_code_hashes(servo, monkeypatch):
+    from pdtorch.report.provenance import code_rows, plugin_distributions
+
+    pkg, name = servo
+    cls = load(name).Servo
+    reg = systems.REGISTRY
+    monkeypatch.setitem(reg.data, cls.name, cls)
+    monkeypatch.setitem(reg.distributions, cls.name, "servo-dist 1.5")
+    rows = {r["distribution"]: r for r in plugin_distributions()}
+    row = rows["servo-dist"]
+    assert row["version"] == "1.5" and row["classes"] == f"system {cls.name}"
+    assert row["hash"] == identity.package_hash([name])
+    # the distribution's content: any of its files, used by a class or not
+    (pkg / "unrelated.py").write_text("def helper():\n    return 3\n")
+    assert identity.package_hash([name]) != row["hash"]
+    code = identity.merge(
+        {"system": {cls.name: reg.identity(cls.name)}},
+        {"method": {"discrete": derivation.REGISTRY.identity("discrete")}},
+    )
+    listed = code_rows(code)
+    assert [(r["role"], r["name"]) for r in listed] == [
+        ("system", cls.name),
+        ("method", "discrete"),
+    ]
+    assert listed[0]["distribution"] == "servo-dist 1.5"
+    assert listed[0]["hash"] == identity.code_hash(cls, "servo-dist 1.5")
+    assert listed[1]["distribution"] == "pdtorch (built in)"

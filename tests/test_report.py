@@ -110,6 +110,21 @@ def parse(html: str) -> _Collector:
 
 
 @pytest.mark.slow
+def test_the_provenance_lists_the_code_hash_of_every_class_the_run_used(quick_run):
+    from pdtorch import config as cfg
+    from pdtorch import plan
+
+    html = quick_run.report.read_text()
+    conf = cfg.load(quick_run.results / "config.yaml")
+    code = cfg.run_code(conf, plan.evaluations(conf))
+    section = html[html.index('id="provenance-code"') :]
+    for role in code:
+        for name, ident in code[role].items():
+            assert f"<code>{ident['hash']}</code>" in section, (role, name)
+            assert f"<code>{ident['class']}</code>" in section, (role, name)
+    assert 'id="provenance-plugins"' in html
+
+
 def test_report_is_self_contained(quick_run):
     html = quick_run.report.read_text()
     tags = parse(html).attrs

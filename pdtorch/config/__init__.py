@@ -26,7 +26,8 @@ config gives the same one line (``invalid config: ...``) everywhere.
 
 The package: :mod:`.loading` (:func:`load`, :func:`validate`, the schema), :mod:`.builders`
 (the system, partition, action set and method of an entry), :mod:`.keys` (what each
-artifact depends on, and its hash), :mod:`.checks` (the semantic checks) and :mod:`.params`
+artifact depends on, and its hash), :mod:`.code` (the classes that make each artifact, as
+code records of :mod:`pdtorch.identity`), :mod:`.checks` (the semantic checks) and :mod:`.params`
 (method and representation parameters against their dataclasses). Every name is importable
 from ``pdtorch.config`` itself. What a run computes, and where, is :mod:`pdtorch.plan`'s.
 """
@@ -52,6 +53,7 @@ from .code import (
     critic_code,
     evaluation_code,
     gain_code,
+    gym_code,
     improvement_code,
     method_class,
     representation_code,
@@ -104,6 +106,7 @@ __all__ = [
     "critic_hash",
     "evaluation_code",
     "gain_code",
+    "gym_code",
     "improvement_code",
     "method_class",
     "representation_code",

@@ -10,7 +10,8 @@ every loader compares it with the record of the installed code, naming the class
   V-function is the critic itself);
 - an evaluation table: its V-function's, plus the method's;
 - a gain table: its V-function's, plus every method evaluated on that representation;
-- the stats tables and the report: every evaluation's.
+- the stats tables and the report: every evaluation's;
+- the Gymnasium table: the systems and methods of the ``gym_eval`` block.
 """
 
 from __future__ import annotations
@@ -102,3 +103,15 @@ def run_code(config: dict[str, Any], evaluations) -> Record:
     """Every class that the ``evaluations`` ((system, representation, method) of every
     evaluate job, :func:`pdtorch.plan.evaluations`) use: the stats tables' record."""
     return identity.merge({}, *(evaluation_code(config, s, r, m) for s, r, m in evaluations))
+
+
+def gym_code(config: dict[str, Any]) -> Record:
+    """The classes that make the ``gym_eval`` table: its systems' and methods'."""
+    from .keys import gym_eval_key
+
+    key = gym_eval_key(config)
+    return identity.merge(
+        {},
+        *(sampling_code(config, env["system"]) for env in key["envs"].values()),
+        *(_method(split_method(name, params)[0]) for name, params in key["methods"].items()),
+    )

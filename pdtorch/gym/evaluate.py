@@ -150,7 +150,7 @@ def gym_eval(
 # --------------------------------------------------------------------------- CLI
 def cmd_gym_eval(args: argparse.Namespace) -> None:
     from pdtorch import config as cfg
-    from pdtorch.io import atomic_write_text
+    from pdtorch.io import atomic_write_text, save_code_sidecar
     from pdtorch.represent import load_value_function
     from pdtorch.representations import DEFAULT
 
@@ -177,6 +177,7 @@ def cmd_gym_eval(args: argparse.Namespace) -> None:
         )
     table, episodes = gym_eval(settings, vfunctions)
     atomic_write_text(args.out, table.to_csv(index=False))
+    save_code_sidecar(args.out, cfg.gym_code(config))
     if args.out_episodes:
         atomic_write_text(args.out_episodes, episodes.to_csv(index=False))
 

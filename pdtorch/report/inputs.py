@@ -66,11 +66,16 @@ class Inputs:
     gain_skipped: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
-def _trajectories(layout: plan.Layout, system: str, representation: str, methods) -> dict:
+def _trajectories(
+    config: dict, layout: plan.Layout, system: str, representation: str, methods
+) -> dict:
     """Method -> the arrays of its evaluation's ``.npz`` on ``representation`` of ``system``
-    (each checked by :func:`pdtorch.tables.read_trajectories`)."""
+    (each checked by :func:`pdtorch.tables.read_trajectories`, its code record included)."""
     return {
-        method: read_trajectories(layout.evaluation(system, representation, method, ext="npz"))
+        method: read_trajectories(
+            layout.evaluation(system, representation, method, ext="npz"),
+            code=cfg.evaluation_code(config, system, representation, method),
+        )
         for method in methods
     }
 
@@ -105,7 +110,7 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     for system in eval_systems:  # multilinear first: the paper's figures lead
         reps = [DEFAULT, *(r for r in plan.representations(config, system) if r != DEFAULT)]
         rep_trajectories[system] = {
-            rep: _trajectories(layout, system, rep, plan.methods(config, system, rep))
+            rep: _trajectories(config, layout, system, rep, plan.methods(config, system, rep))
             for rep in reps
         }
     gym_path = layout.gym_table()
@@ -132,14 +137,14 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         ),
         gain_systems=plan.gain_systems(config),
         gain_skipped=plan.gain_skipped(config),
-        gym=_gym_table(gym_path) if plan.has_gym(config) else None,
+        gym=_gym_table(gym_path, cfg.gym_code(config)) if plan.has_gym(config) else None,
         benchmarks=load_benchmarks(layout.benchmarks()),
         code=code,
     )
 
 
-def _gym_table(path: Path) -> pd.DataFrame:
+def _gym_table(path: Path, code: dict) -> pd.DataFrame:
     """The gym_eval table, checked (gymnasium is imported only for a run that has one)."""
     from ..gym.evaluate import GYM_EVAL_COLUMNS
 
-    return read_table(path, "gym", GYM_EVAL_COLUMNS)
+    return read_table(path, "gym", GYM_EVAL_COLUMNS, code=code)

@@ -42,7 +42,8 @@ class Representation:
         raise NotImplementedError
 
     def load(self, path: str | os.PathLike, **checks) -> GridVFunction:
-        """Load this representation's artifact (``checks``: ``system``, ``config_hash``)."""
+        """Load this representation's artifact (``checks``: ``system``, ``config_hash``,
+        ``code``)."""
         return load_vfunction(path, self.value_type, **checks)
 
     def params(self) -> dict:

@@ -12,6 +12,7 @@ rule gym_eval:
         vfunctions=[LAYOUT.vfunction(s) for s in pdtorch.plan.gym_systems(config)],
     output:
         table=keep_last_good(LAYOUT.gym_table()),
+        code=keep_last_good(code_sidecar(LAYOUT.gym_table())),
         episodes=keep_last_good(LAYOUT.gym_episodes()),
     log:
         LAYOUT.log("gym_eval"),
@@ -29,6 +30,8 @@ rule gym_eval:
         # the resolved gym_eval block (envs, episodes, methods with parameters, seed): a
         # change there re-runs this rule only; the V-functions are inputs
         key=as_key(GYM_KEY),
+        # the code hashes of its systems' and methods' classes
+        code=as_key(pdtorch.config.gym_code(config)),
         config=CONFIG,
     shell:
         "pdtorch gym-eval --config {params.config} --vfunctions {input.vfunctions}"
