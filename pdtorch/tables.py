@@ -7,10 +7,11 @@ that names the true cause, and says in one line which file and which rule remake
 
 1. the file exists;
 2. it is complete: not empty, its last line ends (a cut file's does not), it parses as CSV,
-   no row lacks a value in a key column, and an episode table holds, per system, the same
-   initial states ``0 .. n-1`` for every method (a file cut at a line end loses the end of
-   its last method's episodes) -- else it is *corrupt* and moved aside to ``<name>.corrupt``,
-   as a corrupt artifact is (:mod:`pdtorch.io`), so that rerunning Snakemake remakes it;
+   no row lacks a value in a key column (a column that names the row, not a metric), and an
+   episode table holds, per system, the same initial states ``0 .. n-1`` for every method (a
+   file cut at a line end loses the end of its last method's episodes) -- else it is
+   *corrupt* and moved aside to ``<name>.corrupt``, as a corrupt artifact is
+   (:mod:`pdtorch.io`), so that rerunning Snakemake remakes it;
 3. its columns are this pdtorch's -- else it was written by another pdtorch version (or is
    another table), and a workflow job moves it aside to ``<name>.rejected``
    (:func:`pdtorch.io.wrong`);
@@ -19,7 +20,10 @@ that names the true cause, and says in one line which file and which rule remake
    else it is stale, and the message names the class whose code changed (moved aside as 3.).
    A sidecar rather than a column: the tables' bytes and columns stay what their readers
    (and a byte-for-byte comparison of two runs' tables) know, and one record covers a
-   whole table instead of repeating on every row.
+   whole table instead of repeating on every row;
+5. its metrics are finite -- a NaN or infinite metric is not corruption but a closed loop that
+   went non-finite, which this pdtorch's evaluation refuses (naming the state and step): the
+   table is *wrong* and moved aside to ``<name>.rejected`` in a workflow job, like 3.
 
 Whether the tables together hold the config's whole plan is a question about the set of
 tables, not about one file, and not this module's.
@@ -42,6 +46,7 @@ from .io import (
     CorruptArtifactError,
     check_code,
     move_aside,
+    read_error,
     remade_by,
     table_code,
     wrong,
@@ -58,26 +63,31 @@ class TableKind:
     exact: bool = True  # the columns in order, else at least these
     episodes: bool = False  # one row per (system, vfunction, method, initial_state)
     columns: tuple[str, ...] = ()  # fixed columns; else the reader passes its writer's list
+    metrics: tuple[str, ...] = ()  # measured columns, finite in every row
 
 
-_EPISODE_KEYS = ("system", "method", "vfunction", "initial_state", "avg_reward")
+_EPISODE_KEYS = ("system", "method", "vfunction", "initial_state")
+_EPISODE_METRICS = ("avg_reward", "discounted_return", "ss_error", "chattering")
 KINDS: dict[str, TableKind] = {
     "evaluation": TableKind(
         "episode table",
         "evaluate",
         _EPISODE_KEYS,
         episodes=True,
+        metrics=_EPISODE_METRICS,
     ),
     "episodes": TableKind(
         "episode table",
         "stats",
         _EPISODE_KEYS,
         episodes=True,
+        metrics=_EPISODE_METRICS,
     ),
     "summary": TableKind(
         "summary table",
         "stats",
-        ("system", "method", "vfunction", "n", "mean_avg_reward"),
+        ("system", "method", "vfunction", "n"),
+        metrics=("mean_avg_reward",),
     ),
     "tests": TableKind(
         "test table",
@@ -90,6 +100,21 @@ KINDS: dict[str, TableKind] = {
         ("system", "vfunction", "method", "ball_states"),
         exact=False,  # the gain and state columns are named after the system's variables
         columns=("system", "vfunction", "method", "ball_states", "gain_error"),
+    ),
+    "reference": TableKind(
+        "reference table",
+        "reference",
+        ("system", "initial_state", "discounted_return"),
+    ),
+    "regret": TableKind(
+        "regret table",
+        "regret",
+        ("system", "vfunction", "method", "initial_state", "regret"),
+    ),
+    "regret_summary": TableKind(
+        "regret summary",
+        "regret",
+        ("system", "vfunction", "method", "n", "mean_regret"),
     ),
     "gym": TableKind(
         "Gymnasium table",
@@ -155,6 +180,9 @@ def read_table(
     if callable(code):
         code = code(table)
     check_code(path, table_code(path), code, spec.title, remake)
+    non_finite = _non_finite(table, spec)
+    if non_finite:
+        raise wrong(path, f"{spec.title} {path}: {non_finite}", remake)
     return table
 
 
@@ -178,6 +206,29 @@ def _short_episodes(table: pd.DataFrame) -> str | None:
     return None
 
 
+def _non_finite(table: pd.DataFrame, spec: TableKind) -> str | None:
+    """The first row with a NaN or infinite metric, described, or None. Not corruption (the
+    file is whole): the evaluation that wrote it reached NaN, which this pdtorch's refuses."""
+    if not spec.metrics:
+        return None
+    values = table[list(spec.metrics)].apply(pd.to_numeric, errors="coerce").to_numpy(float)
+    bad = ~np.isfinite(values)
+    if not bad.any():
+        return None
+    row, col = (int(i[0]) for i in np.nonzero(bad))
+    where = "/".join(str(table[k].iloc[row]) for k in ("system", "vfunction", "method"))
+    if "initial_state" in table:
+        where += f", initial state {table['initial_state'].iloc[row]}"
+    metric = spec.metrics[col]
+    raw = table[metric].iloc[row]
+    shown = "empty, i.e. NaN" if pd.isna(raw) else str(raw)  # NaN is written as an empty cell
+    return (
+        f"line {row + 2} ({where}) holds a non-finite {metric} ({shown}), "
+        f"from a closed loop that reached NaN or infinity (this pdtorch's evaluate job fails "
+        f"there instead, naming the state and step)"
+    )
+
+
 def read_trajectories(
     path: str | os.PathLike, *, code: CodeRecord | None = None
 ) -> dict[str, np.ndarray]:
@@ -190,10 +241,11 @@ def read_trajectories(
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except OSError as exc:
-        if exc.errno is not None:  # an I/O error is not corruption: leave the file alone
-            raise ArtifactError(f"cannot read trajectories {path}: {exc}") from None
-        arrays = None
+    except OSError:
+        failed = read_error(path)
+        if failed is not None:  # an I/O error is not corruption: leave the file alone
+            raise ArtifactError(f"cannot read trajectories {path}: {failed}") from None
+        arrays = None  # the content's (a cut file), not the disk's
     except (ValueError, EOFError, KeyError, zipfile.BadZipFile):
         arrays = None
     if arrays is None or "states" not in arrays:
