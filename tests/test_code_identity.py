@@ -353,7 +353,8 @@ def test_an_edit_of_the_plugin_reruns_exactly_the_jobs_it_touches(tmp_path):
         [("all", ""), ("evaluate", f"{cart}, evaluation=local_grid"),
          ("evaluate", "system=pendulum, evaluation=local_grid"),
          ("gain", f"{cart}, vfunction=multilinear"),
-         ("gain", "system=pendulum, vfunction=multilinear"), ("report", ""), ("stats", "")]
+         ("gain", "system=pendulum, vfunction=multilinear"), ("report", ""), ("stats", ""),
+         ("regret", "")]  # the pendulum's regret against its reference reads its evaluations
     )  # fmt: skip
 
 
