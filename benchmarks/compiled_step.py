@@ -15,7 +15,8 @@ decision does not depend on them), then, side by side in one process,
   compiled step (medians of
   ``--rounds`` rounds, the two alternating so that the machine's load hits both alike).
 
-It prints one line per measurement; nothing is written. ``--only eager|compiled --method M``
+It prints one line per measurement; ``--out FILE`` writes them as a data file
+(:mod:`pdtorch.measured`, rendered into the docs). ``--only eager|compiled --method M``
 instead runs one closed loop of ``M`` (an evaluate job's work: compile included) and exits,
 for timing whole processes side by side from outside.
 """
@@ -24,12 +25,14 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import torch
 
 from pdtorch import config as cfg
-from pdtorch import derivation
+from pdtorch import derivation, measured
 from pdtorch.derivation.base import Objective, make_objective
 from pdtorch.evaluation import rollout
 from pdtorch.systems.base import DTYPE, initial_states
@@ -76,7 +79,9 @@ def main() -> None:
     parser.add_argument("--states", type=int, default=8)
     parser.add_argument("--only", choices=["eager", "compiled"])
     parser.add_argument("--method", default="fine_grid", help="with --only: a config method")
+    parser.add_argument("--out", type=Path, help="data file to write (default: print only)")
     args = parser.parse_args()
+    load = measured.loadavg()
     config = cfg.load(args.config)
     vf = smooth_vfunction(config, args.system)
     system = vf.system
@@ -113,6 +118,12 @@ def main() -> None:
     rel = float(((g_c - g_e).abs() / g_e.abs().clamp_min(1e-300)).max())
     rel_g = float((dg_c - dg_e).abs().max() / dg_e.abs().max().clamp_min(1e-300))
     print(f"agreement: max relative |dG| {rel:.2e}, max |d(dG/du)| / max |dG/du| {rel_g:.2e}")
+    rows = [
+        ["compile: first call (s)", first, None, None],
+        ["compile: first call with a gradient (s)", first_grad, None, None],
+        ["max relative difference of G", rel, None, None],
+        ["max difference of dG/du / max |dG/du|", rel_g, None, None],
+    ]
     methods = {
         "discrete": derivation.make("discrete"),
         "fine_grid": grid,
@@ -127,6 +138,21 @@ def main() -> None:
                 times[kind].append(roll.seconds_per_decision * 1e3)
         e, c = statistics.median(times["eager"]), statistics.median(times["compiled"])
         print(f"{name}: {e:.3f} ms per decision eager, {c:.3f} compiled step (x{e / c:.2f})")
+        rows.append([f"{name}: ms per decision", e, c, e / c])
+    if args.out:
+        measured.write(
+            args.out,
+            title=f"torch.compile of the {args.system} step against the eager path",
+            command="python benchmarks/compiled_step.py " + " ".join(sys.argv[1:]),
+            columns=["measurement", "eager (or value)", "compiled step", "eager / compiled"],
+            rows=rows,
+            load_before=load,
+            formats={"eager (or value)": ".3g", "compiled step": ".3g", "eager / compiled": ".2f"},
+            notes=f"{args.states} initial states, horizon {args.horizon}; per-decision times "
+            f"are medians of {args.rounds} rounds, eager and compiled in turn, in one process; "
+            f"the compile times are the first calls of this process (torch's compile cache "
+            f"as this machine had it).",
+        )
 
 
 if __name__ == "__main__":
