@@ -340,8 +340,12 @@ def test_an_edit_of_the_plugin_reruns_exactly_the_jobs_it_touches(tmp_path):
     cart = "system=cartpole_swingup"
     jobs = dry_run_jobs(snakemake("-n"))
     evaluations = [("evaluate", f"{cart}, evaluation={m}") for m in config["methods"]]
+    crisp = config["systems"]["cartpole_swingup"]["representations"]["nearest_core"]["methods"]
+    evaluations += [("evaluate", f"{cart}, evaluation=nearest_core/{m}") for m in crisp]
     assert jobs == sorted(
-        [("all", ""), ("gain", f"{cart}, vfunction=multilinear"), ("report", ""),
+        [("all", ""), ("gain", f"{cart}, vfunction=multilinear"),
+         ("gain", f"{cart}, vfunction=nearest_core"), ("report", ""),
+         ("represent", f"{cart}, representation=nearest_core"),
          ("sample", cart), ("stats", ""), ("viterate", cart), *evaluations]
     )  # fmt: skip
 
@@ -351,8 +355,10 @@ def test_an_edit_of_the_plugin_reruns_exactly_the_jobs_it_touches(tmp_path):
     jobs = dry_run_jobs(snakemake("-n"))
     assert jobs == sorted(
         [("all", ""), ("evaluate", f"{cart}, evaluation=local_grid"),
+         ("evaluate", f"{cart}, evaluation=nearest_core/local_grid"),
          ("evaluate", "system=pendulum, evaluation=local_grid"),
          ("gain", f"{cart}, vfunction=multilinear"),
+         ("gain", f"{cart}, vfunction=nearest_core"),
          ("gain", "system=pendulum, vfunction=multilinear"), ("report", ""), ("stats", ""),
          ("regret", "")]  # the pendulum's regret against its reference reads its evaluations
     )  # fmt: skip

@@ -12,14 +12,16 @@ import pytest
 import torch
 from conftest import ROOT
 
-from pdtorch import derivation
+from pdtorch import derivation, representations
 from pdtorch.derivation import Objective
 from pdtorch.testing import CountingObjective
 
 EXAMPLE = ROOT / "examples" / "cartpole_swingup"
 sys.path.insert(0, str(EXAMPLE))  # the unit tests need no install; the workflow tests do it
 
+from cartpole_swingup import local_grid as local_grid_module  # noqa: E402
 from cartpole_swingup.local_grid import LocalGrid  # noqa: E402
+from cartpole_swingup.nearest_core import NearestCore, NearestCoreVFunction  # noqa: E402
 from cartpole_swingup.system import CartPoleSwingUp  # noqa: E402
 
 
@@ -131,7 +133,11 @@ def test_the_entry_points_name_the_classes():
         "cartpole_swingup": "cartpole_swingup.system:CartPoleSwingUp"
     }
     assert meta["pdtorch.methods"] == {"local_grid": "cartpole_swingup.local_grid:LocalGrid"}
+    assert meta["pdtorch.representations"] == {
+        "nearest_core": "cartpole_swingup.nearest_core:NearestCore"
+    }
     assert CartPoleSwingUp.name == "cartpole_swingup" and LocalGrid.name == "local_grid"
+    assert NearestCore.name == "nearest_core"
 
 
 # ------------------------------------------------------------------ the hooks, each exercised
@@ -155,6 +161,7 @@ def registered(monkeypatch):
     for reg, extra in (
         (systems.REGISTRY, {"cartpole_swingup": CartPoleSwingUp}),
         (derivation.REGISTRY, {"local_grid": LocalGrid, "golden": Golden}),
+        (representations.REGISTRY, {"nearest_core": NearestCore}),
     ):
         monkeypatch.setattr(reg, "_data", {**reg.data, **extra})
         monkeypatch.setattr(reg, "origins", {**reg.origins, **dict.fromkeys(extra, "test")})
@@ -296,3 +303,219 @@ def test_the_workflows_validation_warns_once_about_an_undeclared_cost(tmp_path):
         "checked for it on pendulum"
     )
     assert proc.stderr.count(line) == 1, proc.stderr[-2000:]
+
+
+# ------------------------------------------------- terminal, time_unit, horizon (the system)
+def test_hitting_an_end_stop_is_a_terminal_crash_that_never_pays():
+    s = CartPoleSwingUp()
+    assert s.has_terminal_states  # pdtorch reads terminal() only when it is overridden
+    x = torch.tensor([[2.39, 3.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
+    u = torch.zeros(2, 1, dtype=torch.float64)
+    x_next, r, done = s.transition(x, u)
+    assert done.tolist() == [True, False] and x_next[0, 0] == s.track
+    # the crash's reward: the step's own cost plus the worst per-step cost held forever
+    step_cost = 0.5 * 2.39**2 + 0.1 * 3.0**2
+    assert r[0].item() == pytest.approx(-(step_cost + s.crash_cost()), rel=1e-12)
+    assert r[1].item() == 0.0  # upright at rest in the middle: no cost, no crash
+    # the worst per-step cost on the boxes is reached at their corner and is the crash's bound
+    corner = torch.tensor([[0.0, s.max_speed, -math.pi, s.max_angular_speed]], dtype=torch.float64)
+    corner_cost = -s.reward(corner, torch.tensor([[s.max_force]]).double(), corner).item()
+    worst = corner_cost + 0.5 * s.track**2  # x at the end adds the last term
+    assert s.crash_cost() == pytest.approx(worst / (1 - s.gamma), rel=1e-12)
+
+
+def test_a_cart_driven_into_the_end_stop_ends_its_episode_early():
+    """pdtorch's closed loop honours the hook: the pushed cart's episode stops at the crash."""
+    from pdtorch.derivation.base import Derivation, Method
+    from pdtorch.evaluation import rollout
+
+    s = CartPoleSwingUp()
+
+    class Push(Method):  # full force to the right, whatever G says
+        name = "push"
+
+        def derive(self, objective, x):
+            return Derivation(objective.high.expand(x.shape[0], -1).to(x.dtype), 0)
+
+    class V:
+        system, gamma = s, s.gamma
+        actions = torch.tensor([[-10.0], [0.0], [10.0]], dtype=torch.float64)
+
+        def __call__(self, x):
+            return torch.zeros(x.shape[:-1], dtype=x.dtype)
+
+    x0 = torch.tensor([[0.0, 0.0, -math.pi, 0.0], [-2.0, 0.0, -math.pi, 0.0]], dtype=torch.float64)
+    roll = rollout(Objective(V()), Push(), x0, horizon=100)
+    lengths = roll.lengths.tolist()
+    assert all(0 < k < 100 for k in lengths)
+    assert lengths[0] < lengths[1]  # the cart that starts nearer the end crashes first
+    for row, k in enumerate(lengths):
+        assert roll.states[k, row, 0].item() == s.track
+        assert roll.rewards[k - 1, row].item() < -s.crash_cost()  # the crash was charged
+        assert (roll.states[k:, row] == roll.states[k, row]).all()  # frozen after it
+
+
+def test_the_horizon_is_the_gymnasium_time_limit(registered):
+    """``horizon`` (300 steps, not the base class's 200) truncates the environment."""
+    import gymnasium
+
+    from pdtorch.gym.envs import _register
+    from pdtorch.systems import gym_catalog, make
+
+    assert CartPoleSwingUp.horizon == 300 != make("pendulum").horizon
+    assert CartPoleSwingUp.time_unit == "s" and CartPoleSwingUp.horizon * 0.05 == 15.0
+    rec = gym_catalog.record("cartpole_swingup")
+    installed = rec.env_id in gymnasium.registry  # by the installed plugin's entry point
+    if not installed:
+        _register(rec)
+    try:
+        env = gymnasium.make(rec.env_id)
+        env.reset(options={"state": [0.0, 0.0, -math.pi, 0.0]})  # hanging at rest: no crash
+        steps, truncated, terminated = 0, False, False
+        while not (truncated or terminated):
+            _, _, terminated, truncated, _ = env.step(np.zeros(1))
+            steps += 1
+        assert (steps, truncated, terminated) == (300, True, False)
+    finally:
+        if not installed:
+            del gymnasium.registry[rec.env_id]
+
+
+def test_the_time_unit_labels_the_trajectory_axis():
+    """The figures' time axis says seconds and spans horizon x dt (the default unit is also
+    "s": this checks that the example declares the unit its dt has, not that it is read)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from pdtorch.report.plots import trajectories
+
+    s = CartPoleSwingUp()
+    steps = 20
+    run = {"states": np.zeros((steps + 1, s.state_dim)), "actions": np.zeros((steps, 1))}
+    fig = trajectories(
+        s.name, s.state_names, s.periodic, s.action_names, s.dt, {"discrete": run}, {},
+        time_unit=s.time_unit,
+    )  # fmt: skip
+    assert fig.axes[-1].get_xlabel() == "time (s)"
+    x_axis = fig.axes[0].get_lines()[0].get_xdata()  # a state: steps + 1 samples from 0
+    assert x_axis[-1] == pytest.approx(steps * s.dt)
+
+
+# ------------------------------------------------------ check_action_dim, init_generator
+def test_local_grid_refuses_too_many_action_dimensions_through_the_config_check(
+    registered, monkeypatch
+):
+    from pdtorch import config as cfg
+
+    LocalGrid().check_action_dim(3)
+    with pytest.raises(ValueError, match="at most 3 action dimensions, got 4"):
+        LocalGrid().check_action_dim(4)
+    # the config check calls the hook: with the limit at 1, a 2-D action box is refused
+    monkeypatch.setattr(local_grid_module, "MAX_ACTION_DIM", 1)
+    import yaml
+    from conftest import QUICK
+
+    config = example_config()
+    entry = yaml.safe_load(QUICK.read_text())["systems"]["double_pendulum"]
+    entry.pop("representations", None)
+    config["systems"]["double_pendulum"] = entry
+    with pytest.raises(
+        cfg.ConfigError,
+        match=r"methods.local_grid: local_grid .* at most 1 action dimensions, got 2 .*"
+        r"\(system double_pendulum\)",
+    ):
+        cfg.validate(config)
+
+
+def seeded_landscape():
+    """A V whose best next state needs an off-grid force: random actions can find it."""
+    s = CartPoleSwingUp()
+
+    class V:
+        system, gamma = s, s.gamma
+        actions = torch.tensor([[-10.0], [0.0], [10.0]], dtype=torch.float64)
+
+        def __call__(self, x):
+            return -((x[..., 1] - 0.0173) ** 2)  # a cart velocity that no grid force gives
+
+    return CountingObjective(Objective(V()))
+
+
+def test_local_grid_random_actions_are_seeded_and_counted():
+    x = torch.tensor([[0.0, 0.0, 0.3, 0.0], [0.5, -0.2, -0.2, 0.5]], dtype=torch.float64)
+    runs = {}
+    for seed in (1, 1, 2):
+        objective = seeded_landscape()
+        method = LocalGrid(points=3, width=0.1, samples=6, seed=seed)
+        first, second = method.derive(objective, x), method.derive(objective, x)
+        assert first.evaluations == 3 + 3 + 6 == method.evaluations_per_decision(1, 3)
+        assert objective.total == 2 * first.evaluations * x.shape[0]
+        runs.setdefault(seed, []).append((first.actions, second.actions))
+    (a1, b1), (a2, b2) = runs[1]
+    assert torch.equal(a1, a2) and torch.equal(b1, b2)  # the same seed: the same actions
+    assert not torch.equal(a1, b1)  # the generator advances between calls
+    assert not torch.equal(runs[2][0][0], a1)  # another seed, other actions
+    # within ±width of the action range around the discrete argmax, and in bounds
+    coarse = derivation.make("discrete").derive(seeded_landscape(), x).actions
+    assert ((a1 - coarse).abs() <= 0.1 * 20.0 + 1e-12).all() and (a1.abs() <= 10.0).all()
+    with pytest.raises(ValueError, match="seed must be an int, got 1.5"):
+        LocalGrid(seed=1.5)
+    with pytest.raises(ValueError, match="samples must be >= 0, got -1"):
+        LocalGrid(samples=-1)
+
+
+# ------------------------------------------------------------ the representation plugin
+def small_base(s: CartPoleSwingUp, seed: int = 0):
+    """A multilinear V-function on a small cart-pole grid with random core values."""
+    from pdtorch.fuzzy import FuzzyPartition, make_cores
+    from pdtorch.vfunction import VFunction
+
+    cores = [
+        make_cores(-2.4, 2.4, 5, center=0.0),
+        make_cores(-5.0, 5.0, 3, center=0.0),
+        make_cores(-math.pi, math.pi, 6, periodic=True),
+        make_cores(-3 * math.pi, 3 * math.pi, 4),
+    ]
+    partition = FuzzyPartition(cores, (False, False, True, False))
+    values = torch.rand(partition.num_cores, generator=torch.Generator().manual_seed(seed))
+    return VFunction(
+        system=s, partition=partition, values=values.double(),
+        actions=torch.tensor([[-10.0], [0.0], [10.0]], dtype=torch.float64), gamma=s.gamma,
+        epsilon=1e-4, iterations=1, residuals=[0.0], converged=True,
+    )  # fmt: skip
+
+
+def brute_force_nearest(base, x: np.ndarray) -> np.ndarray:
+    """The value of the nearest core in the Euclidean (wrapped) distance, by enumeration."""
+    cores = base.partition.core_states().numpy()
+    gap = x[:, None, :] - cores[None]
+    gap[..., 2] = (gap[..., 2] + math.pi) % (2 * math.pi) - math.pi
+    return base.values.numpy()[(gap**2).sum(-1).argmin(1)]
+
+
+def test_nearest_core_is_the_value_of_the_nearest_core(registered, tmp_path):
+    s = CartPoleSwingUp()
+    base = small_base(s)
+    rep = representations.make("nearest_core")  # through the registry, as the workflow does
+    assert isinstance(rep, NearestCore)
+    vf = rep.build(base)
+    rng = np.random.default_rng(1)
+    x = rng.uniform([-3.0, -6.0, -math.pi, -12.0], [3.0, 6.0, math.pi, 12.0], size=(500, 4))
+    np.testing.assert_array_equal(vf(torch.tensor(x)).numpy(), brute_force_nearest(base, x))
+    cores = base.partition.core_states()
+    assert torch.equal(vf(cores), base.values)  # at the cores: the V-iteration's values
+    torch.testing.assert_close(base(cores), base.values, rtol=0, atol=1e-12)  # as multilinear
+    # the angle wraps: just below +pi is nearest to the first core, -pi
+    near_pi = cores[:1].clone()
+    near_pi[0, 2] = math.pi - 0.01
+    assert vf(near_pi).item() == base.values[0].item()
+    # piecewise constant: a zero gradient, not an error
+    xg = torch.tensor(x[:3], requires_grad=True)
+    vf(xg).sum().backward()
+    assert torch.equal(xg.grad, torch.zeros_like(xg))
+    # its artifact round-trips through the representation's load
+    path = tmp_path / "vfunction.nearest_core.pt"
+    vf.save(path)
+    loaded = rep.load(path, system="cartpole_swingup")
+    assert isinstance(loaded, NearestCoreVFunction)
+    assert torch.equal(loaded(torch.tensor(x)), vf(torch.tensor(x)))

@@ -50,12 +50,18 @@ def check_plugin_rows(project: Path) -> pd.DataFrame:
     config = yaml.safe_load((EXAMPLE / "config.yaml").read_text())
     results = project / "results" / config["run"]
     episodes = pd.read_csv(results / "episodes.csv")
-    per_method = episodes.groupby("method").size().to_dict()
-    n = config["systems"]["cartpole_swingup"]["evaluation"]["initial_states"]
-    assert per_method == dict.fromkeys(config["methods"], n)  # local_grid is the plugin's method
+    per_method = episodes.groupby(["vfunction", "method"]).size().to_dict()
+    entry = config["systems"]["cartpole_swingup"]
+    n = entry["evaluation"]["initial_states"]
+    expected = {("multilinear", m): n for m in config["methods"]}  # local_grid: the plugin's
+    # the plugin's representation, loaded by entry point, with the methods its entry names
+    expected |= {
+        ("nearest_core", m): n for m in entry["representations"]["nearest_core"]["methods"]
+    }
+    assert per_method == expected
     assert set(episodes["system"]) == {"cartpole_swingup"}
     local = episodes[episodes["method"] == "local_grid"]
-    assert (local["evals_per_decision"] == 3 + 5).all()  # #U + points^m of its config
+    assert (local["evals_per_decision"] == 3 + 5 + 4).all()  # #U + points^m + samples
     html = (project / "reports" / config["run"] / "report.html").read_text()
     assert "cartpole_swingup" in html and "local_grid" in html
     # not a paper system: its comparison leads, the user's method first, and no claim verdicts

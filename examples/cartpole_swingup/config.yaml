@@ -1,5 +1,5 @@
-# The cart-pole swing-up (this package's system) with the built-in methods and this package's
-# local_grid: quick sizes, about a minute on two cores.
+# The cart-pole swing-up (this package's system) with the built-in methods, this package's
+# local_grid and its nearest_core V-function beside the multilinear one: quick sizes.
 run: cartpole_quick
 seed: 2016
 systems:
@@ -11,8 +11,11 @@ systems:
       - {count: 11}       # theta_dot
     viteration: {epsilon: 1.0e-4, max_iterations: 5000}
     evaluation: {horizon: 100, initial_states: 8, trajectories: 2}
+    representations:
+      multilinear: {}
+      nearest_core: {methods: [discrete, local_grid]}  # the crisp V: what interpolation buys
 methods:
   discrete: {}
   fine_grid: {points: 11}
   chebyshev: {degree: 4}
-  local_grid: {points: 5, width: 0.1}
+  local_grid: {points: 5, width: 0.1, samples: 4, seed: 1}

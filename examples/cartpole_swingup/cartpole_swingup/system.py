@@ -30,10 +30,15 @@ class CartPoleSwingUp(System):
     - The track ends at ``±track``: a cart that reaches an end while moving outward is stopped
       there (position held at the end, its velocity zeroed, after every RK4 substep), not
       merely clamped; the pole keeps its own motion (an inelastic end stop).
+    - Hitting an end stop is a crash: a state with the cart at an end is terminal (the
+      episode ends, no future value), and the transition into it costs :meth:`crash_cost`,
+      the worst per-step cost held forever, so that crashing never beats going on.
     - Reward ``-(theta² + 0.1 theta_dot² + 0.5 x² + 0.1 x_dot² + 0.001 force²)``: quadratic,
-      so the upright equilibrium is an LQR anchor.
+      so the upright equilibrium is an LQR anchor (the crash is far from it).
     - Start: hanging down at rest in the middle of the track, ``[0, 0, pi, 0]`` (stored as
       ``-pi``).
+    - Time in seconds (``dt`` s a step); an episode of the task lasts ``horizon`` = 300 steps,
+      15 s (a swing-up takes about 3 s, the rest is balancing).
     """
 
     name = "cartpole_swingup"
@@ -45,6 +50,8 @@ class CartPoleSwingUp(System):
     goal = (0.0, 0.0, 0.0, 0.0)
     error_dims = (0, 2)
     success_tolerance = 0.2  # m and rad together (Euclidean)
+    time_unit = "s"  # a sampled continuous model: dt is in seconds
+    horizon = 300  # steps: 15 s at dt = 0.05
 
     dt: float = 0.05  # s
     gamma: float = 0.98
@@ -123,12 +130,32 @@ class CartPoleSwingUp(System):
     def lqr_anchor(self) -> str | None:
         return None  # has one: upright is an equilibrium at force 0 and the reward is quadratic
 
+    def terminal(self, x: torch.Tensor) -> torch.Tensor:
+        """The cart at an end of the track (where the end stop holds it): a crash."""
+        return x[:, 0].abs() >= self.track
+
+    def crash_cost(self) -> float:
+        """The largest per-step cost on the state and action boxes, held forever
+        (``/ (1 - gamma)``): no continuation costs more, so a crash never pays."""
+        worst = (
+            math.pi**2
+            + 0.1 * self.max_angular_speed**2
+            + 0.5 * self.track**2
+            + 0.1 * self.max_speed**2
+            + 0.001 * self.max_force**2
+        )
+        return worst / (1.0 - self.gamma)
+
     def reward(self, x, u, x_next=None):
         u = self.clip_action(u)  # the force applied, as in step: a larger request costs no more
+        if x_next is None:
+            x_next = self.step(x, u)
+        crash = self.terminal(x_next).to(x.dtype) * self.crash_cost()
         return -(
             wrap_angle(x[:, 2]) ** 2
             + 0.1 * x[:, 3] ** 2
             + 0.5 * x[:, 0] ** 2
             + 0.1 * x[:, 1] ** 2
             + 0.001 * u[:, 0] ** 2
+            + crash
         )
