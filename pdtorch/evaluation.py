@@ -184,9 +184,19 @@ def rollout(
     )
 
 
-def _check_finite(label, x0, rows, step, x, u, x_next, r) -> None:
+def _check_finite(
+    label: str,
+    x0: torch.Tensor,
+    rows: torch.Tensor | None,
+    step: int,
+    x: torch.Tensor,
+    u: torch.Tensor,
+    x_next: torch.Tensor,
+    r: torch.Tensor,
+) -> None:
     """Raise :class:`NonFiniteError` for the first row of a step whose action, next state or
-    reward is NaN or infinite: one check over the whole batch per step."""
+    reward is NaN or infinite: one check over the whole batch per step. ``rows``: the batch
+    rows that stepped (None: all), so that the message names the episode's initial state."""
     finite = torch.isfinite(u).all(1) & torch.isfinite(x_next).all(1) & torch.isfinite(r)
     if bool(finite.all()):
         return

@@ -11,7 +11,6 @@ met by sampling: one line too, not a traceback.
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -182,7 +181,7 @@ def test_the_workflow_names_the_nan_and_a_rerun_names_it_again(tmp_path):
     """The issue's loop: the evaluate jobs used to succeed, then stats called their tables
     corrupt on every run. Now the failing jobs name the cause on the terminal, and a rerun
     (the advice of no message here) names the same cause, not a corrupt table."""
-    shutil.copy(_setup(tmp_path), tmp_path / "c.yaml")
+    _setup(tmp_path)
     outputs = []
     for _ in range(2):
         proc = snakemake(
