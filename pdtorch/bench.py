@@ -286,8 +286,23 @@ def viter_benchmark(
     return out
 
 
+def _viter_command(args: argparse.Namespace) -> str:
+    """The command line that reproduces ``args`` (for the data file)."""
+    parts = ["pdtorch bench viter", f"--config {args.config}", f"--system {args.system}"]
+    if args.counts:
+        parts.append("--counts " + " ".join(map(str, args.counts)))
+    parts += [f"--rounds {args.rounds}", "--variants " + " ".join(args.variants)]
+    parts.append(f"--evaluation-sweeps {args.evaluation_sweeps}")
+    if args.threads:
+        parts.append(f"--threads {args.threads}")
+    return " ".join([*parts, f"--data {args.data}"])
+
+
 def cmd_bench_viter(args: argparse.Namespace) -> None:
-    viter_benchmark(
+    from . import measured
+
+    load = measured.loadavg()
+    out = viter_benchmark(
         args.config,
         args.system,
         counts=args.counts,
@@ -297,6 +312,31 @@ def cmd_bench_viter(args: argparse.Namespace) -> None:
         threads=args.threads,
         log=lambda line: print(line, flush=True),  # rounds show as they finish
     )
+    if args.data:  # the documentation's data file (pdtorch.measured)
+        columns = ["variant", "time to ε s", "min s", "max s", "speed-up", "per-round speed-up"]
+        columns += ["CPU s", "full backups", "eval sweeps", "peak RSS GiB", "bytes/(s,a)"]
+        columns += ["max ΔV"]
+        rows = [
+            [v, o["seconds"], o["min_s"], o["max_s"], o["speedup"], o["round_speedup"]]
+            + [o["cpu_seconds"], o["iterations"], o["evaluation_sweeps"], o["peak_rss"] / 2**30]
+            + [o["bytes_per_pair"], o["max_dv"]]
+            for v, o in out.items()
+            if not v.startswith("_")
+        ]
+        formats = {c: ".1f" for c in ("time to ε s", "min s", "max s", "CPU s", "bytes/(s,a)")}
+        formats.update({"speed-up": ".2f", "per-round speed-up": ".2f", "peak RSS GiB": ".2f"})
+        sampled = out["_sampling"]
+        measured.write(
+            args.data,
+            title=f"V-iteration to epsilon on {args.system}",
+            command=_viter_command(args),
+            columns=columns,
+            rows=rows,
+            load_before=load,
+            formats={**formats, "max ΔV": ".1e"},
+            notes=f"{args.system}: {sampled['cores']:,} cores × {sampled['actions']} actions; "
+            f"medians of {args.rounds} interleaved rounds, every run in its own process.",
+        )
 
 
 def add_viter_arguments(p: argparse.ArgumentParser) -> None:
@@ -313,6 +353,9 @@ def add_viter_arguments(p: argparse.ArgumentParser) -> None:
         "per backup, e.g. mpi-csr/50 (default: --evaluation-sweeps); the first is the reference",
     )
     p.add_argument("--evaluation-sweeps", type=int, default=40, help="mpi sweeps per backup")
+    p.add_argument(
+        "--data", help="also write the table as a documentation data file (pdtorch.measured)"
+    )
 
 
 def cmd_bench_derive(args: argparse.Namespace) -> None:

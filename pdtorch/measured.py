@@ -32,9 +32,10 @@ from .errors import InputError
 from .io import atomic_write_text
 
 FORMAT = "pdtorch.measured/1"
-# at the start of a line: an indented marker (an example in a code block) is not one
+# a marker on a line of its own, indented as the table goes (e.g. inside a list item)
 MARKER = re.compile(
-    r"^(?P<open><!-- table: (?P<path>[^ ]+?) -->\n)(?P<body>.*?)(?P<close>^<!-- end table -->)",
+    r"^(?P<indent>[ \t]*)(?P<open><!-- table: (?P<path>[^ ]+?) -->\n)(?P<body>.*?)"
+    r"(?P<close>^(?P=indent)<!-- end table -->)",
     flags=re.S | re.M,
 )
 
@@ -178,7 +179,11 @@ def render_page(text: str, base: Path) -> str:
 
     def block(match: re.Match) -> str:
         data = read(base / match["path"])
-        return match["open"] + table(data) + match["close"]
+        indent = match["indent"]
+        body = "".join(
+            indent + line if line.strip() else line for line in table(data).splitlines(True)
+        )
+        return indent + match["open"] + body + match["close"]
 
     return MARKER.sub(block, text)
 

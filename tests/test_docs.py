@@ -193,6 +193,11 @@ def test_render_write_read_round_trip(tmp_path):
     assert "| a | 1.23 |" in text and "| b\\|c | — |" in text and "stale" not in text
     assert text.startswith("intro\n") and text.endswith("<!-- end table -->\nend\n")
     assert measured.render_tree(tmp_path, check=True) == []  # idempotent
+    # inside a list item: the table takes the markers' indent
+    page.write_text("- item\n\n  <!-- table: data/x.json -->\n  <!-- end table -->\n")
+    measured.render_tree(tmp_path)
+    assert "\n  | a | 1.23 |\n" in page.read_text()
+    assert measured.render_tree(tmp_path, check=True) == []
 
 
 def test_bad_data_files_are_one_line(tmp_path):
