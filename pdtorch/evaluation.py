@@ -339,7 +339,7 @@ def evaluate(
     method: Method,
     x0: torch.Tensor,
     horizon: int,
-    trajectory_rows: list[int] | range,
+    trajectory_rows: list[int] | range | tuple = (),
     **options,
 ) -> tuple[pd.DataFrame, dict[str, np.ndarray]]:
     """Roll out ``method`` on ``vfunction`` from ``x0``: (episode table, trajectories).
@@ -348,10 +348,10 @@ def evaluate(
     ``vfunction``), ``system_name`` (the table's ``system``, a config entry's name; default
     the system's) and ``objective`` (``"fused"`` or ``"eager"``, :func:`make_objective`).
 
-    The trajectories of ``trajectory_rows`` are numpy arrays ``states`` ``(K, T+1, n)``,
-    ``actions`` ``(K, T, m)``, ``rewards`` ``(K, T)`` and ``initial_state`` ``(K,)``, and
-    ``objective``/``objective_reason`` ``(1,)`` strings: which objective G ran as and why
-    (:meth:`~pdtorch.derivation.base.Objective.route`).
+    The trajectories of ``trajectory_rows`` (default: none) are numpy arrays ``states``
+    ``(K, T+1, n)``, ``actions`` ``(K, T, m)``, ``rewards`` ``(K, T)`` and ``initial_state``
+    ``(K,)``, and ``objective``/``objective_reason`` ``(1,)`` strings: which objective G ran as
+    and why (:meth:`~pdtorch.derivation.base.Objective.route`).
     """
     columns, trajectories = evaluate_columns(
         vfunction, method, x0, horizon, trajectory_rows, **options

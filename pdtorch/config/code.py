@@ -12,7 +12,8 @@ every loader compares it with the record of the installed code, naming the class
 - a gain table: its V-function's, plus every method evaluated on that representation;
 - the reference table: the system's and the fine grid's (its greedy policy);
 - the stats tables and the report: every evaluation's (the regret tables: also the
-  references').
+  references');
+- the Gymnasium table: the systems and methods of the ``gym_eval`` block.
 """
 
 from __future__ import annotations
@@ -118,4 +119,16 @@ def regret_code(config: dict[str, Any], evaluations, referenced) -> Record:
     return identity.merge(
         run_code(config, [e for e in evaluations if e[0] in referenced]),
         *(reference_code(config, s) for s in referenced),
+    )
+
+
+def gym_code(config: dict[str, Any]) -> Record:
+    """The classes that make the ``gym_eval`` table: its systems' and methods'."""
+    from .keys import gym_eval_key
+
+    key = gym_eval_key(config)
+    return identity.merge(
+        {},
+        *(sampling_code(config, env["system"]) for env in key["envs"].values()),
+        *(_method(split_method(name, params)[0]) for name, params in key["methods"].items()),
     )
