@@ -101,6 +101,21 @@ KINDS: dict[str, TableKind] = {
         exact=False,  # the gain and state columns are named after the system's variables
         columns=("system", "vfunction", "method", "ball_states", "gain_error"),
     ),
+    "reference": TableKind(
+        "reference table",
+        "reference",
+        ("system", "initial_state", "discounted_return"),
+    ),
+    "regret": TableKind(
+        "regret table",
+        "regret",
+        ("system", "vfunction", "method", "initial_state", "regret"),
+    ),
+    "regret_summary": TableKind(
+        "regret summary",
+        "regret",
+        ("system", "vfunction", "method", "n", "mean_regret"),
+    ),
     "gym": TableKind(
         "Gymnasium table",
         "gym_eval",
@@ -214,8 +229,11 @@ def _non_finite(table: pd.DataFrame, spec: TableKind) -> str | None:
     )
 
 
-def read_trajectories(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """The arrays of an evaluate job's ``.npz`` trajectories, checked as an artifact."""
+def read_trajectories(
+    path: str | os.PathLike, *, code: CodeRecord | None = None
+) -> dict[str, np.ndarray]:
+    """The arrays of an evaluate job's ``.npz`` trajectories, checked as an artifact (with
+    ``code``: against the code record its job wrote beside it and its table)."""
     path = Path(path)
     remake = remade_by("trajectories", "evaluate")
     if not path.exists():
@@ -236,6 +254,7 @@ def read_trajectories(path: str | os.PathLike) -> dict[str, np.ndarray]:
         raise CorruptArtifactError(
             f"trajectories {path} are corrupt: not a complete .npz file, {size} bytes; {moved}"
         )
+    check_code(path, table_code(path), code, "trajectories", remake)
     return arrays
 
 

@@ -31,6 +31,18 @@ def number(
     return {"text": text, "value": repr(v), "col": column, "digits": digits, "scale": scale}
 
 
+def _direction(cell: dict, t, sign: float) -> None:
+    """A p-value cell's marks: ``equal`` when the shift is within the practical-equivalence
+    floor (then never significant), else ``significant`` and ``better`` (``sign`` = +1: higher
+    is better) by the Hodges-Lehmann shift, the one direction statistic."""
+    equal = bool(t["equal"]) if "equal" in t else False
+    cell["equal"] = equal
+    cell["floor"] = float(t["floor"]) if "floor" in t else float("nan")
+    cell["significant"] = claims_mod.significant(float(t["p_holm"])) and not equal
+    cell["better"] = sign * float(t["hl_shift"]) > 0
+    cell["hl"] = float(t["hl_shift"])
+
+
 def results_tables(
     inputs: Inputs, vfunction: str = "multilinear", summary: pd.DataFrame | None = None
 ) -> dict[str, list[dict]]:
@@ -72,9 +84,7 @@ def results_tables(
                     cells[baseline] = None
                     continue
                 cell = number(t["p_holm"], "p_holm", digits=2)
-                cell["significant"] = claims_mod.significant(float(t["p_holm"]))
-                cell["better"] = float(t["hl_shift"]) > 0  # the one direction statistic
-                cell["hl"] = float(t["hl_shift"])
+                _direction(cell, t, 1.0)
                 cells[baseline] = cell
             rows.append(cells)
         tables[system] = rows
@@ -105,11 +115,8 @@ def representation_tables(inputs: Inputs) -> list[dict]:
                     if not sel.empty:
                         t = sel.iloc[0]
                         cell = number(t["p_holm"], "p_holm", digits=2)
-                        cell["significant"] = claims_mod.significant(float(t["p_holm"]))
                         # higher avg_reward is better, lower chattering is
-                        sign = 1.0 if outcome == "avg_reward" else -1.0
-                        cell["better"] = sign * float(t["hl_shift"]) > 0
-                        cell["hl"] = float(t["hl_shift"])
+                        _direction(cell, t, 1.0 if outcome == "avg_reward" else -1.0)
                     r[f"vs_multilinear_{outcome}"] = cell
             out.append({"system": system, "vfunction": vfunction, "rows": rows})
     return out
@@ -136,6 +143,7 @@ TEST_TABLE_COLUMNS = [
     ("CI high", "mean_diff_ci_high", 3),
     ("HL shift", "hl_shift", 3),
     ("P(improvement)", "prob_improvement", 3),
+    ("floor", "floor", 2),
 ]
 
 
@@ -152,8 +160,88 @@ def paired_test_tables(inputs: Inputs) -> dict[str, list[dict]]:
                     "baseline": t["baseline"],
                     "n": int(t["n"]),
                     "cells": [number(t[col], col, digits=d) for _, col, d in TEST_TABLE_COLUMNS],
-                    "significant": claims_mod.significant(float(t["p_holm"])),
+                    "equal": bool(t["equal"]),
+                    "significant": claims_mod.significant(float(t["p_holm"]))
+                    and not bool(t["equal"]),
                 }
             )
         out[system] = rows
     return out
+
+
+def regret_tables(inputs: Inputs, vfunction: str = "multilinear") -> dict[str, dict]:
+    """Per system with a reference: the reference's two resolutions (returns, difference,
+    cost) and one row per method of its regret (``regret_summary.csv``)."""
+    out: dict[str, dict] = {}
+    if inputs.regret is None:
+        return out
+    table = inputs.regret[inputs.regret["vfunction"] == vfunction]
+    for system, info in inputs.references.items():
+        sel = table[table["system"] == system]
+        rows = [
+            {
+                "method": r["method"],
+                "n": int(r["n"]),
+                "regret": number(r["mean_regret"], "mean_regret"),
+                "ci": (
+                    number(r["regret_ci_low"], "regret_ci_low"),
+                    number(r["regret_ci_high"], "regret_ci_high"),
+                ),
+                "relative": number(r["relative_regret"], "relative_regret", digits=3, scale=100.0),
+                "closed": number(r["closed_fraction"], "closed_fraction", digits=3, scale=100.0),
+                "resolved": bool(r["resolved"]),
+                "evals": number(r["evals_per_decision"], "evals_per_decision", digits=6),
+            }
+            for _, r in sel.iterrows()
+        ]
+        resolutions = [
+            {
+                "factor": res["factor"],
+                "points": res["action_points"],
+                "grid": " × ".join(map(str, res["grid"])),
+                "actions": res["actions"],
+                "return": number(res["mean_discounted_return"], "mean_discounted_return", digits=7),
+                "seconds": number(
+                    res["sample_seconds"] + res["viterate_seconds"], "seconds", digits=3
+                ),
+                "converged": res["converged"],
+            }
+            for res in info["resolutions"]
+        ]
+        out[system] = {
+            "rows": rows,
+            "resolutions": resolutions,
+            "difference": number(info["difference"], "difference"),
+            "relative": number(
+                info["relative_difference"], "relative_difference", digits=3, scale=100.0
+            ),  # fmt: skip
+            "tolerance": 100 * float(info["tolerance"]),
+            "seconds": number(info["seconds"], "seconds", digits=3),
+            "rss": number(info["peak_rss_bytes"] / 2**30, "peak_rss_gib", digits=3),
+            "abs_tolerance": number(
+                float(sel["tolerance"].iloc[0]) if len(sel) else float("nan"), "tolerance"
+            ),
+        }
+    return out
+
+
+def objective_rows(inputs: Inputs) -> list[dict]:
+    """Which objective G each evaluation ran as, and why, from what the evaluate jobs recorded
+    in their trajectories (``objective``, ``objective_reason``): one row per system,
+    representation and (kind, reason), naming its methods."""
+    rows: list[dict] = []
+    for system, per_rep in inputs.representation_trajectories.items():
+        for vfunction, per_method in per_rep.items():
+            groups: dict[tuple[str, str], list[str]] = {}
+            for method, arrays in per_method.items():
+                if "objective" in arrays:
+                    key = (str(arrays["objective"][0]), str(arrays["objective_reason"][0]))
+                else:
+                    key = ("not recorded", "the evaluation predates this record: rerun it")
+                groups.setdefault(key, []).append(method)
+            for (kind, why), methods in groups.items():
+                rows.append(
+                    {"system": system, "vfunction": vfunction, "objective": kind, "why": why,
+                     "methods": ", ".join(methods)}
+                )  # fmt: skip
+    return rows
