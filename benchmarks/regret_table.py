@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
             "mean regret",
             "CI low",
             "CI high",
-            "regret / |J_ref| %",
+            "regret % of J_ref",
             "discrete's regret closed %",
             "evals / decision",
             "resolved",
@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> None:
             "mean regret": ".3f",
             "CI low": ".3f",
             "CI high": ".3f",
-            "regret / |J_ref| %": ".2f",
+            "regret % of J_ref": ".2f",
             "discrete's regret closed %": ".1f",
         },  # fmt: skip
     )
