@@ -53,6 +53,7 @@ nav:
       - Action dimension: studies/action-dimension.md
       - Critic improvement: studies/critic-improvement.md
       - Gymnasium: studies/gymnasium.md
+      - Optimality: studies/optimality.md
   - Reference:
       - Command line: reference/cli.md
       - Config keys: reference/config.md
