@@ -304,7 +304,8 @@ def dry_run_jobs(stdout: str) -> list[tuple[str, str]]:
 def test_an_edit_of_the_plugin_reruns_exactly_the_jobs_it_touches(tmp_path):
     """The example plugin's system constant edited: its sample, viterate and everything
     downstream rerun, the built-in system beside it does not; its method edited: only that
-    method's evaluations (and the gain, stats and report that read them)."""
+    method's evaluations (and the gain, stats and report that read them); its representation
+    edited: only that representation's jobs."""
     site = tmp_path / "site"
     pkg = plugin_site(site)
     env = snakemake_env()
@@ -362,6 +363,15 @@ def test_an_edit_of_the_plugin_reruns_exactly_the_jobs_it_touches(tmp_path):
          ("gain", "system=pendulum, vfunction=multilinear"), ("report", ""), ("stats", ""),
          ("regret", "")]  # the pendulum's regret against its reference reads its evaluations
     )  # fmt: skip
+
+    (pkg / "local_grid.py").write_text(text)
+    edit(pkg / "nearest_core.py", "argmin_k |x_d - c_k|", "argmin_k |x_d - c_k| (edited)")
+    jobs = dry_run_jobs(snakemake("-n"))
+    assert jobs == sorted(
+        [("all", ""), ("represent", f"{cart}, representation=nearest_core"),
+         *[("evaluate", f"{cart}, evaluation=nearest_core/{m}") for m in crisp],
+         ("gain", f"{cart}, vfunction=nearest_core"), ("report", ""), ("stats", "")]
+    )  # fmt: skip  # the representation plugin edited: its own jobs and what reads them
 
 
 # ------------------------------------------------------------ byte-identical artifacts

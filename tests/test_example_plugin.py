@@ -509,6 +509,20 @@ def test_nearest_core_is_the_value_of_the_nearest_core(registered, tmp_path):
     near_pi = cores[:1].clone()
     near_pi[0, 2] = math.pi - 0.01
     assert vf(near_pi).item() == base.values[0].item()
+    # on a midpoint between two cores: the core below it (searchsorted on the midpoints)
+    c0 = base.partition.cores[0]
+    mid = cores[:1].clone()
+    mid[0, 0] = 0.5 * (c0[0] + c0[1])
+    assert vf(mid).item() == base.values[0].item()
+    mid[0, 0] = torch.nextafter(mid[0, 0], torch.tensor(math.inf, dtype=torch.float64))
+    assert vf(mid).item() == base.values[base.partition.strides[0]].item()
+    # two cores per dimension suffice (make_grid), as for the multilinear V
+    two = [torch.tensor([-1.0, 1.0], dtype=torch.float64)] * 3 + [base.partition.cores[3]]
+    crisp = NearestCoreVFunction(
+        system=s, cores=two, periodic=(False, False, False, False), values=torch.arange(32.0),
+        actions=base.actions, gamma=s.gamma,
+    )  # fmt: skip
+    assert crisp(torch.tensor([[0.5, -0.5, 0.1, 9.0]], dtype=torch.float64)).item() == 16 + 4 + 3
     # piecewise constant: a zero gradient, not an error
     xg = torch.tensor(x[:3], requires_grad=True)
     vf(xg).sum().backward()

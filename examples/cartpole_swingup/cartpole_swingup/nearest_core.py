@@ -6,10 +6,12 @@ and values. Next to ``multilinear`` it shows what the paper's interpolation buys
 derivation methods: G = r + γ V̂(f(x, u)) is piecewise constant in ``u`` here, so a method
 can only tell candidates apart by their reward and by which cell they reach.
 
-- Nearest per dimension: ``argmin_k |x_d - c_k|``, the lower core on a tie (at a midpoint).
-  A periodic (angle) dimension measures the wrapped distance, so the last core is a
+- Nearest per dimension: ``argmin_k |x_d - c_k|``, found by bisection among the midpoints
+  between neighbouring cores (computed once, in ``_setup``); on a midpoint, the core below
+  it. A periodic (angle) dimension measures the wrapped distance, so the last core is a
   neighbour of the first; beyond the end cores of another dimension the end core is the
   nearest (constant extension, as the fuzzy partition saturates).
+- Two cores per dimension suffice (``make_grid``), as for the multilinear V̂.
 - Its values are the V-iteration's core values unchanged (no new iteration): at a core it
   equals the multilinear V̂ exactly.
 - Its gradient in ``x`` is 0 (it is piecewise constant).
@@ -21,7 +23,14 @@ import dataclasses
 
 import torch
 
-from pdtorch.representations.base import CoreValueFunction, Representation, base_info, wrap
+from pdtorch.fuzzy import CoreGrid
+from pdtorch.representations.base import (
+    TWO_PI,
+    CoreValueFunction,
+    Representation,
+    base_info,
+    wrap,
+)
 from pdtorch.vfunction import VFunction
 
 
@@ -31,14 +40,31 @@ class NearestCoreVFunction(CoreValueFunction):
 
     representation = "nearest_core"
 
+    def make_grid(self, cores, periodic) -> CoreGrid:
+        """Two cores per dimension suffice (the base class asks three, for its interpolants)."""
+        return CoreGrid(cores, periodic, min_cores=2)
+
+    def _setup(self) -> None:
+        # per dimension, the midpoints between neighbouring cores: the cells' boundaries;
+        # an angle's last midpoint is the one across the wrap, between c[-1] and c[0] + 2 pi
+        self._midpoints = []
+        for c, per in zip(self.cores, self.periodic, strict=True):
+            mids = 0.5 * (c[1:] + c[:-1])
+            if per:
+                mids = torch.cat([mids, 0.5 * (c[-1:] + c[:1] + TWO_PI)])
+            self._midpoints.append(mids)
+
     def nearest(self, x: torch.Tensor) -> torch.Tensor:
         """Flat C-order index ``(B,)`` of the nearest core of each state ``x`` ``(B, n)``."""
         index = torch.zeros(x.shape[0], dtype=torch.long)
         for d, (c, per) in enumerate(zip(self.cores, self.periodic, strict=True)):
-            gap = x[:, d : d + 1].detach() - c.to(x.dtype)[None]  # (B, K_d): a loop over dims
-            if per:
-                gap = wrap(gap)
-            index += gap.abs().argmin(dim=1) * self._strides[d]  # argmin: the first on a tie
+            xd = x[:, d].detach()
+            if per:  # into [c[0], c[0] + 2 pi), where the midpoints are
+                xd = wrap(xd)
+                xd = torch.where(xd < c[0], xd + TWO_PI, xd)
+            # midpoints strictly below xd: on a midpoint, the core below it
+            k = torch.searchsorted(self._midpoints[d].to(xd.dtype), xd.contiguous())
+            index += (k % c.numel() if per else k) * self._strides[d]
         return index
 
     def _evaluate(self, x: torch.Tensor) -> torch.Tensor:
