@@ -52,6 +52,7 @@ onstart:
 onsuccess:
     # a job's log is not shown on success: say it here, where the user looks
     warn_unconverged()
+    pdtorch.archive.record_run(LAYOUT.results, "finish")
 
 
 onerror:

@@ -129,7 +129,7 @@ def cmd_viterate(args: argparse.Namespace) -> None:
 
 
 def cmd_check(args: argparse.Namespace) -> None:
-    from . import memory
+    from . import __version__, environment, memory
 
     config = cfg.load(args.config)
     log.info(
@@ -144,6 +144,10 @@ def cmd_check(args: argparse.Namespace) -> None:
     except ValueError as exc:
         raise InputError(str(exc)) from None
     limit = limit or memory.physical_memory()
+    # the environment against the lock: a warning, never an error (the run still runs)
+    comparison = environment.lock_comparison()
+    (log.info if comparison.equal else log.warning)("%s", comparison.line())
+    log.info("pdtorch %s, code hash %s", __version__, environment.code_hash())
     found = memory.estimates(config)
     for estimate in found:
         log.info("peak memory of %s", estimate.line())
@@ -261,6 +265,8 @@ COMMAND_MODULES = {
     "report": "pdtorch.report",
     "gym-eval": "pdtorch.gym",
     "bench": "pdtorch.bench",
+    "verify": "pdtorch.verify",
+    "archive": "pdtorch.archive",
 }
 
 

@@ -42,6 +42,7 @@ Where results live: :class:`Layout` (``Layout.of(config)`` is ``results/<run>`` 
     layout.episodes(), .summary(), .tests()           episodes.csv, summary.csv, tests.csv
     layout.gym_table(), .gym_episodes()               gym_eval.csv, gym_eval_episodes.csv
     layout.report(), .figures()                       reports/<run>/report.html, figures/
+    layout.verification()                             reports/<run>/verification.json
     layout.log(rule, *job), .benchmark(rule, *job)    logs/<rule>/<job>.log, benchmarks/...tsv
 
 :func:`evaluation_name` is the part of an evaluation's path that names it (``<method>`` on
@@ -268,6 +269,11 @@ class Layout:
 
     def figures(self) -> Path:
         return self.reports / "figures"
+
+    def verification(self) -> Path:
+        """The last ``pdtorch verify`` stamp of the run, beside its report (never written
+        under ``results``)."""
+        return self.reports / "verification.json"
 
     def log(self, rule: str, *job: str) -> Path:
         """A job's log: ``logs/<rule>/<job...>.log`` (``logs/<rule>.log`` for a one-job rule)."""

@@ -18,7 +18,9 @@ pytestmark = pytest.mark.slow
 
 # commands that this test does not run, and where they are run instead
 ELSEWHERE = {
-    'pip install -e ".[test]" && snakemake --cores 2': ".ci/run (the full reproduction)",
+    "pip install -r requirements.lock && pip install --no-deps -e . && snakemake --cores 2": (
+        ".ci/run (the full reproduction)"
+    ),
     "pytest": ".ci/run",
     'pip install -e ".[slurm]"': ".ci/run",
     "ruff check . && ruff format --check .": ".ci/run",

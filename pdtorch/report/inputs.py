@@ -10,6 +10,7 @@ benchmark files); what was run (systems, representations, methods, gains) from
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +63,8 @@ class Inputs:
     gains: pd.DataFrame | None = None
     gain_systems: list[str] = dataclasses.field(default_factory=list)
     gain_skipped: dict[str, str] = dataclasses.field(default_factory=dict)
+    # the last `pdtorch verify` of these results (its stamp beside the report), if any
+    verification: dict | None = None
 
 
 def _trajectories(layout: plan.Layout, system: str, representation: str, methods) -> dict:
@@ -126,7 +129,16 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         gain_skipped=plan.gain_skipped(config),
         gym=_gym_table(gym_path) if plan.has_gym(config) else None,
         benchmarks=load_benchmarks(layout.benchmarks()),
+        verification=_verification(layout.verification()),
     )
+
+
+def _verification(path: Path) -> dict | None:
+    """The stamp ``pdtorch verify`` left beside the report (None: none, or unreadable)."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def _gym_table(path: Path) -> pd.DataFrame:

@@ -1,4 +1,5 @@
-"""Provenance of a run for its report: package versions, the git commit, per-rule runtimes."""
+"""Provenance of a run for its report: package versions, the git commit, the code hash and
+the environment against the lock, the last verification, per-rule runtimes."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from .. import environment
 from ..plan import RULES
 
 PACKAGES = (
@@ -60,6 +62,26 @@ def package_versions() -> list[tuple[str, str]]:
         except importlib.metadata.PackageNotFoundError:
             out.append((name, "not installed"))
     return out
+
+
+def environment_rows(verification: dict | None = None) -> list[tuple[str, str]]:
+    """(label, value): the code hash, the environment against the lock and, if ``pdtorch
+    verify`` has run on these results, its last stamp."""
+    rows = [
+        ("pdtorch code hash (SHA-256)", environment.code_hash()),
+        ("environment against the lock", environment.lock_comparison().line()),
+    ]
+    if verification:
+        rows.append(
+            (
+                "last verification",
+                f"{verification.get('date')}: {verification.get('verdict')} "
+                f"({len(verification.get('jobs') or [])} jobs re-executed in "
+                f"{verification.get('seconds')} s by pdtorch code hash "
+                f"{str((verification.get('environment') or {}).get('code_hash'))[:12]})",
+            )
+        )
+    return rows
 
 
 def git_commit(path: Path | None = None) -> str:

@@ -25,7 +25,7 @@ from . import claims as claims_mod
 from . import local_optimality as lqr_report
 from .figures import all_figures, embed
 from .inputs import Inputs, load_inputs
-from .provenance import git_commit, package_versions, runtime_tables
+from .provenance import environment_rows, git_commit, package_versions, runtime_tables
 from .tables import (
     TEST_TABLE_COLUMNS,
     paired_test_tables,
@@ -156,6 +156,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             config_text=inputs.config_text,
             versions=package_versions(),
             commit=git_commit(),
+            environment_rows=environment_rows(inputs.verification),
             per_rule=per_rule,
             per_job=per_job,
             n_episodes=len(inputs.episodes),

@@ -1,5 +1,6 @@
 # Software of every rule, for `snakemake --sdm conda` (not needed when pdtorch is
-# installed in the environment Snakemake runs in, the usual local set-up).
+# installed in the environment Snakemake runs in, the usual local set-up): the pins of
+# requirements.lock (pins.txt, written with it by scripts/lock.sh) as constraints.
 channels:
   - conda-forge
 dependencies:
@@ -7,4 +8,5 @@ dependencies:
   - pip
   - pip:
       - --extra-index-url https://download.pytorch.org/whl/cpu
+      - -c pins.txt
       - -e ../..

@@ -103,6 +103,8 @@ def on_start(path: Path) -> None:
     for directory in (LAYOUT.results, LAYOUT.reports):
         check_writable(directory)
     write_effective_config(path)
+    # the code hash, the lock and the start (pdtorch archive and verify read them)
+    pdtorch.archive.record_run(LAYOUT.results, "start")
 
 
 def check_writable(directory: Path) -> None:
@@ -235,6 +237,7 @@ def in_report(path, item: str, **kwargs):
 reject_noop_overrides()
 use_this_environment()  # the rules run the `pdtorch` of the environment Snakemake runs in
 sys.path.insert(0, str(CHECKOUT))  # validate with this checkout's pdtorch ...
+import pdtorch.archive  # noqa: E402
 import pdtorch.config  # noqa: E402
 import pdtorch.io  # noqa: E402
 import pdtorch.plan  # noqa: E402
