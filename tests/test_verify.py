@@ -194,7 +194,7 @@ def test_the_run_records_code_hash_lock_and_times(tiny):
     assert (tiny / "requirements.lock").read_text() == (ROOT / "requirements.lock").read_text()
     # the report's provenance: the code hash beside the git commit, the lock comparison
     html = (tiny.parent.parent / "reports" / "tiny" / "report.html").read_text()
-    assert f"<td class=\"text\">{environment.code_hash()}</td>" in html
+    assert f'<td class="text">{environment.code_hash()}</td>' in html
     assert environment.lock_comparison().line().replace("'", "&#39;") in html
 
 
@@ -257,7 +257,7 @@ def test_an_edited_number_in_episodes_csv_is_named_by_file_row_and_column(tiny_a
     root = unpacked(tiny_archive, tmp_path / "a")
     table = root / "results" / "tiny" / "episodes.csv"
     rows = list(csv.reader(table.open(newline="")))
-    column = rows[0].index("return")
+    column = rows[0].index("discounted_return")
     rows[2][column] = repr(float(rows[2][column]) + 1e-9)
     write_csv(table, rows)
     edited = tmp_path / "edited.tar.gz"
@@ -266,7 +266,10 @@ def test_an_edited_number_in_episodes_csv_is_named_by_file_row_and_column(tiny_a
     proc = pdtorch("verify", str(edited))
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "manifest  results/tiny/episodes.csv: changed since archiving" in proc.stdout
-    assert "DIFFERS   stats: results/tiny/episodes.csv: row 2, column return: " in proc.stdout
+    assert (
+        "DIFFERS   stats: results/tiny/episodes.csv: row 2, column discounted_return: "
+        in proc.stdout
+    )
     assert proc.stdout.splitlines()[-1].startswith("NOT VERIFIED")
 
 
