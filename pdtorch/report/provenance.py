@@ -1,5 +1,6 @@
 """Provenance of a run for its report: package versions, the git commit, the code hash and
-the environment against the lock, the last verification, per-rule runtimes."""
+the environment against the lock, the last verification, the plugin distributions and the
+code hashes of the classes the run used, per-rule runtimes."""
 
 from __future__ import annotations
 
@@ -7,10 +8,11 @@ import importlib.metadata
 import platform
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
-from .. import environment
+from .. import environment, identity
 from ..plan import RULES
 
 PACKAGES = (
@@ -80,6 +82,53 @@ def environment_rows(verification: dict | None = None) -> list[tuple[str, str]]:
                 f"{verification.get('seconds')} s by pdtorch code hash "
                 f"{str((verification.get('environment') or {}).get('code_hash'))[:12]})",
             )
+        )
+    return rows
+
+
+ROLE_REGISTRY = {"system": "systems", "method": "derivation", "representation": "representations"}
+
+
+def code_rows(code: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per class of the run's code record (:mod:`pdtorch.identity`): role, name,
+    class, distribution (``pdtorch`` for a built-in) and code hash."""
+    return [
+        {
+            "role": role,
+            "name": name,
+            "class": ident.get("class", "?"),
+            "distribution": ident.get("distribution") or "pdtorch (built in)",
+            "hash": ident.get("hash", "?"),
+        }
+        for role in identity.ROLES
+        for name, ident in sorted((code.get(role) or {}).items())
+    ]
+
+
+def plugin_distributions() -> list[dict[str, Any]]:
+    """Every installed distribution that registers a pdtorch plugin (entry points): its name,
+    version, the SHA-256 of its packages' source files and the classes it registers."""
+    from .. import derivation, representations, systems
+
+    found: dict[str, dict[str, Any]] = {}
+    for reg in (systems.REGISTRY, derivation.REGISTRY, representations.REGISTRY):
+        for name in sorted(reg):
+            dist = reg.distributions.get(name)
+            if dist is None or name in reg.builtins:
+                continue
+            entry = found.setdefault(dist, {"classes": [], "packages": set()})
+            entry["classes"].append(f"{reg.kind} {name}")
+            entry["packages"].add(reg[name].__module__.split(".")[0])
+    rows = []
+    for dist, entry in sorted(found.items()):
+        dist_name, _, version = dist.rpartition(" ")
+        rows.append(
+            {
+                "distribution": dist_name,
+                "version": version,
+                "hash": identity.package_hash(sorted(entry["packages"])),
+                "classes": ", ".join(entry["classes"]),
+            }
         )
     return rows
 
