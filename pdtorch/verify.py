@@ -33,7 +33,7 @@ from typing import Any
 import yaml
 
 from . import archive as archive_mod
-from . import compare, environment
+from . import compare, environment, identity
 from . import config as cfg
 from .errors import InputError, UserError
 from .io import MOVE_WRONG_ASIDE, atomic_write_text
@@ -297,8 +297,11 @@ def reexecute(job: Job, run: Run, workdir: Path) -> list[str]:
         dst.parent.mkdir(parents=True, exist_ok=True)
         if src.is_dir():
             shutil.copytree(src, dst)
-        else:
-            shutil.copyfile(src, dst)
+            continue
+        shutil.copyfile(src, dst)
+        # a table's code record beside it is read with it, not declared as an input
+        if identity.sidecar(src).is_file():
+            shutil.copyfile(identity.sidecar(src), identity.sidecar(dst))
     for rel in (*job.outputs, *job.logs):
         (workdir / rel).parent.mkdir(parents=True, exist_ok=True)
     proc = subprocess.run(
