@@ -1,10 +1,7 @@
 """pdtorch: the reproduction pipeline.
 
-    config -> sample (per system) -> viterate (per system) [-> improve (per system with an
-           improvement block)] -> represent (system x representation)
-           -> evaluate (system x representation x method)
-           -> gain (system with an LQR anchor x representation)
-           -> stats (per run) -> report (reports/<run>/report.html)
+The stages, their artifacts and the pipeline's diagram are in docs/running.md (the
+documentation site: `mkdocs serve`).
 
 `snakemake --cores 2` is the full reproduction (workflow/config/default.yaml);
 `snakemake --cores 2 --configfile workflow/config/quick.yaml` the small one.
@@ -40,6 +37,7 @@ EVALUATIONS = pdtorch.plan.evaluations(config)
 REPRESENTED = pdtorch.plan.represented(config)
 GAINS = pdtorch.plan.gains(config)
 GYM = pdtorch.plan.has_gym(config)
+REFERENCED = pdtorch.plan.referenced(config)
 # the code hashes of every class the evaluations use (pdtorch.identity; the stats tables' and
 # the report's rerun trigger)
 RUN_CODE = pdtorch.config.run_code(config, EVALUATIONS)
@@ -78,6 +76,14 @@ include: "workflow/rules/gain.smk"
 include: "workflow/rules/stats.smk"
 
 
+# The reference optimum and regret (pdtorch.reference, pdtorch.regret): only for the systems
+# with a reference block.
+if REFERENCED:
+
+    include: "workflow/rules/reference.smk"
+    include: "workflow/rules/regret.smk"
+
+
 # Gymnasium hook: rule gym_eval -> results/<run>/gym_eval.csv; rule all and the report take
 # it only when the config has a gym_eval block.
 if GYM:
@@ -95,5 +101,6 @@ rule all:
         rules.stats.output.summary,
         rules.stats.output.tests,
         rules.gym_eval.output.table if GYM else [],
+        rules.regret.output.summary if REFERENCED else [],
         rules.report.output.html,
         rules.report.output.figures,

@@ -196,12 +196,10 @@ def git_commit(path: Path = PACKAGE_DIR) -> str | None:
 
 def stamp(extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """What identifies the running code and environment (a run's ``environment.json``)."""
-    from . import __version__
-
     lock = lock_path()
     comparison = lock_comparison(lock)
     return {
-        "pdtorch_version": __version__,
+        "pdtorch_version": importlib.metadata.version("pdtorch"),
         "code_hash": code_hash(),
         "git_commit": git_commit(),
         "python": platform.python_version(),

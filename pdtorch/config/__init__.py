@@ -26,7 +26,8 @@ config gives the same one line (``invalid config: ...``) everywhere.
 
 The package: :mod:`.loading` (:func:`load`, :func:`validate`, the schema), :mod:`.builders`
 (the system, partition, action set and method of an entry), :mod:`.keys` (what each
-artifact depends on, and its hash), :mod:`.checks` (the semantic checks) and :mod:`.params`
+artifact depends on, and its hash), :mod:`.code` (the classes that make each artifact, as
+code records of :mod:`pdtorch.identity`), :mod:`.checks` (the semantic checks) and :mod:`.params`
 (method and representation parameters against their dataclasses). Every name is importable
 from ``pdtorch.config`` itself. What a run computes, and where, is :mod:`pdtorch.plan`'s.
 """
@@ -44,6 +45,7 @@ from .builders import (
     improvement_method,
     method_spec,
     model_name,
+    reference_block,
     split_method,
     system_config,
 )
@@ -52,8 +54,11 @@ from .code import (
     critic_code,
     evaluation_code,
     gain_code,
+    gym_code,
     improvement_code,
     method_class,
+    reference_code,
+    regret_code,
     representation_code,
     run_code,
     sampling_code,
@@ -67,6 +72,8 @@ from .keys import (
     gym_eval_key,
     improvement_hash,
     improvement_key,
+    reference_hash,
+    reference_key,
     representation_hash,
     representation_key,
     representation_methods,
@@ -104,9 +111,12 @@ __all__ = [
     "critic_hash",
     "evaluation_code",
     "gain_code",
+    "gym_code",
     "improvement_code",
     "method_class",
     "representation_code",
+    "reference_code",
+    "regret_code",
     "run_code",
     "sampling_code",
     "viteration_code",
@@ -122,6 +132,9 @@ __all__ = [
     "method_entry",
     "method_spec",
     "model_name",
+    "reference_block",
+    "reference_hash",
+    "reference_key",
     "representation_hash",
     "representation_key",
     "representation_methods",

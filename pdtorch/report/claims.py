@@ -23,7 +23,9 @@ family per system and outcome, each pair of methods once), and its *direction* i
 the Hodges-Lehmann shift of the paired differences (the estimate that goes with that test).
 A row whose mean difference has the other sign is flagged (``disagrees``) and named in the
 claim's note: there the mean and the median-type shift tell different stories, and the
-criterion says that the shift decides.
+criterion says that the shift decides. A comparison whose shift lies within the outcome's
+practical-equivalence floor (``tests.csv``'s ``floor`` and ``equal``, config ``stats.floors``)
+is *equal*: it holds for no directional claim, whatever its p-value, and is named in the note.
 Claim 4 is an equivalence claim: the two one-sided exact signed-rank tests (TOST) of the paired
 differences chebyshev - fine_grid against a margin of ``margin`` x |fine_grid's mean|, each at
 ``ALPHA``, plus the ratio of model evaluations per decision.
@@ -77,13 +79,17 @@ def _directional(
         hl = float(t["hl_shift"]) if t else float("nan")
         ph = float(t["p_holm"]) if t else float("nan")
         p = float(t["p_value"]) if t else float("nan")
-        holds = bool(sign * hl > 0 and significant(ph))
+        # inside the practical-equivalence floor the two are equal: neither better nor worse
+        equal = bool(t["equal"]) if t and "equal" in t else False
+        holds = bool(sign * hl > 0 and significant(ph) and not equal)
         if decides and not blocked:
             per_system.setdefault(system, []).append(holds)
         md = float(t["mean_diff"]) if t else float("nan")
         claim.rows.append(
             claim_row(system, method, baseline, m[summary_column], b[summary_column], t,
                  p_value=p, p_holm=ph, holds=holds, decides=decides,
+                 floor=float(t["floor"]) if t and "floor" in t else float("nan"),
+                 equal="yes" if equal else "no",
                  disagrees=bool(md * hl < 0))  # the mean and the HL shift differ in sign
         )  # fmt: skip
     return per_system
@@ -94,13 +100,16 @@ _EFFECT_COLUMNS = [
     ("HL shift", "hl_shift"),
     ("p", "p_value"),
     ("p (Holm)", "p_holm"),
+    ("floor", "floor"),
+    ("equal", "equal"),
 ]
 
 DIRECTION = (
     "the Hodges–Lehmann shift of the paired differences decides the direction (not the mean; "
     "a row where the mean difference has the other sign is flagged ⚑), the Holm-corrected "
-    f"exact paired Wilcoxon test (p < {ALPHA}) the significance; a system where no comparison "
-    f"can reach p < {ALPHA} is underpowered, not a failure"
+    f"exact paired Wilcoxon test (p < {ALPHA}) the significance; a shift within the outcome's "
+    f"practical-equivalence floor (stats.floors) is equal, neither better nor worse; a system "
+    f"where no comparison can reach p < {ALPHA} is underpowered, not a failure"
 )
 
 
@@ -300,6 +309,14 @@ def _note(claim: Claim) -> None:
             f"policies do; more initial states (evaluation.initial_states) make it "
             f"testable.{counted}"
         )
+    equal = [f"{r['system']}: {r['method']} vs {r['baseline']}" for r in claim.rows
+             if r.get("equal") == "yes" and r.get("decides")]  # fmt: skip
+    if equal:
+        notes.append(
+            f"Equal within the practical-equivalence floor (|HL shift| ≤ floor, stats.floors): "
+            f"{', '.join(equal)}; such a difference is below any practical meaning and decides "
+            f"neither way (the claim does not hold there)."
+        )
     flagged = [f"{r['system']}: {r['method']}" for r in claim.rows
                if r.get("disagrees") and r.get("decides")]  # fmt: skip
     if flagged:
@@ -311,6 +328,58 @@ def _note(claim: Claim) -> None:
     claim.note = " ".join(notes)
 
 
+def _with_regret(claim: Claim, regret: pd.DataFrame | None, vfunction: str) -> None:
+    """Regret beside the relative comparison (claims 1 and 4): each row gets the mean regret
+    of its method and baseline (``pdtorch.regret``, where the system has a reference), and a
+    system where the claim holds while every method compared there is within the
+    reference's certified tolerance is *vacuous here*: it counts as not holding, and when no
+    other system decides, the verdict is ``vacuous here``."""
+    if regret is None or regret.empty:
+        return
+    table = regret[regret["vfunction"] == vfunction].set_index(["system", "method"])
+    claim.columns = [*claim.columns, ("regret", "regret"), ("baseline regret", "baseline_regret")]
+    per_system: dict[str, bool | None] = {}
+    unresolved: dict[str, bool] = {}
+    for row in claim.rows:
+        system = row["system"]
+        for key, method in (("regret", row["method"]), ("baseline_regret", row["baseline"])):
+            hit = (system, method) in table.index
+            row[key] = float(table.loc[(system, method), "mean_regret"]) if hit else float("nan")
+            if row.get("decides"):
+                within = hit and not bool(table.loc[(system, method), "resolved"])
+                unresolved[system] = unresolved.get(system, True) and within
+        if row.get("decides") and system not in claim.underpowered:
+            per_system[system] = per_system.get(system, True) and bool(row["holds"])
+    vacuous = [s for s, holds in per_system.items() if holds and unresolved.get(s)]
+    if not vacuous:
+        return
+    claim.vacuous = vacuous
+    decided = {s: (None if s in vacuous else v) for s, v in per_system.items()}
+    others = dict.fromkeys([*claim.untestable, *claim.underpowered])
+    result = verdict({**decided, **others}, claim.underpowered)
+    claim.verdict = "vacuous here" if result.startswith("not testable") else result
+    tol = {
+        s: float(
+            regret[(regret["system"] == s) & (regret["vfunction"] == vfunction)]["tolerance"].iloc[
+                0
+            ]
+        )
+        for s in vacuous
+    }
+    where = ", ".join(f"{s} (±{tol[s]:.3g})" for s in vacuous)
+    claim.note = " ".join(
+        filter(
+            None,
+            [
+                claim.note,
+                f"Vacuous here on {where}: the claim holds, but every method it compares has a "
+                f"mean regret within the reference optimum's certified tolerance, so the "
+                f"comparison cannot tell the methods from the optimum (counted as not holding).",
+            ],
+        )
+    )
+
+
 def check_claims(
     summary: pd.DataFrame,
     tests: pd.DataFrame,
@@ -320,6 +389,7 @@ def check_claims(
     margin: float,
     confidence: float,
     vfunction: str = REFERENCE,
+    regret: pd.DataFrame | None = None,
 ) -> list[Claim]:
     """The four claims of the paper, each with its verdict and the numbers behind it.
 
@@ -328,13 +398,17 @@ def check_claims(
     come from the run config's ``stats`` block (``equivalence_margin``, ``confidence``).
     ``vfunction``: the representation the claims are checked on (its rows of the tables, its
     own test families); a system where a method a claim needs is missing is listed in the
-    claim's ``missing`` (system -> those methods).
+    claim's ``missing`` (system -> those methods). ``regret``: the regret summary
+    (``pdtorch.regret``), shown beside claims 1 and 4 (see :func:`_with_regret`).
     """
     view = _View(summary, tests, episodes, systems, vfunction)
     claims = [claim_1(view), claim_2(view), claim_3(view)]
     for claim in claims:
         _note(claim)
-    return [*claims, claim_4(view, margin, confidence)]
+    claims.append(claim_4(view, margin, confidence))
+    for claim in (claims[0], claims[3]):
+        _with_regret(claim, regret, vfunction)
+    return claims
 
 
 def representation_claims(

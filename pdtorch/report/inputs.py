@@ -21,6 +21,7 @@ import yaml
 from .. import config as cfg
 from .. import plan
 from ..evaluation import TABLE_COLUMNS
+from ..regret import SUMMARY_COLUMNS as REGRET_COLUMNS
 from ..represent import load_value_function
 from ..representations import DEFAULT
 from ..stats import SUMMARY_COLUMNS, TEST_COLUMNS
@@ -67,13 +68,21 @@ class Inputs:
     gain_skipped: dict[str, str] = dataclasses.field(default_factory=dict)
     # the last `pdtorch verify` of these results (its stamp beside the report), if any
     verification: dict | None = None
+    # the regret summary (rule regret) and, per system with a reference, its JSON summary
+    regret: pd.DataFrame | None = None
+    references: dict[str, dict] = dataclasses.field(default_factory=dict)
 
 
-def _trajectories(layout: plan.Layout, system: str, representation: str, methods) -> dict:
+def _trajectories(
+    config: dict, layout: plan.Layout, system: str, representation: str, methods
+) -> dict:
     """Method -> the arrays of its evaluation's ``.npz`` on ``representation`` of ``system``
-    (each checked by :func:`pdtorch.tables.read_trajectories`)."""
+    (each checked by :func:`pdtorch.tables.read_trajectories`, its code record included)."""
     return {
-        method: read_trajectories(layout.evaluation(system, representation, method, ext="npz"))
+        method: read_trajectories(
+            layout.evaluation(system, representation, method, ext="npz"),
+            code=cfg.evaluation_code(config, system, representation, method),
+        )
         for method in methods
     }
 
@@ -108,10 +117,17 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
     for system in eval_systems:  # multilinear first: the paper's figures lead
         reps = [DEFAULT, *(r for r in plan.representations(config, system) if r != DEFAULT)]
         rep_trajectories[system] = {
-            rep: _trajectories(layout, system, rep, plan.methods(config, system, rep))
+            rep: _trajectories(config, layout, system, rep, plan.methods(config, system, rep))
             for rep in reps
         }
     gym_path = layout.gym_table()
+    referenced = plan.referenced(config)
+    regret = (
+        read_table(layout.regret_summary(), "regret_summary", REGRET_COLUMNS)
+        if referenced
+        else None
+    )
+    references = {s: json.loads(layout.reference(s, "json").read_text()) for s in referenced}
     return Inputs(
         config=config,
         config_text=Path(config_path).read_text(),
@@ -135,9 +151,11 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         ),
         gain_systems=plan.gain_systems(config),
         gain_skipped=plan.gain_skipped(config),
-        gym=_gym_table(gym_path) if plan.has_gym(config) else None,
+        gym=_gym_table(gym_path, cfg.gym_code(config)) if plan.has_gym(config) else None,
         benchmarks=load_benchmarks(layout.benchmarks()),
         verification=_verification(layout.verification()),
+        regret=regret,
+        references=references,
         code=code,
     )
 
@@ -150,8 +168,8 @@ def _verification(path: Path) -> dict | None:
         return None
 
 
-def _gym_table(path: Path) -> pd.DataFrame:
+def _gym_table(path: Path, code: dict) -> pd.DataFrame:
     """The gym_eval table, checked (gymnasium is imported only for a run that has one)."""
     from ..gym.evaluate import GYM_EVAL_COLUMNS
 
-    return read_table(path, "gym", GYM_EVAL_COLUMNS)
+    return read_table(path, "gym", GYM_EVAL_COLUMNS, code=code)
