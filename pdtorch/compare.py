@@ -19,13 +19,17 @@ from typing import Any
 import numpy as np
 import torch
 
-# Measured durations: they differ from run to run by nature, not by a changed result.
-_TIMING = re.compile(r"(^|_)(ms_per_decision|wall_time|wall_time_s|seconds|time|time_s)$")
+# Measured durations and memory peaks: they differ from run to run by nature, not by a
+# changed result.
+_TIMING = re.compile(
+    r"(^|_)(ms_per_decision|wall_time|wall_time_s|seconds|time|time_s)$|(^|_)(peak_|max_)?rss"
+)
 
 
 def timing(name: str) -> bool:
-    """Whether a column or key holds a measured duration (``ms_per_decision``, ``*_seconds``,
-    ``wall_time``, ``*_time`` ...), left out of the comparison."""
+    """Whether a column or key holds a measurement of the run itself: a duration
+    (``ms_per_decision``, ``*_seconds``, ``wall_time``, ``*_time`` ...) or a memory peak
+    (``peak_rss_bytes``, ``max_rss`` ...), left out of the comparison."""
     return bool(_TIMING.search(str(name)))
 
 

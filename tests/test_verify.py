@@ -57,7 +57,15 @@ def test_tables_name_row_and_column_and_ignore_timings(tmp_path):
 
 
 def test_timing_names():
-    for name in ("ms_per_decision", "wall_time", "wall_time_s", "derivation_seconds", "vi_time"):
+    for name in (
+        "ms_per_decision",
+        "wall_time",
+        "wall_time_s",
+        "derivation_seconds",
+        "vi_time",
+        "peak_rss_bytes",
+        "max_rss_mb",
+    ):
         assert compare.timing(name), name
     for name in ("return", "final_residual", "times_at_goal", "seconds_to_goal"):
         assert not compare.timing(name), name
