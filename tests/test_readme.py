@@ -25,8 +25,17 @@ pytestmark = pytest.mark.slow
 
 # commands that this test does not run, and where they are run instead
 ELSEWHERE = {
-    'pip install -e ".[test]" && snakemake --cores 2': ".ci/run (the full reproduction)",
+    "pip install -r requirements.lock && pip install --no-deps -e . && snakemake --cores 2": (
+        ".ci/run (the full reproduction)"
+    ),
     "pytest": ".ci/run",
+    # docs/reproducibility.md: minutes each on the quick run (a sample of its jobs re-executed)
+    "pdtorch verify results/quick": ".ci/run (on the archived quick run, unpacked)",
+    "pdtorch verify results/quick --jobs 10 --seed 3": "tests/test_verify.py (--jobs, a tiny run)",
+    "pdtorch verify results/quick --all": "tests/test_verify.py (every job of a tiny run)",
+    "pdtorch verify quick.tar.gz": "tests/test_verify.py (a tiny run's archive)",
+    "pdtorch archive results/quick quick.tar.gz": ".ci/run and tests/test_verify.py",
+    "pdtorch archive results/quick quick.zip --with-artifacts": ".ci/run, tests/test_verify.py",
     'pip install -e ".[slurm]"': ".ci/run",
     "ruff check . && ruff format --check .": ".ci/run",
     "lint-imports": ".ci/run",

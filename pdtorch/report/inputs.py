@@ -66,6 +66,8 @@ class Inputs:
     gains: pd.DataFrame | None = None
     gain_systems: list[str] = dataclasses.field(default_factory=list)
     gain_skipped: dict[str, str] = dataclasses.field(default_factory=dict)
+    # the last `pdtorch verify` of these results (its stamp beside the report), if any
+    verification: dict | None = None
     # the regret summary (rule regret) and, per system with a reference, its JSON summary
     regret: pd.DataFrame | None = None
     references: dict[str, dict] = dataclasses.field(default_factory=dict)
@@ -151,10 +153,19 @@ def load_inputs(config_path: str | Path, results: str | Path) -> Inputs:
         gain_skipped=plan.gain_skipped(config),
         gym=_gym_table(gym_path, cfg.gym_code(config)) if plan.has_gym(config) else None,
         benchmarks=load_benchmarks(layout.benchmarks()),
+        verification=_verification(layout.verification()),
         regret=regret,
         references=references,
         code=code,
     )
+
+
+def _verification(path: Path) -> dict | None:
+    """The stamp ``pdtorch verify`` left beside the report (None: none, or unreadable)."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def _gym_table(path: Path, code: dict) -> pd.DataFrame:

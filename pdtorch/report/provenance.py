@@ -1,5 +1,6 @@
-"""Provenance of a run for its report: package versions, the git commit, the plugin
-distributions and the code hashes of the classes the run used, per-rule runtimes."""
+"""Provenance of a run for its report: package versions, the git commit, the code hash and
+the environment against the lock, the last verification, the plugin distributions and the
+code hashes of the classes the run used, per-rule runtimes."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from typing import Any
 
 import pandas as pd
 
-from .. import identity
+from .. import environment, identity
 from ..plan import RULES
 
 PACKAGES = (
@@ -63,6 +64,26 @@ def package_versions() -> list[tuple[str, str]]:
         except importlib.metadata.PackageNotFoundError:
             out.append((name, "not installed"))
     return out
+
+
+def environment_rows(verification: dict | None = None) -> list[tuple[str, str]]:
+    """(label, value): the code hash, the environment against the lock and, if ``pdtorch
+    verify`` has run on these results, its last stamp."""
+    rows = [
+        ("pdtorch code hash (SHA-256)", environment.code_hash()),
+        ("environment against the lock", environment.lock_comparison().line()),
+    ]
+    if verification:
+        rows.append(
+            (
+                "last verification",
+                f"{verification.get('date')}: {verification.get('verdict')} "
+                f"({len(verification.get('jobs') or [])} jobs re-executed in "
+                f"{verification.get('seconds')} s by pdtorch code hash "
+                f"{str((verification.get('environment') or {}).get('code_hash'))[:12]})",
+            )
+        )
+    return rows
 
 
 ROLE_REGISTRY = {"system": "systems", "method": "derivation", "representation": "representations"}
