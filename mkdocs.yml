@@ -42,6 +42,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Running: running.md
+  - Reproducibility: reproducibility.md
   - Extending: extending.md
   - The library:
       - library/index.md

@@ -27,6 +27,7 @@ from .figures import all_figures, embed
 from .inputs import Inputs, load_inputs
 from .provenance import (
     code_rows,
+    environment_rows,
     git_commit,
     package_versions,
     plugin_distributions,
@@ -191,6 +192,7 @@ def render(inputs: Inputs, figures_dir: Path | None = None) -> str:
             config_text=inputs.config_text,
             versions=package_versions(),
             commit=git_commit(),
+            environment_rows=environment_rows(inputs.verification),
             plugins=plugin_distributions(),
             code_rows=code_rows(inputs.code),
             per_rule=per_rule,

@@ -110,6 +110,8 @@ def on_start(path: Path) -> None:
     for directory in (LAYOUT.results, LAYOUT.reports):
         check_writable(directory)
     write_effective_config(path)
+    # the code hash, the lock and the start (pdtorch archive and verify read them)
+    pdtorch.archive.record_run(LAYOUT.results, "start")
 
 
 def check_writable(directory: Path) -> None:
@@ -247,6 +249,7 @@ def in_report(path, item: str, **kwargs):
 reject_noop_overrides()
 use_this_environment()  # the rules run the `pdtorch` of the environment Snakemake runs in
 sys.path.insert(0, str(CHECKOUT))  # validate with this checkout's pdtorch ...
+import pdtorch.archive  # noqa: E402
 import pdtorch.config  # noqa: E402
 import pdtorch.errors  # noqa: E402
 import pdtorch.identity  # noqa: E402
