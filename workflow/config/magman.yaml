@@ -5,7 +5,8 @@
 # the start at rest at x = 0 (the canonical start, row 0), plus an action cost
 # -0.2 ||u||^2 (A^-2), which makes modulating the currents pay. On actions.yaml's task the
 # coarse currents {0, 0.3, 0.6} A are already optimal (discrete's regret 0.2 % of the
-# reference's return at m = 1); here it is 4.0 % at m = 1 (docs/optimality.md).
+# reference's return at m = 1); here it is 4.0 % at m = 1 and 4.9 % at m = 2
+# (docs/studies/optimality.md).
 #
 # Grid, actions, epsilon and fine_grid's per-level points as actions.yaml. m = 1 and 2 have a
 # reference optimum (pdtorch reference): every cell split x4 and x5 per axis, with 31 and 41
@@ -32,7 +33,8 @@ systems:
     actions: null
     viteration: *viteration
     evaluation: *evaluation
-    reference: {factors: [4, 5], action_points: [11, 15], layout: lean}
+    # measured 0.14 % apart (mean returns -1.18233 and -1.18072): certified to 0.2 %
+    reference: {factors: [4, 5], action_points: [11, 15], layout: lean, tolerance: 0.002}
   magman_3:
     model: magman
     params: {n_coils: 3, distance: absolute, action_cost: 0.2}
