@@ -38,7 +38,7 @@ class CartPoleSwingUp(System):
     - Start: hanging down at rest in the middle of the track, ``[0, 0, pi, 0]`` (stored as
       ``-pi``).
     - Time in seconds (``dt`` s a step); an episode of the task lasts ``horizon`` = 300 steps,
-      15 s (a swing-up takes about 3 s, the rest is balancing).
+      15 s: the swing-up, then the balance.
     """
 
     name = "cartpole_swingup"
