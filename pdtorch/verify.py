@@ -143,7 +143,10 @@ def drift(run: Run) -> list[str]:
         if diffs:
             found.append(
                 f"lock: the run's differs from this pdtorch's in {len(diffs)} packages: "
-                + ", ".join(f"{d.name} {d.locked} (run) / {d.installed} (here)" for d in diffs)
+                + ", ".join(
+                    f"{d.name} {d.locked or 'absent'} (run) / {d.installed or 'absent'} (here)"
+                    for d in diffs
+                )
             )
     recorded = yaml.safe_load(run.config.read_text())
     try:
