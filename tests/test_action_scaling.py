@@ -153,7 +153,11 @@ def _synthetic(chebyshev_evals: float):
     spec = {e: _spec(m, chebyshev_evals) for m, e in enumerate(LEVELS, start=1)}
     summary, tests, episodes = _tables(spec)
     inputs = types.SimpleNamespace(
-        config=cfg.validate(_config()), summary=summary, tests=tests, episodes=episodes
+        config=cfg.validate(_config()),
+        summary=summary,
+        tests=tests,
+        episodes=episodes,
+        regret=None,  # no reference in this run: the section shows no regret
     )
     return inputs
 
@@ -216,7 +220,13 @@ def test_section_tables_growth_and_the_answer_at_m4():
         .render(action_studies=[s], alpha=0.05, fewer=10.0, confidence=0.95)
     )
     assert 'data-answer="yes"' in html and "chebyshev reaches" in html
-    assert html.count('<tr data-level="magman_') == len(s["rows"]) + len(LEVELS)
+    # no reference here: each level's regret is against its best method, one row per method
+    for r in s["regret"]:
+        assert r["yardstick"].startswith("best method (")
+        if r["yardstick"] == f"best method ({r['method']})":
+            assert r["regret"] == 0.0  # the yardstick's own regret
+    assert len(s["regret"]) == len(s["rows"])
+    assert html.count('<tr data-level="magman_') == 2 * len(s["rows"]) + len(LEVELS)
 
 
 def test_the_answer_is_no_when_chebyshev_needs_more_than_a_tenth():

@@ -502,6 +502,8 @@ def _tables(spec: dict[str, dict], n: int = 30, seed: int = 0):
                         "vfunction": "multilinear",
                         "initial_state": i,
                         "avg_reward": reward[i],
+                        # a horizon of 10 undiscounted steps: the return orders as the reward
+                        "discounted_return": 10.0 * reward[i],
                         "ss_error": ss + 0.01 * rng.random(),
                         "chattering": chat + 0.01 * rng.random(),
                         "evals_per_decision": evals,
