@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import importlib.metadata
 import platform
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -135,33 +134,7 @@ def plugin_distributions() -> list[dict[str, Any]]:
 
 def git_commit(path: Path | None = None) -> str:
     """The commit of the pdtorch checkout (``+ uncommitted changes`` if dirty), else ``unknown``."""
-    where = path or Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(
-            ["git", "-C", str(where), "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(  # --no-optional-locks: never touch the repository's index
-            [
-                "git",
-                "--no-optional-locks",
-                "-C",
-                str(where),
-                "status",
-                "--porcelain",
-                "--untracked-files=no",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return f"{commit} + uncommitted changes" if dirty else commit or "unknown"
+    return environment.git_commit(path or Path(__file__).resolve().parent) or "unknown"
 
 
 def runtime_tables(bench: pd.DataFrame) -> tuple[list[dict], list[dict]]:
