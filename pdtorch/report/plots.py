@@ -391,12 +391,11 @@ def cost_vs_return(
             ax.set_xlabel("model evaluations per decision")
             ax.set_ylabel("mean average reward")
         handles, labels = fig.axes[0].get_legend_handles_labels()
-        fig.legend(
-            handles,
-            labels,
-            loc="lower center",
-            ncol=min(len(labels), 8),
-            bbox_to_anchor=(0.5, -0.06),
-        )
-        fig.tight_layout()
+        ncol = max(min(len(labels), 8), 1)
+        fig.legend(handles, labels, loc="lower center", ncol=ncol, bbox_to_anchor=(0.5, 0.0))
+        # the legend's rows get their own band below the axes (about 0.25 in a row at
+        # fontsize 8), so that it never covers the x labels
+        rows = -(-len(labels) // ncol)
+        band = min(0.5, (0.25 * rows + 0.1) / fig.get_figheight())
+        fig.tight_layout(rect=(0.0, band, 1.0, 1.0))
     return fig
