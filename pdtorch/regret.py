@@ -148,18 +148,10 @@ def cmd_regret(args: argparse.Namespace) -> None:
     from . import config as cfg
     from . import plan
     from .io import atomic_write, save_code_sidecar
-    from .stats import TABLE_KEY, load_tables
+    from .stats import evaluation_made_by, load_tables
 
     config = cfg.load(args.config)
-
-    def made_by(table: pd.DataFrame) -> dict | None:
-        """The code record of an evaluate job's table (None: not of this config's plan)."""
-        if table.empty:
-            return None
-        system, vfunction, method = (str(table[k].iloc[0]) for k in TABLE_KEY)
-        if system not in config["systems"] or method not in config["methods"]:
-            return None
-        return cfg.evaluation_code(config, system, vfunction, method)
+    made_by = evaluation_made_by(config)
 
     def reference_made_by(table: pd.DataFrame) -> dict | None:
         system = str(table["system"].iloc[0]) if not table.empty else None

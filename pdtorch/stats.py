@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import argparse
 import logging
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -376,21 +376,29 @@ def _family(
 
 
 # ---------------------------------------------------------------------------- CLI
+def evaluation_made_by(config: dict) -> Callable[[pd.DataFrame], dict | None]:
+    """For :func:`load_tables`: the code record of an evaluate job's table under ``config``
+    (None for a table not of this config's plan: the plan check names it)."""
+    from . import config as cfg
+
+    def made_by(table: pd.DataFrame) -> dict | None:
+        if table.empty:
+            return None
+        system, vfunction, method = (str(table[k].iloc[0]) for k in TABLE_KEY)
+        if system not in config["systems"] or method not in config["methods"]:
+            return None
+        return cfg.evaluation_code(config, system, vfunction, method)
+
+    return made_by
+
+
 def cmd_stats(args: argparse.Namespace) -> None:
     from . import config as cfg
     from . import plan
     from .io import atomic_write, save_code_sidecar
 
     config = cfg.load(args.config)
-
-    def made_by(table: pd.DataFrame) -> dict | None:
-        """The code record of an evaluate job's table (None: not of this config's plan)."""
-        if table.empty:
-            return None
-        system, vfunction, method = (str(table[k].iloc[0]) for k in TABLE_KEY)
-        if system not in config["systems"] or method not in config["methods"]:
-            return None  # check_plan names it
-        return cfg.evaluation_code(config, system, vfunction, method)
+    made_by = evaluation_made_by(config)
 
     episodes = load_tables(
         args.tables,
