@@ -155,6 +155,7 @@ def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_p
     gains = [(s, r) for s, r, m in evaluations(cfg) if m == method and s in gain_systems(cfg)]
     if gains:  # the gain tables of the representations that run the method
         expected["gain"] = len(gains)
+    expected.update(regret_reruns(cfg, {s for s, _, _ in on_any}))
     if cfg.get("gym_eval"):  # the Gymnasium stage re-runs iff the method's gym settings changed
         from pdtorch.config import gym_eval_key, validate
 
@@ -164,6 +165,15 @@ def test_derivation_parameter_change_reruns_only_its_evaluation(quick_run, tmp_p
     evaluated = set(re.findall(r"wildcards: system=\w+, evaluation=(?:\w+/)?(\w+)", out))
     assert evaluated == {method}
     assert "rule sample:" not in out and "rule viterate:" not in out
+
+
+def regret_reruns(config: dict, systems: set[str]) -> dict[str, int]:
+    """The regret job, when an evaluation of a system with a reference changed (it reads every
+    evaluation of those systems)."""
+    from pdtorch.config import validate
+    from pdtorch.plan import referenced
+
+    return {"regret": 1} if systems & set(referenced(validate(config))) else {}
 
 
 def gain_systems(config: dict) -> list[str]:
@@ -191,7 +201,7 @@ def test_gain_and_representation_changes_rerun_only_their_gain_jobs(quick_run, t
     pchip["methods"] = [*pchip["methods"], new]
     edited.write_text(yaml.safe_dump(cfg))
     out = snakemake(quick_run.workdir, "-n", "--cores", "2", configfile=edited).stdout
-    expected = {"evaluate": 1, "gain": 1}
+    expected = {"evaluate": 1, "gain": 1, **regret_reruns(cfg, {"pendulum"})}
     assert job_counts(out) == {**expected, "stats": 1, "report": 1, "all": 1}, out[-3000:]
     assert "wildcards: system=pendulum, vfunction=pchip" in out
 
