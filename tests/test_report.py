@@ -149,11 +149,20 @@ def _check_numbers(html: str, quick_run) -> None:
         (all_tests["vfunction"] == "multilinear")
         & (all_tests["baseline_vfunction"] == "multilinear")
     ]
+    regret_path = quick_run.results / "regret_summary.csv"
+    regret = pd.read_csv(regret_path) if regret_path.exists() else None
     numbers = parse(html).numbers
     systems = [s for s, c in quick_run.config["systems"].items() if c.get("evaluation")]
     seen, seen_rep, test_rows = set(), set(), set()
     for n in numbers:
-        if n["table"] == "tests":
+        if n["table"] == "regret":  # the regret table's cells are regret_summary.csv's
+            sel = regret[
+                (regret["system"] == n["system"])
+                & (regret["method"] == n["method"])
+                & (regret["vfunction"] == n["vfunction"])
+            ]
+            expected = float(sel.iloc[0][n["data-col"]]) if len(sel) == 1 else None
+        elif n["table"] == "tests":
             sel = tests[
                 (tests["system"] == n["system"])
                 & (tests["outcome"] == n["outcome"])

@@ -116,7 +116,9 @@ def test_the_module_way_checks_the_included_checkout(tmp_path):
     assert not (project / "results").exists()  # a dry run writes nothing
 
 
-def test_a_broken_plugin_stops_snakemake_with_its_one_line(tmp_path):
+def test_a_broken_plugin_is_one_line_and_snakemake_plans_the_rest(tmp_path):
+    """A broken entry point is reported in one line and left out: a config that does not name
+    it (quick.yaml) is planned as usual."""
     site = tmp_path / "site"
     info = site / "broken_plug-1.0.dist-info"
     info.mkdir(parents=True)
@@ -128,10 +130,11 @@ def test_a_broken_plugin_stops_snakemake_with_its_one_line(tmp_path):
     cmd = [sys.executable, "-m", "snakemake", "-s", str(ROOT / "Snakefile"), "--directory", "w",
            "--configfile", str(ROOT / "workflow/config/quick.yaml"), "-n"]  # fmt: skip
     proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True)
-    assert proc.returncode != 0
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = proc.stdout + proc.stderr
+    (line,) = [x for x in out.splitlines() if "plugin error" in x]
     assert (
         "plugin error: derivation method plugin 'oops' (nosuchmodule:Thing, entry point "
-        "pdtorch.methods of broken-plug 1.0) failed to load: ModuleNotFoundError"
-        in proc.stdout
-        + proc.stderr
-    ), proc.stdout[-2000:]
+        "pdtorch.methods of broken-plug 1.0) failed to load: ModuleNotFoundError" in line
+    ), out[-2000:]
+    assert "left out" in line and "rule evaluate:" in out
