@@ -379,7 +379,9 @@ def test_bspline_representation_converges_and_is_smooth(small_pendulum):
 
 # ------------------------------------------------------------------ registry, artifacts
 def test_registry_and_multilinear_is_the_vfunction_itself(small_pendulum):
-    assert representations.names() == ["bspline", "multilinear", "pchip"]
+    # the built-ins (CI installs the example plugin, whose nearest_core joins names())
+    assert sorted(representations.REGISTRY.builtins) == ["bspline", "multilinear", "pchip"]
+    assert set(representations.REGISTRY.builtins) <= set(representations.names())
     assert representations.make("multilinear").build(small_pendulum) is small_pendulum
     with pytest.raises(ValueError, match="unknown representation 'cubic'"):
         representations.make("cubic")
