@@ -315,19 +315,16 @@ def section(
     found = action_studies(config)
     if not found:
         return None
-    settings = config["stats"]
+    # the bootstrap settings of both the metric and the regret tables
+    resampling = {
+        "seed": int(config["seed"]),
+        "confidence": confidence,
+        "resamples": int(config["stats"]["resamples"]),
+    }
     out = []
     for study, levels in found.items():
         dims = level_dims(config, levels)
-        table = metric_table(
-            inputs.summary,
-            inputs.episodes,
-            levels,
-            dims,
-            seed=int(config["seed"]),
-            confidence=confidence,
-            resamples=int(settings["resamples"]),
-        )
+        table = metric_table(inputs.summary, inputs.episodes, levels, dims, **resampling)
         per_level = []
         for e in levels:
             found_claims = claims_mod.check_claims(
@@ -339,15 +336,7 @@ def section(
             )
         methods = list(config.get("methods") or {})
         top = levels[-1]
-        regrets = regret_rows(
-            inputs.regret,
-            inputs.episodes,
-            levels,
-            dims,
-            seed=int(config["seed"]),
-            confidence=confidence,
-            resamples=int(settings["resamples"]),
-        )
+        regrets = regret_rows(inputs.regret, inputs.episodes, levels, dims, **resampling)
         out.append(
             {
                 "study": study,

@@ -49,6 +49,21 @@ class Representation:
     def params(self) -> dict:
         return dataclasses.asdict(self)
 
+    def on_cores(self, base: VFunction) -> GridVFunction:
+        """``value_type`` holding ``base``'s core values as they are (no new V-iteration): the
+        build of a representation that only reads the multilinear V-function differently."""
+        return self.value_type(
+            system=base.system,
+            cores=base.partition.cores,
+            periodic=base.partition.periodic,
+            values=base.values.clone(),
+            actions=base.actions.clone(),
+            gamma=float(base.gamma),
+            params=self.params(),
+            info=base_info(base),
+            config_hash=base.config_hash,
+        )
+
 
 @dataclasses.dataclass
 class CoreValueFunction(GridVFunction):

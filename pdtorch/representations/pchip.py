@@ -32,7 +32,7 @@ import torch
 from .. import kernels
 from ..systems.base import DTYPE
 from ..vfunction import VFunction
-from .base import TWO_PI, CoreValueFunction, Representation, base_info, wrap
+from .base import TWO_PI, CoreValueFunction, Representation, wrap
 
 OFFSETS = torch.arange(-1, 3)  # the 4-core stencil of a cell: i-1, i, i+1, i+2
 
@@ -212,14 +212,4 @@ class Pchip(Representation):
     value_type = PchipVFunction
 
     def build(self, base: VFunction, *, progress: bool = False) -> PchipVFunction:
-        return PchipVFunction(
-            system=base.system,
-            cores=base.partition.cores,
-            periodic=base.partition.periodic,
-            values=base.values.clone(),
-            actions=base.actions.clone(),
-            gamma=float(base.gamma),
-            params=self.params(),
-            info=base_info(base),
-            config_hash=base.config_hash,
-        )
+        return self.on_cores(base)

@@ -28,7 +28,6 @@ from pdtorch.representations.base import (
     TWO_PI,
     CoreValueFunction,
     Representation,
-    base_info,
     wrap,
 )
 from pdtorch.vfunction import VFunction
@@ -81,14 +80,4 @@ class NearestCore(Representation):
     value_type = NearestCoreVFunction
 
     def build(self, base: VFunction, *, progress: bool = False) -> NearestCoreVFunction:
-        return NearestCoreVFunction(
-            system=base.system,
-            cores=base.partition.cores,
-            periodic=base.partition.periodic,
-            values=base.values.clone(),
-            actions=base.actions.clone(),
-            gamma=float(base.gamma),
-            params=self.params(),
-            info=base_info(base),
-            config_hash=base.config_hash,
-        )
+        return self.on_cores(base)
