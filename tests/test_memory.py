@@ -126,7 +126,12 @@ def test_check_warns_above_the_memory_limit(tmp_path, caplog):
     config, path = double_pendulum_config(tmp_path, [16, 12, 16, 12], bspline={})
     caplog.set_level("INFO")
     assert cli.main(["check", "--config", path, "--memory-limit", "0.5"]) == 0
-    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    # the memory warnings (check also warns of, e.g., an environment that differs from the lock)
+    warnings = [
+        r.getMessage()
+        for r in caplog.records
+        if r.levelname == "WARNING" and "(--memory-limit)" in r.getMessage()
+    ]
     bspline = estimate_of(config, "represent", "double_pendulum/bspline")
     assert warnings == [
         f"represent double_pendulum/bspline needs about {bspline / 2**30:.2f} GiB, above the "
