@@ -97,10 +97,15 @@ def installed_versions() -> dict[str, str]:
     """Every installed distribution but pdtorch itself and pdtorch plugins: name -> version.
 
     Plugins (distributions with a ``pdtorch.*`` entry point) are the user's own code, not
-    the locked environment (the report lists them apart).
+    the locked environment (the report lists them apart). Copies vendored inside another
+    package are not installed distributions: setuptools puts its ``_vendor`` directory on
+    ``sys.path`` when it is imported (``torch.utils.cpp_extension`` does), and counting
+    them would make the comparison depend on what the process imported before.
     """
     out = {}
     for dist in importlib.metadata.distributions():
+        if _vendored(dist):
+            continue
         name = dist.metadata["Name"]
         if not name or canonical(name) == "pdtorch":
             continue
@@ -108,6 +113,11 @@ def installed_versions() -> dict[str, str]:
             continue
         out[canonical(name)] = dist.version
     return out
+
+
+def _vendored(dist: importlib.metadata.Distribution) -> bool:
+    """Whether ``dist`` lives in a package's ``_vendor`` directory (pip's, setuptools')."""
+    return "_vendor" in Path(str(dist.locate_file(""))).parts
 
 
 class Difference(NamedTuple):

@@ -104,6 +104,36 @@ def _independent_hash(root) -> str:
     return digest.hexdigest()
 
 
+def test_vendored_copies_are_not_installed_distributions(tmp_path, monkeypatch):
+    # setuptools puts its _vendor directory on sys.path when imported; CI once failed
+    # because the report's process and the test's counted different package sets
+    vendor = tmp_path / "somepkg" / "_vendor"
+    (vendor / "fakedist-9.9.dist-info").mkdir(parents=True)
+    (vendor / "fakedist-9.9.dist-info" / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: fakedist\nVersion: 9.9\n"
+    )
+    site = tmp_path / "site"
+    (site / "otherdist-1.0.dist-info").mkdir(parents=True)
+    (site / "otherdist-1.0.dist-info" / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: otherdist\nVersion: 1.0\n"
+    )
+    monkeypatch.syspath_prepend(str(vendor))
+    monkeypatch.syspath_prepend(str(site))
+    installed = environment.installed_versions()
+    assert installed["otherdist"] == "1.0"
+    assert "fakedist" not in installed
+
+
+def test_importing_setuptools_does_not_change_the_comparison():
+    script = (
+        "from pdtorch import environment as e; before = e.installed_versions(); "
+        "import setuptools, torch.utils.cpp_extension; "
+        "assert e.installed_versions() == before, "
+        "set(e.installed_versions()) ^ set(before)"
+    )
+    subprocess.run([sys.executable, "-c", script], check=True, timeout=120)
+
+
 def test_code_hash_covers_code_files_only_and_changes_with_one_byte(tmp_path):
     pkg = tmp_path / "pdtorch"
     shutil.copytree(environment.PACKAGE_DIR, pkg, ignore=shutil.ignore_patterns("__pycache__"))
