@@ -22,6 +22,9 @@ systems:
       - {count: 101, exponent: 1.5}
     viteration: &pendulum_viteration {epsilon: 1.0e-6, max_iterations: 10000}
     evaluation: &pendulum_evaluation {horizon: 200, initial_states: 100, trajectories: 3}
+    # default.yaml's pendulum reference (same grid, initial states and horizon): the regret
+    # of every (critic, representation, method) lever on the paper grid
+    reference: &pendulum_reference {tolerance: 0.002}
     representations: &pendulum_representations
       multilinear: {}
       pchip: {}
@@ -33,6 +36,7 @@ systems:
     viteration: *pendulum_viteration
     improvement: &improvement {method: chebyshev_refined, rounds: 2, tolerance: 1.0e-3}
     evaluation: *pendulum_evaluation
+    reference: *pendulum_reference
     representations: *pendulum_representations
     gain: *pendulum_gain
   pendulum_refined_discrete:
