@@ -67,7 +67,8 @@ def code_version(root: Path | None = None) -> dict[str, Any]:
 
     try:
         commit = git("rev-parse", "--short=12", "HEAD")
-        dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
+        # the docs are not code: the data files a script writes must not make it "dirty"
+        dirty = bool(git("status", "--porcelain", "--untracked-files=no", "--", ":!docs"))
     except (OSError, subprocess.CalledProcessError):
         return {"commit": None, "dirty": None}
     return {"commit": commit, "dirty": dirty}

@@ -7,6 +7,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import re
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -214,3 +215,42 @@ def test_bad_data_files_are_one_line(tmp_path):
             tmp_path / "x.json", title="t", command="c", columns=["a", "b"], rows=[[1]],
             load_before=[0, 0, 0],
         )  # fmt: skip
+
+
+# -------------------------------------------------------------------- figures
+
+IMAGE = re.compile(r"!\[[^\]]*\]\(([^)\s]+\.png)\)")
+FIGURE_BYTES = 150_000  # down-sized copies of the report's figures (benchmarks/study_docs.py)
+
+
+def test_every_study_figure_is_embedded_small_and_named_by_its_data_file():
+    figures = sorted((DOCS / "studies" / "figures").glob("*.png"))
+    embedded = {
+        (page.parent / m).resolve()
+        for page in DOCS.rglob("*.md")
+        for m in IMAGE.findall(page.read_text())
+    }
+    missing = [p for p in embedded if not p.is_file()]
+    assert not missing, f"pages embed figures that do not exist: {missing}"
+    notes = " ".join(measured.read(path).get("notes", "") for path in DATA)
+    for figure in figures:
+        assert figure.resolve() in embedded, f"{figure} is embedded on no page"
+        assert figure.stat().st_size <= FIGURE_BYTES, f"{figure}: {figure.stat().st_size} bytes"
+        rel = figure.relative_to(DOCS).as_posix()
+        assert rel in notes, f"{figure}: no data file says which run made it"
+
+
+def test_a_data_file_does_not_make_the_code_dirty(tmp_path):
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "docs" / "data").mkdir(parents=True)
+    (tmp_path / "docs" / "data" / "x.json").write_text("{}\n")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c")
+    (tmp_path / "docs" / "data" / "x.json").write_text('{"a": 1}\n')
+    assert measured.code_version(tmp_path)["dirty"] is False
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert measured.code_version(tmp_path)["dirty"] is True
