@@ -30,6 +30,14 @@ import pandas as pd
 
 from pdtorch import measured
 
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _shown(path: str | Path) -> str:
+    """A path as the recorded command shows it: relative to the checkout when inside it."""
+    path = Path(path).resolve()
+    return path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else str(path)
+
 
 def _when(text: str) -> dt.datetime:
     return dt.datetime.fromisoformat(text)
@@ -104,11 +112,13 @@ def main(argv: list[str] | None = None) -> None:
     load = measured.loadavg()
     if args.what == "run":
         columns, row, formats = run_row(args.results)
-        command = f"python benchmarks/run_time.py run --results {args.results} --out {args.out}"
+        command = (
+            f"python benchmarks/run_time.py run --results {args.results} --out {_shown(args.out)}"
+        )
         title = f"the {args.results.name} run's time"
     else:
         columns, row, formats = tests_row(args.pytest_args)
-        command = f"python benchmarks/run_time.py tests --out {args.out} -- " + shlex.join(
+        command = f"python benchmarks/run_time.py tests --out {_shown(args.out)} -- " + shlex.join(
             args.pytest_args
         )
         title = "the tests' time"

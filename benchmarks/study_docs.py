@@ -182,6 +182,41 @@ def action_regret_table(results: Path, config: dict):
     return columns, out, formats
 
 
+def levers_table(results: Path, config: dict):
+    """The pendulum's regret per lever: critic (the V-iteration fixed point, or improved by
+    rounds of per-core continuous actions), V-function representation and method."""
+    regret = pd.read_csv(results / "regret_summary.csv")
+    rows = []
+    for r in regret.itertuples():
+        improvement = config["systems"][r.system].get("improvement")
+        critic = (
+            f"improved ({improvement['method']}, {improvement['rounds']} rounds)"
+            if improvement
+            else "discrete (V-iteration)"
+        )
+        rows.append(
+            [critic, r.vfunction, r.method, r.mean_regret, r.regret_ci_low, r.regret_ci_high,
+             100 * r.relative_regret, 100 * r.closed_fraction, r.evals_per_decision,
+             "yes" if r.resolved else "no"]
+        )  # fmt: skip
+    rows.sort(key=lambda row: row[6])
+    columns = [
+        "critic",
+        "vfunction",
+        "method",
+        "mean regret",
+        "CI low",
+        "CI high",
+        "regret % of J_ref",
+        "discrete's regret closed %",
+        "evals / decision",
+        "resolved",
+    ]
+    formats = {c: ".3f" for c in ("mean regret", "CI low", "CI high")}
+    formats |= {"regret % of J_ref": ".2f", "discrete's regret closed %": ".1f"}
+    return columns, rows, formats | {"evals / decision": ".0f"}
+
+
 STUDIES = {
     "resolution": Study(
         "resolution",
@@ -212,6 +247,12 @@ STUDIES = {
         "the action-dimension study on magman.yaml's task (absolute reward, action cost)",
         action_regret_table,
         ["action_scaling_results_magman", "action_scaling_cost_magman"],
+    ),
+    "levers": Study(
+        "smoothness",
+        "the pendulum's regret per lever, best first (the smoothness run's paper-grid entries)",
+        levers_table,
+        [],
     ),
     "gymnasium": Study(
         "paper",
