@@ -13,10 +13,10 @@ systems:
     actions: null                   # {-3, -1, 0, 1, 3} V
     viteration: {epsilon: 1.0e-6, max_iterations: 10000}
     evaluation: {horizon: 200, initial_states: 100, trajectories: 3}
-    # the reference optimum (pdtorch reference): every cell split x4 and x6 per axis, 41 and
-    # 61 voltages; the two resolutions' mean returns measured 0.13 % apart, so certified to
-    # 0.2 % here (finer resolutions cost more than the run's budget: docs, optimality page)
-    reference: {tolerance: 0.002}
+    # the reference optimum (pdtorch reference): every cell split x6 and x8 per axis, 61 and
+    # 81 voltages, the lean sweep (2.4 GiB); the two resolutions' mean returns measured
+    # 0.033 % apart, so certified to the default 0.1 % (docs, optimality page)
+    reference: {factors: [6, 8], action_points: [61, 81], layout: lean}
     representations:                # multilinear: the paper's V (the claims are about it)
       multilinear: {}
       pchip: {methods: &smooth [discrete, fine_grid, chebyshev, chebyshev_refined, gradient]}

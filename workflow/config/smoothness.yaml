@@ -24,7 +24,7 @@ systems:
     evaluation: &pendulum_evaluation {horizon: 200, initial_states: 100, trajectories: 3}
     # default.yaml's pendulum reference (same grid, initial states and horizon): the regret
     # of every (critic, representation, method) lever on the paper grid
-    reference: &pendulum_reference {tolerance: 0.002}
+    reference: &pendulum_reference {factors: [6, 8], action_points: [61, 81], layout: lean}
     representations: &pendulum_representations
       multilinear: {}
       pchip: {}
