@@ -67,6 +67,8 @@ class Study:
     title: str
     table: Callable[[Path, dict], tuple[list[str], list[list], dict[str, str]]]
     figures: list[str]  # stems of reports/<run>/figures/<stem>.png
+    # figures the report does not draw: (results, config) -> {stem: matplotlib figure}
+    draw: Callable[[Path, dict], dict] | None = None
 
 
 def summary_rows(
@@ -119,14 +121,57 @@ def resolution_table(results: Path, config: dict):
     )
 
 
+def _smoothness_rows(results: Path, config: dict, model: str, methods: list[str]):
+    """The report's smoothness-study table of ``model``'s entries (pdtorch.report.smoothness):
+    per configuration and method the results, the gain error with its CI, V̂ / LQR at the
+    gain ball's edge."""
+    from pdtorch.report import smoothness
+    from pdtorch.report.inputs import load_inputs
+
+    inputs = load_inputs(results / "config.yaml", results)
+    frames = [inputs.summary, inputs.representation_summary]
+    summary = pd.concat([f for f in frames if f is not None and not f.empty], ignore_index=True)
+    table = smoothness.study_table(inputs, summary, config["smoothness"][model])
+    table = table[table["method"].isin(methods)]
+    rows = [
+        [r.grid, r.critic, r.representation, r.method, r.success_rate, r.ss_error,
+         r.chattering, r.gain_error, r.gain_ci_low, r.gain_ci_high, r.v_ratio_edge,
+         r.evals_per_decision]
+        for r in table.itertuples()
+    ]  # fmt: skip
+    columns = [
+        "grid",
+        "critic",
+        "vfunction",
+        "method",
+        "success",
+        "ss error",
+        "chattering",
+        "gain error",
+        "CI low",
+        "CI high",
+        "V̂ / LQR at edge",
+        "evals / decision",
+    ]
+    formats = {c: ".4f" for c in ("ss error", "chattering")}
+    formats |= {c: ".3f" for c in ("gain error", "CI low", "CI high")}
+    formats |= {"success": ".2f", "V̂ / LQR at edge": ".1f", "evals / decision": ".0f"}
+    return columns, [[None if _nan(v) else v for v in row] for row in rows], formats
+
+
+def _nan(value) -> bool:
+    return isinstance(value, float) and value != value
+
+
 def smoothness_table(results: Path, config: dict):
-    entries = block_entries(config, "smoothness", "double_pendulum")
-    return summary_rows(results, systems=entries, methods=["discrete", "fine_grid", "chebyshev"])
+    methods = ["discrete", "fine_grid", "chebyshev", "chebyshev_refined"]
+    return _smoothness_rows(results, config, "double_pendulum", methods)
 
 
 def critic_table(results: Path, config: dict):
-    entries = block_entries(config, "smoothness", "pendulum")
-    return summary_rows(results, systems=entries, vfunctions=["multilinear"])
+    methods = ["discrete", "fine_grid", "chebyshev", "chebyshev_refined", "gradient"]
+    columns, rows, formats = _smoothness_rows(results, config, "pendulum", methods)
+    return columns, [r for r in rows if r[0] == "paper"], formats
 
 
 def gym_table(results: Path, config: dict):
@@ -137,6 +182,25 @@ def gym_table(results: Path, config: dict):
     ]  # fmt: skip
     columns = ["environment", "method", "episodes", "mean return", "CI low", "CI high", "std"]
     return columns, rows, {c: ".2f" for c in columns[3:]}
+
+
+def action_metric_table(results: Path, config: dict):
+    """Per m and method: summary.csv's metrics on the multilinear V̂ (actions.yaml has no
+    reference, and its regret against the best method is vacuous: see the optimality page)."""
+    levels = block_entries(config, "action_scaling")
+    dims = action_scaling.level_dims(config, levels)
+    columns, rows, formats = summary_rows(results, systems=levels, vfunctions=["multilinear"])
+    rows = sorted(rows, key=lambda r: (dims[r[0]], levels.index(r[0])))
+    return (
+        ["m", *columns[2:]],
+        [[dims[r[0]], *r[2:]] for r in rows],
+        formats
+        | {
+            "mean avg reward": ".3e",
+            "CI low": ".3e",
+            "CI high": ".3e",
+        },
+    )
 
 
 def action_regret_table(results: Path, config: dict):
@@ -185,15 +249,12 @@ def action_regret_table(results: Path, config: dict):
 def levers_table(results: Path, config: dict):
     """The pendulum's regret per lever: critic (the V-iteration fixed point, or improved by
     rounds of per-core continuous actions), V-function representation and method."""
+    from pdtorch.config import critic_label
+
     regret = pd.read_csv(results / "regret_summary.csv")
     rows = []
     for r in regret.itertuples():
-        improvement = config["systems"][r.system].get("improvement")
-        critic = (
-            f"improved ({improvement['method']}, {improvement['rounds']} rounds)"
-            if improvement
-            else "discrete (V-iteration)"
-        )
+        critic = critic_label(config, r.system)
         rows.append(
             [critic, r.vfunction, r.method, r.mean_regret, r.regret_ci_low, r.regret_ci_high,
              100 * r.relative_regret, 100 * r.closed_fraction, r.evals_per_decision,
@@ -217,6 +278,57 @@ def levers_table(results: Path, config: dict):
     return columns, rows, formats | {"evals / decision": ".0f"}
 
 
+def critic_figure(results: Path, config: dict) -> dict:
+    """V̂ of the pendulum's two paper-grid critics through the goal (θ̇ = 0 and θ = 0),
+    against the discounted LQR value −dxᵀ P dx: where the improvement moves V̂."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import torch
+
+    import pdtorch
+    from pdtorch import lqr, plan
+
+    entries = [e for e in block_entries(config, "smoothness", "pendulum") if "paper" in e]
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    solution = None
+    for entry in entries:
+        # the critic the entry's multilinear jobs read: the improved one where it has one
+        layout = plan.Layout(results, results.parent.parent / "reports" / results.name)
+        vf = pdtorch.load_vfunction(plan.critic(config, layout, entry))
+        system = vf.system
+        if solution is None:
+            solution, _ = lqr.system_lqr(system)
+        ball = config["systems"][entry]["gain"]["ball"]
+        for d, ax in enumerate(axes):
+            x = lqr.goal_state(system).repeat(201, 1)
+            x[:, d] = x[:, d] + torch.linspace(-3 * ball[d], 3 * ball[d], 201, dtype=x.dtype)
+            with torch.no_grad():
+                v = vf(x).double().numpy()
+            ax.plot(x[:, d].numpy(), v, label=f"{entry} ({cfg_critic(config, entry)})")
+    for d, ax in enumerate(axes):
+        x = lqr.goal_state(system).repeat(201, 1)
+        ball = config["systems"][entries[0]]["gain"]["ball"]
+        x[:, d] = x[:, d] + torch.linspace(-3 * ball[d], 3 * ball[d], 201, dtype=x.dtype)
+        dx = lqr.state_deviation(system, x).double().numpy()
+        ax.plot(x[:, d].numpy(), solution.value(dx), "k--", label="discounted LQR")
+        for edge in (-ball[d], ball[d]):
+            ax.axvline(edge, color="0.8", lw=0.8)
+        ax.set_xlabel(system.state_names[d] + " (the other state at the goal)")
+        ax.set_ylabel("V̂")
+    axes[0].legend(fontsize=7, loc="lower center")
+    fig.suptitle("pendulum: V̂ through the goal; grey lines: the gain ball", fontsize=9)
+    fig.tight_layout()
+    return {"vhat_through_goal": fig}
+
+
+def cfg_critic(config: dict, entry: str) -> str:
+    from pdtorch.config import critic_label
+
+    return critic_label(config, entry)
+
+
 STUDIES = {
     "resolution": Study(
         "resolution",
@@ -234,12 +346,13 @@ STUDIES = {
         "smoothness",
         "the discrete-action V̂ against the improved one (the smoothness run's pendulum)",
         critic_table,
-        ["vslice_pendulum_paper_discrete", "vslice_pendulum_paper_improved"],
+        [],
+        critic_figure,
     ),
     "actions": Study(
         "actions",
         "the action-dimension study on actions.yaml's magman task",
-        action_regret_table,
+        action_metric_table,
         ["action_scaling_results_magman", "action_scaling_cost_magman"],
     ),
     "magman": Study(
@@ -298,11 +411,21 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(f"{source} does not exist: run the study's report first")
         target = args.docs / "studies" / "figures" / f"{args.study}_{stem}.png"
         figures.append(downsize(source, target).relative_to(args.docs).as_posix())
+    for stem, fig in (study.draw(results, config) if study.draw else {}).items():
+        import matplotlib.pyplot as plt
+
+        source = args.docs / "studies" / "figures" / f".{args.study}_{stem}.full.png"
+        source.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(source, dpi=110)
+        plt.close(fig)
+        target = args.docs / "studies" / "figures" / f"{args.study}_{stem}.png"
+        figures.append(downsize(source, target).relative_to(args.docs).as_posix())
+        source.unlink()
     environment = json.loads((results / "environment.json").read_text())
     note = (
         f"From the run `{run}` (code {environment['code_hash'][:12]}, started "
-        f"{environment['started']}, finished {environment.get('finished')}); figures: "
-        + ", ".join(f"`{f}`" for f in figures)
+        f"{environment['started']}, finished {environment.get('finished')})"
+        + ("; figures: " + ", ".join(f"`{f}`" for f in figures) if figures else "")
         + "."
     )
     out = args.docs / "data" / f"study_{args.study}.json"
