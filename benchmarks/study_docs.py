@@ -163,6 +163,35 @@ def _nan(value) -> bool:
     return isinstance(value, float) and value != value
 
 
+def resolution_cost_table(results: Path, config: dict):
+    """Per level: the sample and viterate jobs' wall time, CPU time and peak RSS (their
+    Snakemake benchmark files), the V-iteration's backups and sweeps (viteration.json)."""
+    from pdtorch import config as cfg
+
+    rows = []
+    for entry in block_entries(config, "resolution"):
+        row = [entry, cfg.build_partition(config, entry).num_cores]
+        for stage in ("sample", "viterate"):
+            bench = pd.read_csv(results / "benchmarks" / stage / f"{entry}.tsv", sep="\t")
+            row += [float(bench["s"].iloc[0]), float(bench["max_rss"].iloc[0]) / 1024]
+        info = json.loads((results / entry / "viteration.json").read_text())
+        row += [info["iterations"], info.get("evaluation_sweeps", 0)]
+        rows.append(row)
+    columns = [
+        "system",
+        "cores",
+        "sample s",
+        "sample peak RSS GiB",
+        "viterate s",
+        "viterate peak RSS GiB",
+        "full backups",
+        "evaluation sweeps",
+    ]
+    formats = {c: ".1f" for c in ("sample s", "viterate s")}
+    formats |= {c: ".2f" for c in ("sample peak RSS GiB", "viterate peak RSS GiB")}
+    return columns, rows, formats
+
+
 def smoothness_table(results: Path, config: dict):
     methods = ["discrete", "fine_grid", "chebyshev", "chebyshev_refined"]
     return _smoothness_rows(results, config, "double_pendulum", methods)
@@ -335,6 +364,12 @@ STUDIES = {
         "the resolution study: every metric per level (multilinear V̂)",
         resolution_table,
         ["convergence_pendulum", "convergence_double_pendulum"],
+    ),
+    "resolution-cost": Study(
+        "resolution",
+        "the resolution study: each level's sampling and V-iteration cost",
+        resolution_cost_table,
+        [],
     ),
     "smoothness": Study(
         "smoothness",
