@@ -110,8 +110,14 @@ def main(argv: list[str] | None = None) -> None:
         parser.add_argument("--notes", default="", help="what else the machine ran meanwhile")
     args = p.parse_args(argv)
     load = measured.loadavg()
+    notes = args.notes
     if args.what == "run":
         columns, row, formats = run_row(args.results)
+        env = json.loads((args.results / "environment.json").read_text())
+        made = (
+            f"The run: commit {env.get('git_commit') or 'unknown'}, code {env['code_hash'][:12]}."
+        )
+        notes = f"{made} {notes}".strip()
         command = (
             f"python benchmarks/run_time.py run --results {args.results} --out {_shown(args.out)}"
         )
@@ -130,7 +136,7 @@ def main(argv: list[str] | None = None) -> None:
         rows=[row],
         load_before=load,
         formats=formats,
-        notes=args.notes,
+        notes=notes,
     )
     print(measured.table(measured.read(args.out)))
 
