@@ -116,8 +116,9 @@ def installed_versions() -> dict[str, str]:
 
 
 def _vendored(dist: importlib.metadata.Distribution) -> bool:
-    """Whether ``dist`` lives in a package's ``_vendor`` directory (pip's, setuptools')."""
-    return "_vendor" in Path(str(dist.locate_file(""))).parts
+    """Whether ``dist`` lives in a package's ``_vendor`` directory (pip's, setuptools'): the
+    ``sys.path`` entry holding it is that directory (a venv under a ``_vendor`` path is not)."""
+    return Path(str(dist.locate_file(""))).name == "_vendor"
 
 
 class Difference(NamedTuple):

@@ -112,7 +112,7 @@ def test_vendored_copies_are_not_installed_distributions(tmp_path, monkeypatch):
     (vendor / "fakedist-9.9.dist-info" / "METADATA").write_text(
         "Metadata-Version: 2.1\nName: fakedist\nVersion: 9.9\n"
     )
-    site = tmp_path / "site"
+    site = tmp_path / "_vendor" / "site"  # an environment below a `_vendor` path still counts
     (site / "otherdist-1.0.dist-info").mkdir(parents=True)
     (site / "otherdist-1.0.dist-info" / "METADATA").write_text(
         "Metadata-Version: 2.1\nName: otherdist\nVersion: 1.0\n"
