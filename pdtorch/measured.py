@@ -166,7 +166,7 @@ def provenance(data: dict[str, Any]) -> str:
 
 def table(data: dict[str, Any]) -> str:
     """The Markdown table of a data file, with its provenance line below it."""
-    header = "| " + " | ".join(data["columns"]) + " |"
+    header = "| " + " | ".join(c.replace("|", "\\|") for c in data["columns"]) + " |"
     rule = "|" + "---|" * len(data["columns"])
     body = ["| " + " | ".join(row) + " |" for row in cells(data)]
     lines = [header, rule, *body, "", provenance(data)]

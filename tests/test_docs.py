@@ -254,3 +254,17 @@ def test_a_data_file_does_not_make_the_code_dirty(tmp_path):
     assert measured.code_version(tmp_path)["dirty"] is False
     (tmp_path / "code.py").write_text("x = 2\n")
     assert measured.code_version(tmp_path)["dirty"] is True
+
+
+def test_a_pipe_in_a_column_name_does_not_split_the_table(tmp_path):
+    path = measured.write(
+        tmp_path / "x.json",
+        title="t",
+        command="python benchmarks/x.py",
+        columns=["regret % of |J|", "n"],
+        rows=[[1.5, 2]],
+        load_before=[0.1, 0.1, 0.1],
+    )
+    header, rule, row = measured.table(measured.read(path)).splitlines()[:3]
+    assert header == "| regret % of \\|J\\| | n |" and rule == "|---|---|"
+    assert row == "| 1.5 | 2 |"
