@@ -21,6 +21,38 @@ import pandas as pd
 
 from pdtorch import measured
 
+REGRET_COLUMNS = [
+    "system",
+    "vfunction",
+    "method",
+    "mean regret",
+    "CI low",
+    "CI high",
+    "regret % of J_ref",
+    "discrete's regret closed %",
+    "evals / decision",
+    "resolved",
+]
+REGRET_FORMATS = {
+    "mean regret": ".3f",
+    "CI low": ".3f",
+    "CI high": ".3f",
+    "regret % of J_ref": ".2f",
+    "discrete's regret closed %": ".1f",
+}
+
+
+def regret_table(summary: pd.DataFrame) -> tuple[list[str], list[list], dict[str, str]]:
+    """The docs' regret table of a run's ``regret_summary.csv``: one row per system,
+    V-function and method, in the table's order (shares in %)."""
+    rows = [
+        [r.system, r.vfunction, r.method, r.mean_regret, r.regret_ci_low, r.regret_ci_high,
+         100 * r.relative_regret, 100 * r.closed_fraction, int(r.evals_per_decision),
+         "yes" if r.resolved else "no"]
+        for r in summary.itertuples()
+    ]  # fmt: skip
+    return list(REGRET_COLUMNS), rows, dict(REGRET_FORMATS)
+
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -35,37 +67,15 @@ def main(argv: list[str] | None = None) -> None:
         f"--out-regret {args.out_regret} --out-cost {args.out_cost}"
     )
     summary = pd.read_csv(results / "regret_summary.csv")
-    rows = [
-        [r.system, r.vfunction, r.method, r.mean_regret, r.regret_ci_low, r.regret_ci_high,
-         100 * r.relative_regret, 100 * r.closed_fraction, int(r.evals_per_decision),
-         "yes" if r.resolved else "no"]
-        for r in summary.itertuples()
-    ]  # fmt: skip
+    columns, rows, formats = regret_table(summary)
     measured.write(
         args.out_regret,
         title=f"regret against the reference optimum ({results.name} run)",
         command=command,
-        columns=[
-            "system",
-            "vfunction",
-            "method",
-            "mean regret",
-            "CI low",
-            "CI high",
-            "regret % of J_ref",
-            "discrete's regret closed %",
-            "evals / decision",
-            "resolved",
-        ],  # fmt: skip
+        columns=columns,
         rows=rows,
         load_before=load,
-        formats={
-            "mean regret": ".3f",
-            "CI low": ".3f",
-            "CI high": ".3f",
-            "regret % of J_ref": ".2f",
-            "discrete's regret closed %": ".1f",
-        },  # fmt: skip
+        formats=formats,
     )
     cost = []
     for system in sorted(summary["system"].unique()):

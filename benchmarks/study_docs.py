@@ -23,15 +23,20 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import io
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 import pandas as pd
 import yaml
 from PIL import Image
+from regret_table import regret_table  # benchmarks/, the script's own directory
 
 from pdtorch import measured
+from pdtorch.config import critic_label
+from pdtorch.io import atomic_write
 from pdtorch.report import action_scaling
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -126,11 +131,10 @@ def _smoothness_rows(results: Path, config: dict, model: str, methods: list[str]
     per configuration and method the results, the gain error with its CI, V̂ / LQR at the
     gain ball's edge."""
     from pdtorch.report import smoothness
-    from pdtorch.report.inputs import load_inputs
+    from pdtorch.report.inputs import every_representation, load_inputs
 
     inputs = load_inputs(results / "config.yaml", results)
-    frames = [inputs.summary, inputs.representation_summary]
-    summary = pd.concat([f for f in frames if f is not None and not f.empty], ignore_index=True)
+    summary = every_representation(inputs, "summary")
     table = smoothness.study_table(inputs, summary, config["smoothness"][model])
     table = table[table["method"].isin(methods)]
     rows = [
@@ -156,11 +160,7 @@ def _smoothness_rows(results: Path, config: dict, model: str, methods: list[str]
     formats = {c: ".4f" for c in ("ss error", "chattering")}
     formats |= {c: ".3f" for c in ("gain error", "CI low", "CI high")}
     formats |= {"success": ".2f", "V̂ / LQR at edge": ".1f", "evals / decision": ".0f"}
-    return columns, [[None if _nan(v) else v for v in row] for row in rows], formats
-
-
-def _nan(value) -> bool:
-    return isinstance(value, float) and value != value
+    return columns, [[None if pd.isna(v) else v for v in row] for row in rows], formats
 
 
 def resolution_cost_table(results: Path, config: dict):
@@ -276,35 +276,14 @@ def action_regret_table(results: Path, config: dict):
 
 
 def levers_table(results: Path, config: dict):
-    """The pendulum's regret per lever: critic (the V-iteration fixed point, or improved by
-    rounds of per-core continuous actions), V-function representation and method."""
-    from pdtorch.config import critic_label
-
-    regret = pd.read_csv(results / "regret_summary.csv")
-    rows = []
-    for r in regret.itertuples():
-        critic = critic_label(config, r.system)
-        rows.append(
-            [critic, r.vfunction, r.method, r.mean_regret, r.regret_ci_low, r.regret_ci_high,
-             100 * r.relative_regret, 100 * r.closed_fraction, r.evals_per_decision,
-             "yes" if r.resolved else "no"]
-        )  # fmt: skip
-    rows.sort(key=lambda row: row[6])
-    columns = [
-        "critic",
-        "vfunction",
-        "method",
-        "mean regret",
-        "CI low",
-        "CI high",
-        "regret % of J_ref",
-        "discrete's regret closed %",
-        "evals / decision",
-        "resolved",
-    ]
-    formats = {c: ".3f" for c in ("mean regret", "CI low", "CI high")}
-    formats |= {"regret % of J_ref": ".2f", "discrete's regret closed %": ".1f"}
-    return columns, rows, formats | {"evals / decision": ".0f"}
+    """The pendulum's regret per lever, best first: critic (the V-iteration fixed point, or
+    improved by rounds of per-core continuous actions), V-function representation and method
+    (regret_table.py's table with the critic in place of the system)."""
+    columns, rows, formats = regret_table(pd.read_csv(results / "regret_summary.csv"))
+    rows = sorted(
+        ([critic_label(config, r[0]), *r[1:]] for r in rows), key=lambda r: r[6]
+    )  # regret % of J_ref
+    return ["critic", *columns[1:]], rows, formats
 
 
 def critic_figure(results: Path, config: dict) -> dict:
@@ -320,26 +299,20 @@ def critic_figure(results: Path, config: dict) -> dict:
     from pdtorch import lqr, plan
 
     entries = [e for e in block_entries(config, "smoothness", "pendulum") if "paper" in e]
+    # the critic each entry's multilinear jobs read: the improved one where it has one
+    layout = plan.Layout(results, results.parent.parent / "reports" / results.name)
+    critics = {e: pdtorch.load_vfunction(plan.critic(config, layout, e)) for e in entries}
+    system = critics[entries[0]].system
+    solution, _ = lqr.system_lqr(system)
+    ball = config["systems"][entries[0]]["gain"]["ball"]  # the same ball on every entry
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    solution = None
-    for entry in entries:
-        # the critic the entry's multilinear jobs read: the improved one where it has one
-        layout = plan.Layout(results, results.parent.parent / "reports" / results.name)
-        vf = pdtorch.load_vfunction(plan.critic(config, layout, entry))
-        system = vf.system
-        if solution is None:
-            solution, _ = lqr.system_lqr(system)
-        ball = config["systems"][entry]["gain"]["ball"]
-        for d, ax in enumerate(axes):
-            x = lqr.goal_state(system).repeat(201, 1)
-            x[:, d] = x[:, d] + torch.linspace(-3 * ball[d], 3 * ball[d], 201, dtype=x.dtype)
-            with torch.no_grad():
-                v = vf(x).double().numpy()
-            ax.plot(x[:, d].numpy(), v, label=f"{entry} ({cfg_critic(config, entry)})")
     for d, ax in enumerate(axes):
         x = lqr.goal_state(system).repeat(201, 1)
-        ball = config["systems"][entries[0]]["gain"]["ball"]
         x[:, d] = x[:, d] + torch.linspace(-3 * ball[d], 3 * ball[d], 201, dtype=x.dtype)
+        for entry, vf in critics.items():
+            with torch.no_grad():
+                v = vf(x).double().numpy()
+            ax.plot(x[:, d].numpy(), v, label=f"{entry} ({critic_label(config, entry)})")
         dx = lqr.state_deviation(system, x).double().numpy()
         ax.plot(x[:, d].numpy(), solution.value(dx), "k--", label="discounted LQR")
         for edge in (-ball[d], ball[d]):
@@ -350,12 +323,6 @@ def critic_figure(results: Path, config: dict) -> dict:
     fig.suptitle("pendulum: V̂ through the goal; grey lines: the gain ball", fontsize=9)
     fig.tight_layout()
     return {"vhat_through_goal": fig}
-
-
-def cfg_critic(config: dict, entry: str) -> str:
-    from pdtorch.config import critic_label
-
-    return critic_label(config, entry)
 
 
 STUDIES = {
@@ -411,8 +378,9 @@ STUDIES = {
 }
 
 
-def downsize(source: Path, target: Path) -> Path:
-    """A smaller copy of a report figure: at most MAX_WIDTH px wide, a 256-colour palette."""
+def downsize(source: Path | BinaryIO, target: Path) -> Path:
+    """A smaller copy of a figure (a PNG file or stream): at most MAX_WIDTH px wide, a
+    256-colour palette, written atomically."""
     with Image.open(source) as image:
         image = image.convert("RGB")
         if image.width > MAX_WIDTH:
@@ -420,9 +388,7 @@ def downsize(source: Path, target: Path) -> Path:
             image = image.resize((MAX_WIDTH, height), Image.Resampling.LANCZOS)
         image = image.quantize(colors=256, method=Image.Quantize.MEDIANCUT)
         target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_name(target.name + ".tmp")
-        image.save(tmp, format="PNG", optimize=True)
-        tmp.replace(target)
+        atomic_write(target, lambda tmp: image.save(tmp, format="PNG", optimize=True))
     return target
 
 
@@ -449,13 +415,11 @@ def main(argv: list[str] | None = None) -> None:
     for stem, fig in (study.draw(results, config) if study.draw else {}).items():
         import matplotlib.pyplot as plt
 
-        source = args.docs / "studies" / "figures" / f".{args.study}_{stem}.full.png"
-        source.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(source, dpi=110)
+        png = io.BytesIO()
+        fig.savefig(png, format="png", dpi=110)
         plt.close(fig)
         target = args.docs / "studies" / "figures" / f"{args.study}_{stem}.png"
-        figures.append(downsize(source, target).relative_to(args.docs).as_posix())
-        source.unlink()
+        figures.append(downsize(png, target).relative_to(args.docs).as_posix())
     environment = json.loads((results / "environment.json").read_text())
     note = (
         f"From the run `{run}` (code {environment['code_hash'][:12]}, started "

@@ -13,6 +13,8 @@ import pytest
 from conftest import ROOT
 from PIL import Image
 
+sys.path.insert(0, str(ROOT / "benchmarks"))  # as for a script: its directory comes first
+
 
 def _load(name: str):
     spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")

@@ -24,6 +24,7 @@ import seaborn as sns
 from .. import config as cfg
 from . import claims as claims_mod
 from . import plots
+from .inputs import every_representation
 
 # summary.csv column, label; for the figure and the table
 METRICS = (
@@ -213,8 +214,7 @@ def section(
     found = cfg.studies(config)
     if not found:
         return None
-    frames = [inputs.summary, inputs.representation_summary]
-    summary = pd.concat([f for f in frames if f is not None and len(f)], ignore_index=True)
+    summary = every_representation(inputs, "summary")
     out = []
     for study, levels in found.items():
         cores = level_cores(config, levels)

@@ -73,6 +73,13 @@ class Inputs:
     references: dict[str, dict] = dataclasses.field(default_factory=dict)
 
 
+def every_representation(inputs: Inputs, name: str) -> pd.DataFrame:
+    """``name``'s table (``summary``, ``tests``, ``episodes``) of every representation:
+    multilinear's rows (``inputs.<name>``) and the others' (``representation_<name>``)."""
+    frames = [getattr(inputs, name), getattr(inputs, f"representation_{name}")]
+    return pd.concat([f for f in frames if f is not None and not f.empty], ignore_index=True)
+
+
 def _trajectories(
     config: dict, layout: plan.Layout, system: str, representation: str, methods
 ) -> dict:

@@ -37,6 +37,7 @@ from ..config import critic_label, smoothness_studies
 from ..representations import DEFAULT
 from . import claims as claims_mod
 from . import local_optimality as lqr_report
+from .inputs import every_representation
 
 GAIN_TARGET = 0.30  # the gain error a chebyshev variant must reach on the best configuration
 TARGET_METHODS = ("chebyshev",)  # registered methods whose rows carry the targets
@@ -45,12 +46,6 @@ CRITIC_RULES = ("sample", "viterate", "improve")  # per entry; represent per rep
 # V_hat / LQR cost-to-go on the gain ball's edge (pdtorch.gain.RADII): raw, and with V_hat's
 # value at the goal taken off (NaN in gain tables written before that column)
 EDGE = {"v_ratio_edge": "v_ratio_r1", "v_excess_edge": "v_excess_r1", "v_goal": "v_goal"}
-
-
-def _all(inputs, name: str) -> pd.DataFrame:
-    """A table of every representation: multilinear's rows and the others'."""
-    frames = [getattr(inputs, name), getattr(inputs, f"representation_{name}")]
-    return pd.concat([f for f in frames if f is not None and not f.empty], ignore_index=True)
 
 
 def critic_cost(benchmarks: pd.DataFrame, entry: str, representation: str) -> dict[str, float]:
@@ -189,7 +184,7 @@ def section(inputs, *, margin: float, confidence: float) -> list[dict] | None:
     found = smoothness_studies(inputs.config)
     if not found:
         return None
-    tables = {n: _all(inputs, n) for n in ("summary", "tests", "episodes")}
+    tables = {n: every_representation(inputs, n) for n in ("summary", "tests", "episodes")}
     out = []
     for study, entries in found.items():
         table = study_table(inputs, tables["summary"], entries)
